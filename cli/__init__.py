@@ -1,0 +1,1 @@
+"""The ``fibre`` command line (Typer), a thin layer over taichi_fibre."""

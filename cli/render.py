@@ -1,0 +1,108 @@
+"""Rich presentation only: one console, tables, a progress helper."""
+from __future__ import annotations
+
+import sys
+import time
+from contextlib import contextmanager
+
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+console = Console()
+err_console = Console(stderr=True)
+
+
+def fmt(value, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}"
+    return str(value)
+
+
+def result_table(result) -> Table:
+    r = result
+    t = Table(title=f"{r.name}: virtual {r.kind} test", show_header=True, header_style="bold")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    rows = [
+        ("balls n", r.n_balls),
+        ("fibre length [mm]", r.length_mm),
+        ("gauge length (n-1)D [mm]", r.gauge_length_mm),
+        ("diameter [mm]", r.diameter_mm),
+    ]
+    if r.kind == "tensile":
+        rows += [
+            ("maximum force [N]", r.max_force_N),
+            ("maximum stress [MPa]", r.max_stress_MPa),
+            ("elongation at maximum force [mm]", r.elongation_mm),
+            ("closed form (n-1)D σc/Ē [mm]", r.extra.get("theory_elongation_mm")),
+            ("extension at break [mm]", r.extension_at_break_mm),
+            ("strain (on fibre length) [%]", r.strain_percent),
+            ("work of rupture [mJ]", r.work_of_rupture_mJ),
+            ("initial modulus [GPa]", r.modulus_GPa),
+            ("initial modulus [cN/tex]", r.modulus_cN_per_tex),
+            ("failed bond (0 = at the fixed end)", r.failed_bond),
+            ("failure mode", r.failure_mode),
+            ("quasi-static imbalance |F_pull-F_fixed|/F", r.quasi_static_imbalance),
+            ("speed-up of the pull", r.speedup),
+        ]
+    elif r.kind == "cantilever":
+        rows += [("tip deflection [mm]", r.extra["tip_deflection_mm"]),
+                 ("beam theory (bending + shear) [mm]", r.extra["theory_tip_deflection_mm"])]
+    else:
+        rows += [("twist [rad]", r.extra["twist_rad"]), ("theory T l/(G J) [rad]", r.extra["theory_twist_rad"])]
+    rows += [
+        ("status", r.status),
+        ("steps", r.steps),
+        ("time step [s]", r.timestep_s),
+        ("simulated time [s]", r.simulated_time_s),
+        ("wall time [s]", r.wall_time_s),
+    ]
+    for name, value in rows:
+        t.add_row(escape(name), fmt(value, 5))
+    return t
+
+
+def key_value_table(title: str, rows: list[tuple[str, object]]) -> Table:
+    t = Table(title=title, show_header=True, header_style="bold")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    for k, v in rows:
+        t.add_row(escape(k), fmt(v, 5))
+    return t
+
+
+def rows_table(title: str, columns: list[str], rows: list[list], highlight: int | None = None) -> Table:
+    t = Table(title=title, show_header=True, header_style="bold")
+    for c in columns:
+        t.add_column(escape(c), justify="right")
+    for i, row in enumerate(rows):
+        t.add_row(*[fmt(v) for v in row], style="bold green" if i == highlight else None)
+    return t
+
+
+@contextmanager
+def progress(enabled: bool, total: int, label: str):
+    """A rich progress bar over fibres done; a no-op when not on a terminal."""
+    if not enabled or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    with Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed}/{task.total} fibres"),
+                  TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=err_console, transient=True) as bar:
+        task = bar.add_task(label, total=total, rate="")
+        start = time.perf_counter()
+
+        def update(batch):
+            from taichi_fibre.engine import layout as L
+
+            done = int((~batch.running).sum())
+            steps = int(batch.fi[:, L.FI_STEP].sum())
+            rate = steps / max(time.perf_counter() - start, 1e-9)
+            bar.update(task, completed=done, rate=f"{rate:,.0f} steps/s")
+
+        yield update

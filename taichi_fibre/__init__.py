@@ -1,0 +1,2 @@
+"""taichi-fibre."""
+__version__ = "0.1.0"

@@ -1,0 +1,65 @@
+"""Column layout of the engine's arrays, shared by the builder and the kernels.
+
+The engine state lives in NumPy arrays handed to the kernels as Taichi
+ndarrays (zero-copy on the CPU), so one compiled set of kernels serves any
+batch size. Columns are named here once; nothing else hard-codes them.
+"""
+
+# --- balls -------------------------------------------------------------
+# prop (N, 3): static per-ball material and geometry
+BP_MASS, BP_INERTIA, BP_RADIUS = 0, 1, 2
+N_BALL_PROP = 3
+# bc (N,): bit mask of prescribed degrees of freedom
+BC_TRANSLATION, BC_ROTATION = 1, 2
+# ext (N, 4) of vec3: prescribed velocity, prescribed spin, external force, external moment
+EXT_VEL, EXT_SPIN, EXT_FORCE, EXT_MOMENT = 0, 1, 2, 3
+N_EXT = 4
+
+# --- parallel bonds ----------------------------------------------------
+# prop (M, 11): stiffness products, section, strengths, rest length
+(BD_KNA, BD_KSA, BD_KSJ, BD_KNI, BD_AREA, BD_INERTIA, BD_POLAR, BD_RADIUS,
+ BD_SIGMA_C, BD_TAU_C, BD_LENGTH0) = range(11)
+N_BOND_PROP = 11
+# history vectors (M, 3) of vec3: shear force, bending moment, last normal
+BV_SHEAR, BV_BENDING, BV_NORMAL = 0, 1, 2
+N_BOND_VEC = 3
+# history scalars (M, 2): normal force (tension +), twisting moment
+BS_NORMAL, BS_TWIST = 0, 1
+N_BOND_SCAL = 2
+# broken (M,): 0 intact, else the failure mode below
+MODE_NONE, MODE_TENSION, MODE_SHEAR = 0, 1, 2
+
+# --- ball-ball contacts (candidate pairs) --------------------------------
+# prop (C, 3): series normal stiffness [N/m], shear stiffness [N/m], friction
+CP_KN, CP_KS, CP_MU = 0, 1, 2
+N_CONTACT_PROP = 3
+# history vectors (C, 2) of vec3: shear force, last normal
+CV_SHEAR, CV_NORMAL = 0, 1
+N_CONTACT_VEC = 2
+
+# --- fibres (one row per specimen in the batch) --------------------------
+# integer columns
+(FI_BALL0, FI_NBALL, FI_BOND0, FI_NBOND, FI_CON0, FI_NCON, FI_STOP, FI_STATUS,
+ FI_STEP, FI_REC_EVERY, FI_REC_COUNT, FI_BROKEN_BOND, FI_BREAK_MODE,
+ FI_BREAK_STEP, FI_PEAK_STEP, FI_STATIC_HITS, FI_MAX_STEPS, FI_N_BROKEN,
+ FI_MEASURE) = range(19)
+N_FI = 19
+# float columns
+(FF_DT, FF_DAMPING, FF_TARGET_STRESS, FF_AREA, FF_LOAD_DROP, FF_STATIC_TOL,
+ FF_EXT, FF_FORCE, FF_FORCE_FIXED, FF_PEAK_FORCE, FF_EXT_PEAK, FF_EXT_BREAK,
+ FF_WORK, FF_WORK_PEAK, FF_EXT_TARGET, FF_PREV_MEASURE, FF_TIME,
+ FF_FORCE_FIXED_PEAK, FF_DIR_X, FF_DIR_Y, FF_DIR_Z, FF_TDIR_X, FF_TDIR_Y,
+ FF_TDIR_Z, FF_X0_X, FF_X0_Y, FF_X0_Z) = range(27)
+N_FF = 27
+
+# stop rules (FI_STOP)
+STOP_NONE, STOP_FIRST_BREAK, STOP_TARGET_STRESS, STOP_LOAD_DROP, STOP_STATIC = range(5)
+# status (FI_STATUS)
+RUNNING, DONE, MAX_STEPS, DIVERGED = range(4)
+# what the static rule watches (FI_MEASURE)
+MEASURE_EXTENSION, MEASURE_TIP, MEASURE_TWIST = range(3)
+
+# --- records (F, R, NREC) ----------------------------------------------
+(RC_STEP, RC_TIME, RC_EXT, RC_FORCE, RC_FORCE_FIXED, RC_TIP, RC_TWIST,
+ RC_KINETIC) = range(8)
+N_REC = 8

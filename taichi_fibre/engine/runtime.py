@@ -1,0 +1,70 @@
+"""The one explicit Taichi initialisation (never at import).
+
+Style: GeoTaichi ``init()``, Genesis ``gs.init``: one call, f64 by default,
+no silent fallback, and the arch actually obtained is reported.
+"""
+from __future__ import annotations
+
+import contextlib
+import sys
+from dataclasses import dataclass
+
+_STATE: dict[str, object] = {}
+
+
+class BackendError(RuntimeError):
+    """The requested Taichi backend is not available on this machine."""
+
+
+@dataclass(frozen=True)
+class Runtime:
+    arch: str
+    precision: str
+    threads: int | None
+
+
+def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) -> Runtime:
+    """Initialise Taichi once per process and return what was obtained.
+
+    A second call with the same settings is a no-op; a call with other
+    settings re-initialises Taichi (kernels then recompile or come from the
+    offline cache). ``threads`` caps the CPU thread pool (None: all cores).
+    """
+    wanted = (arch, precision, threads)
+    if _STATE.get("wanted") == wanted:
+        return _STATE["runtime"]  # type: ignore[return-value]
+    if precision != "f64":
+        raise BackendError(f"precision {precision!r} is not supported; the engine is f64 only")
+    import taichi as ti
+
+    archs = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal, "gpu": ti.gpu}
+    if arch not in archs:
+        raise BackendError(f"unknown arch {arch!r}; choose one of {', '.join(archs)}")
+    kwargs: dict[str, object] = {}
+    if threads is not None:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    try:
+        with contextlib.redirect_stdout(sys.stderr):  # "[Taichi] Starting on arch=..." goes to stderr
+            ti.init(
+                arch=archs[arch],
+                default_fp=ti.f64,
+                default_ip=ti.i32,
+                enable_fallback=False,
+                offline_cache=True,
+                log_level=ti.WARN,
+                **kwargs,
+            )
+    except Exception as exc:  # Taichi raises a plain RuntimeError when the arch is missing
+        raise BackendError(f"Taichi backend {arch!r} is not available here: {exc}") from None
+    got = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
+    if arch != "gpu" and got != ("x64" if arch == "cpu" else arch) and not (arch == "cpu" and got == "arm64"):
+        raise BackendError(f"asked for Taichi backend {arch!r} but got {got!r}")
+    runtime = Runtime(arch=got, precision=precision, threads=threads)
+    _STATE["wanted"] = wanted
+    _STATE["runtime"] = runtime
+    return runtime
+
+
+def current() -> Runtime | None:
+    """The runtime obtained by the last ``init``, or None before any."""
+    return _STATE.get("runtime")  # type: ignore[return-value]

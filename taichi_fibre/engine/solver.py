@@ -1,0 +1,255 @@
+"""Kernels: advance a batch of fibres many steps per launch.
+
+Parallel over fibres: each fibre is advanced by one thread through all its
+steps, balls, bonds and contacts, so a fibre's numbers are bitwise the same
+alone or inside a batch and no atomics are needed. Every array is a NumPy
+array passed as a Taichi ndarray, so the kernels compile once per process
+(and come from Taichi's offline cache after the first run).
+"""
+import taichi as ti
+
+from . import laws
+from .layout import *  # noqa: F403  (column names only)
+
+vec3 = ti.math.vec3
+I32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+I32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
+F64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
+F64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
+V3_1 = ti.types.ndarray(dtype=vec3, ndim=1)
+V3_2 = ti.types.ndarray(dtype=vec3, ndim=2)
+
+
+@ti.func
+def _finite(x: ti.f64) -> ti.i32:
+    return ti.i32(ti.abs(x) < 1e300)  # False for NaN and infinities
+
+
+@ti.kernel
+def advance(
+    pos: V3_1, vel: V3_1, spin: V3_1, rot: V3_1, force: V3_1, moment: V3_1,
+    ball_prop: F64_2, ball_bc: I32_1, ball_ext: V3_2,
+    bond_balls: I32_2, bond_prop: F64_2, bond_vec: V3_2, bond_scal: F64_2, bond_broken: I32_1,
+    con_balls: I32_2, con_prop: F64_2, con_vec: V3_2,
+    fi: I32_2, ff: F64_2, rec: F64_3,
+    n_steps: ti.i32,
+):
+    """Advance every running fibre by up to ``n_steps`` steps."""
+    ti.loop_config(block_dim=1)
+    for f in range(fi.shape[0]):
+        b0 = fi[f, FI_BALL0]
+        nb = fi[f, FI_NBALL]
+        last = b0 + nb - 1
+        dt = ff[f, FF_DT]
+        alpha = ff[f, FF_DAMPING]
+        axis = vec3(ff[f, FF_DIR_X], ff[f, FF_DIR_Y], ff[f, FF_DIR_Z])
+        tdir = vec3(ff[f, FF_TDIR_X], ff[f, FF_TDIR_Y], ff[f, FF_TDIR_Z])
+        x0_last = vec3(ff[f, FF_X0_X], ff[f, FF_X0_Y], ff[f, FF_X0_Z])
+        for _ in range(n_steps):
+            if fi[f, FI_STATUS] != RUNNING:
+                break
+            step = fi[f, FI_STEP]
+            for i in range(b0, b0 + nb):
+                force[i] = vec3(0.0)
+                moment[i] = vec3(0.0)
+
+            # ---- parallel bonds: force-displacement law ------------------
+            for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
+                if bond_broken[b] == MODE_NONE:
+                    ia = bond_balls[b, 0]
+                    ib = bond_balls[b, 1]
+                    xa = pos[ia]
+                    xb = pos[ib]
+                    n, dist, xc = laws.contact_point(xa, xb, ball_prop[ia, BP_RADIUS], ball_prop[ib, BP_RADIUS])
+                    wa = spin[ia]
+                    wb = spin[ib]
+                    dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
+                    twist_angle = 0.5 * (wa + wb).dot(n) * dt
+                    n_old = bond_vec[b, BV_NORMAL]
+                    fs = laws.carry_into_plane(bond_vec[b, BV_SHEAR], n_old, n, twist_angle)
+                    mb = laws.carry_into_plane(bond_vec[b, BV_BENDING], n_old, n, twist_angle)
+                    fn, fs, mt, mb = laws.parallel_bond_forces(
+                        n, dist, dU, (wb - wa) * dt, fs, mb, bond_scal[b, BS_TWIST],
+                        bond_prop[b, BD_KNA], bond_prop[b, BD_KSA], bond_prop[b, BD_KSJ],
+                        bond_prop[b, BD_KNI], bond_prop[b, BD_LENGTH0])
+                    mode = laws.bond_failure(
+                        fn, fs, mt, mb, bond_prop[b, BD_AREA], bond_prop[b, BD_INERTIA],
+                        bond_prop[b, BD_POLAR], bond_prop[b, BD_RADIUS],
+                        bond_prop[b, BD_SIGMA_C], bond_prop[b, BD_TAU_C])
+                    if mode != MODE_NONE:
+                        bond_broken[b] = mode
+                        fn = 0.0
+                        mt = 0.0
+                        fs = vec3(0.0)
+                        mb = vec3(0.0)
+                        if fi[f, FI_N_BROKEN] == 0:
+                            fi[f, FI_BROKEN_BOND] = b - fi[f, FI_BOND0]
+                            fi[f, FI_BREAK_MODE] = mode
+                            fi[f, FI_BREAK_STEP] = step
+                            ff[f, FF_EXT_BREAK] = ff[f, FF_EXT]
+                        fi[f, FI_N_BROKEN] += 1
+                    bond_vec[b, BV_SHEAR] = fs
+                    bond_vec[b, BV_BENDING] = mb
+                    bond_vec[b, BV_NORMAL] = n
+                    bond_scal[b, BS_NORMAL] = fn
+                    bond_scal[b, BS_TWIST] = mt
+                    f_b = -fn * n + fs
+                    m_b = mt * n + mb
+                    force[ib] = force[ib] + f_b
+                    force[ia] = force[ia] - f_b
+                    moment[ib] = moment[ib] + m_b + (xc - xb).cross(f_b)
+                    moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
+
+            # ---- ball-ball contacts (compression and friction only) -------
+            for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
+                ia = con_balls[c, 0]
+                ib = con_balls[c, 1]
+                xa = pos[ia]
+                xb = pos[ib]
+                ra = ball_prop[ia, BP_RADIUS]
+                rb = ball_prop[ib, BP_RADIUS]
+                n, dist, xc = laws.contact_point(xa, xb, ra, rb)
+                overlap = ra + rb - dist
+                if overlap > 0.0:
+                    wa = spin[ia]
+                    wb = spin[ib]
+                    dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
+                    twist_angle = 0.5 * (wa + wb).dot(n) * dt
+                    fs = laws.carry_into_plane(con_vec[c, CV_SHEAR], con_vec[c, CV_NORMAL], n, twist_angle)
+                    fn, fs = laws.linear_contact_forces(
+                        n, overlap, dU, fs, con_prop[c, CP_KN], con_prop[c, CP_KS], con_prop[c, CP_MU])
+                    con_vec[c, CV_SHEAR] = fs
+                    f_b = fn * n + fs
+                    force[ib] = force[ib] + f_b
+                    force[ia] = force[ia] - f_b
+                    moment[ib] = moment[ib] + (xc - xb).cross(f_b)
+                    moment[ia] = moment[ia] - (xc - xa).cross(f_b)
+                else:
+                    con_vec[c, CV_SHEAR] = vec3(0.0)
+                con_vec[c, CV_NORMAL] = n
+
+            # ---- what the test machine sees at time t ---------------------
+            f_pull = -force[last].dot(axis)  # the grip's pull on the last ball, tension +
+            f_fixed = force[b0].dot(axis)  # the bonds' pull on the fixed ball
+            ext = (pos[last] - x0_last).dot(axis)
+            ext_prev = ff[f, FF_EXT]
+            f_prev = ff[f, FF_FORCE]
+            if step > 0:
+                ff[f, FF_WORK] += 0.5 * (f_pull + f_prev) * (ext - ext_prev)
+            ff[f, FF_EXT] = ext
+            ff[f, FF_FORCE] = f_pull
+            ff[f, FF_FORCE_FIXED] = f_fixed
+            if f_pull > ff[f, FF_PEAK_FORCE]:
+                ff[f, FF_PEAK_FORCE] = f_pull
+                ff[f, FF_EXT_PEAK] = ext
+                ff[f, FF_WORK_PEAK] = ff[f, FF_WORK]
+                ff[f, FF_FORCE_FIXED_PEAK] = f_fixed
+                fi[f, FI_PEAK_STEP] = step
+
+            stop = fi[f, FI_STOP]
+            status = RUNNING
+            if _finite(f_pull) == 0 or _finite(ext) == 0:
+                status = DIVERGED
+            elif stop == STOP_FIRST_BREAK and fi[f, FI_N_BROKEN] > 0:
+                status = DONE
+            elif stop == STOP_TARGET_STRESS and f_pull >= ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]:
+                target = ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]
+                frac = 1.0
+                if step > 0 and f_pull > f_prev:
+                    frac = (target - f_prev) / (f_pull - f_prev)
+                ff[f, FF_EXT_TARGET] = ext_prev + frac * (ext - ext_prev)
+                status = DONE
+            elif stop == STOP_LOAD_DROP and ff[f, FF_PEAK_FORCE] > 0.0 and \
+                    f_pull < (1.0 - ff[f, FF_LOAD_DROP]) * ff[f, FF_PEAK_FORCE]:
+                status = DONE
+            elif step >= fi[f, FI_MAX_STEPS]:
+                status = MAX_STEPS
+
+            # ---- record every K steps and at the end -----------------------
+            if step % fi[f, FI_REC_EVERY] == 0 or status != RUNNING:
+                kinetic = 0.0
+                for i in range(b0, b0 + nb):
+                    kinetic += 0.5 * ball_prop[i, BP_MASS] * vel[i].norm_sqr() \
+                        + 0.5 * ball_prop[i, BP_INERTIA] * spin[i].norm_sqr()
+                tip = (pos[last] - x0_last).dot(tdir)
+                twist = rot[last].dot(axis)
+                if _finite(kinetic) == 0:
+                    status = DIVERGED
+                if stop == STOP_STATIC and status == RUNNING:
+                    q = tip
+                    if fi[f, FI_MEASURE] == MEASURE_TWIST:
+                        q = twist
+                    if step > 0 and ti.abs(q - ff[f, FF_PREV_MEASURE]) <= ff[f, FF_STATIC_TOL] * ti.abs(q):
+                        fi[f, FI_STATIC_HITS] += 1
+                    else:
+                        fi[f, FI_STATIC_HITS] = 0
+                    ff[f, FF_PREV_MEASURE] = q
+                    if fi[f, FI_STATIC_HITS] >= 3:
+                        status = DONE
+                r = fi[f, FI_REC_COUNT]
+                if r < rec.shape[1]:
+                    rec[f, r, RC_STEP] = step
+                    rec[f, r, RC_TIME] = ff[f, FF_TIME]
+                    rec[f, r, RC_EXT] = ext
+                    rec[f, r, RC_FORCE] = f_pull
+                    rec[f, r, RC_FORCE_FIXED] = f_fixed
+                    rec[f, r, RC_TIP] = tip
+                    rec[f, r, RC_TWIST] = twist
+                    rec[f, r, RC_KINETIC] = kinetic
+                    fi[f, FI_REC_COUNT] = r + 1
+            if status != RUNNING:
+                fi[f, FI_STATUS] = status
+                break
+
+            # ---- law of motion: central differences with local damping ----
+            for i in range(b0, b0 + nb):
+                bc = ball_bc[i]
+                if bc & BC_TRANSLATION:
+                    vel[i] = ball_ext[i, EXT_VEL]
+                else:
+                    ftot = laws.local_damping(force[i] + ball_ext[i, EXT_FORCE], vel[i], alpha)
+                    vel[i] = vel[i] + ftot * (dt / ball_prop[i, BP_MASS])
+                pos[i] = pos[i] + vel[i] * dt
+                if bc & BC_ROTATION:
+                    spin[i] = ball_ext[i, EXT_SPIN]
+                else:
+                    mtot = laws.local_damping(moment[i] + ball_ext[i, EXT_MOMENT], spin[i], alpha)
+                    spin[i] = spin[i] + mtot * (dt / ball_prop[i, BP_INERTIA])
+                rot[i] = rot[i] + spin[i] * dt
+            fi[f, FI_STEP] = step + 1
+            ff[f, FF_TIME] += dt
+
+
+@ti.kernel
+def energies(
+    pos: V3_1, vel: V3_1, spin: V3_1, ball_prop: F64_2,
+    bond_prop: F64_2, bond_vec: V3_2, bond_scal: F64_2, bond_broken: I32_1,
+    con_balls: I32_2, con_prop: F64_2, con_vec: V3_2,
+    fi: I32_2, out: F64_2,
+):
+    """Kinetic and elastic energy per fibre [J] into ``out`` (F, 2).
+
+    Strain energy of a parallel bond: Fn^2/(2 kn A) + |Fs|^2/(2 ks A)
+    + Mt^2/(2 ks J) + |Mb|^2/(2 kn I); of a contact: kn U^2 / 2 + |Fs|^2/(2 ks).
+    """
+    for f in range(fi.shape[0]):
+        kinetic = 0.0
+        for i in range(fi[f, FI_BALL0], fi[f, FI_BALL0] + fi[f, FI_NBALL]):
+            kinetic += 0.5 * ball_prop[i, BP_MASS] * vel[i].norm_sqr() \
+                + 0.5 * ball_prop[i, BP_INERTIA] * spin[i].norm_sqr()
+        strain = 0.0
+        for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
+            if bond_broken[b] == MODE_NONE:
+                strain += bond_scal[b, BS_NORMAL] ** 2 / (2.0 * bond_prop[b, BD_KNA]) \
+                    + bond_vec[b, BV_SHEAR].norm_sqr() / (2.0 * bond_prop[b, BD_KSA]) \
+                    + bond_scal[b, BS_TWIST] ** 2 / (2.0 * bond_prop[b, BD_KSJ]) \
+                    + bond_vec[b, BV_BENDING].norm_sqr() / (2.0 * bond_prop[b, BD_KNI])
+        for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
+            ia = con_balls[c, 0]
+            ib = con_balls[c, 1]
+            overlap = ball_prop[ia, BP_RADIUS] + ball_prop[ib, BP_RADIUS] - (pos[ib] - pos[ia]).norm()
+            if overlap > 0.0:
+                strain += 0.5 * con_prop[c, CP_KN] * overlap**2 \
+                    + con_vec[c, CV_SHEAR].norm_sqr() / (2.0 * con_prop[c, CP_KS])
+        out[f, 0] = kinetic
+        out[f, 1] = strain

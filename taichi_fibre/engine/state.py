@@ -1,0 +1,151 @@
+"""A batch of specimens in one set of arrays, and the loop that advances it.
+
+Static topology and material (ball and bond properties, pairs), dynamic
+state (positions, velocities, spins) and bond history (stored forces and
+moments, broken flags) are kept apart. Arrays are built once in NumPy and
+handed to the kernels as ndarrays: no per-element Python loops, no re-JIT.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from . import layout as L
+
+
+@dataclass(frozen=True)
+class Control:
+    """Per-fibre settings of the loading controller, SI units."""
+
+    dt: float                   # time step [s]
+    damping: float              # local damping alpha
+    stop: int                   # layout.STOP_*
+    max_steps: int
+    record_every: int           # steps between curve records
+    tdir: np.ndarray            # transverse direction for tip deflection
+    target_stress: float = 0.0  # [Pa], STOP_TARGET_STRESS
+    area: float = 1.0           # fibre cross-section for stress [m^2]
+    load_drop: float = 0.1      # STOP_LOAD_DROP
+    static_tol: float = 1e-7    # STOP_STATIC
+    measure: int = L.MEASURE_EXTENSION
+
+
+def _offsets(counts: Sequence[int]) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
+
+
+class Batch:
+    """Many independent specimens advanced together by one compiled kernel."""
+
+    def __init__(self, specimens: Sequence, controls: Sequence[Control], record_capacity: int):
+        if len(specimens) != len(controls) or not specimens:
+            raise ValueError("a batch needs one control per specimen, and at least one specimen")
+        nb = [s.n_balls for s in specimens]
+        nbond = [len(s.bonds) for s in specimens]
+        ncon = [len(s.contacts) for s in specimens]
+        ball0, bond0, con0 = _offsets(nb), _offsets(nbond), _offsets(ncon)
+        cat = np.concatenate
+
+        # static topology and material
+        self.ball_prop = np.zeros((sum(nb), L.N_BALL_PROP))
+        self.ball_prop[:, L.BP_MASS] = cat([s.mass for s in specimens])
+        self.ball_prop[:, L.BP_INERTIA] = cat([s.inertia for s in specimens])
+        self.ball_prop[:, L.BP_RADIUS] = cat([s.radius for s in specimens])
+        self.ball_bc = cat([s.bc for s in specimens]).astype(np.int32)
+        self.ball_ext = cat([s.ext for s in specimens]).astype(np.float64)
+        self.bond_balls = cat([s.bonds + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
+        self.bond_prop = cat([s.bond_prop for s in specimens]).reshape(-1, L.N_BOND_PROP)
+        self.con_balls = cat([s.contacts + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
+        self.con_prop = cat([s.contact_prop for s in specimens]).reshape(-1, L.N_CONTACT_PROP)
+
+        # dynamic state
+        self.pos = cat([s.pos for s in specimens]).astype(np.float64)
+        self.pos0 = self.pos.copy()
+        self.vel = cat([s.vel0 for s in specimens]).astype(np.float64)
+        self.spin = np.zeros_like(self.pos)
+        self.rot = np.zeros_like(self.pos)
+        self.force = np.zeros_like(self.pos)
+        self.moment = np.zeros_like(self.pos)
+
+        # bond and contact history; normals start along each pair's axis
+        def normals(pairs):
+            d = self.pos[pairs[:, 1]] - self.pos[pairs[:, 0]]
+            return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+        self.bond_vec = np.zeros((len(self.bond_balls), L.N_BOND_VEC, 3))
+        self.bond_vec[:, L.BV_NORMAL] = normals(self.bond_balls) if len(self.bond_balls) else 0.0
+        self.bond_scal = np.zeros((len(self.bond_balls), L.N_BOND_SCAL))
+        self.bond_broken = np.zeros(len(self.bond_balls), dtype=np.int32)
+        self.con_vec = np.zeros((len(self.con_balls), L.N_CONTACT_VEC, 3))
+        self.con_vec[:, L.CV_NORMAL] = normals(self.con_balls) if len(self.con_balls) else 0.0
+
+        # per-fibre control and running measurements
+        nf = len(specimens)
+        self.fi = np.zeros((nf, L.N_FI), dtype=np.int32)
+        self.ff = np.zeros((nf, L.N_FF))
+        self.fi[:, L.FI_BALL0], self.fi[:, L.FI_NBALL] = ball0, nb
+        self.fi[:, L.FI_BOND0], self.fi[:, L.FI_NBOND] = bond0, nbond
+        self.fi[:, L.FI_CON0], self.fi[:, L.FI_NCON] = con0, ncon
+        self.fi[:, L.FI_BROKEN_BOND] = -1
+        for f, (s, c) in enumerate(zip(specimens, controls)):
+            self.fi[f, L.FI_STOP] = c.stop
+            self.fi[f, L.FI_MAX_STEPS] = c.max_steps
+            self.fi[f, L.FI_REC_EVERY] = max(1, int(c.record_every))
+            self.fi[f, L.FI_MEASURE] = c.measure
+            self.ff[f, L.FF_DT] = c.dt
+            self.ff[f, L.FF_DAMPING] = c.damping
+            self.ff[f, L.FF_TARGET_STRESS] = c.target_stress
+            self.ff[f, L.FF_AREA] = c.area
+            self.ff[f, L.FF_LOAD_DROP] = c.load_drop
+            self.ff[f, L.FF_STATIC_TOL] = c.static_tol
+            self.ff[f, L.FF_DIR_X:L.FF_DIR_Z + 1] = s.axis
+            self.ff[f, L.FF_TDIR_X:L.FF_TDIR_Z + 1] = c.tdir
+            self.ff[f, L.FF_X0_X:L.FF_X0_Z + 1] = s.pos[-1]
+        self.ff[:, L.FF_PEAK_FORCE] = -np.inf
+        self.records = np.zeros((nf, record_capacity, L.N_REC))
+
+    @property
+    def n_fibres(self) -> int:
+        return len(self.fi)
+
+    @property
+    def running(self) -> np.ndarray:
+        return self.fi[:, L.FI_STATUS] == L.RUNNING
+
+    def advance(self, n_steps: int) -> None:
+        """Advance every running fibre by up to ``n_steps`` steps (one kernel launch)."""
+        from . import solver
+
+        solver.advance(
+            self.pos, self.vel, self.spin, self.rot, self.force, self.moment,
+            self.ball_prop, self.ball_bc, self.ball_ext,
+            self.bond_balls, self.bond_prop, self.bond_vec, self.bond_scal, self.bond_broken,
+            self.con_balls, self.con_prop, self.con_vec,
+            self.fi, self.ff, self.records, int(n_steps),
+        )
+
+    def run(self, chunk_steps: int = 20_000, progress: Callable[["Batch"], None] | None = None) -> None:
+        """Advance until every fibre has stopped, ``chunk_steps`` per launch."""
+        while self.running.any():
+            self.advance(chunk_steps)
+            if progress is not None:
+                progress(self)
+
+    def energies(self) -> np.ndarray:
+        """(F, 2): kinetic and bond strain energy per fibre [J]."""
+        from . import solver
+
+        out = np.zeros((self.n_fibres, 2))
+        solver.energies(self.pos, self.vel, self.spin, self.ball_prop, self.bond_prop, self.bond_vec,
+                        self.bond_scal, self.bond_broken, self.con_balls, self.con_prop, self.con_vec, self.fi, out)
+        return out
+
+    def ball_slice(self, f: int) -> slice:
+        b0, nb = self.fi[f, L.FI_BALL0], self.fi[f, L.FI_NBALL]
+        return slice(int(b0), int(b0 + nb))
+
+    def bond_slice(self, f: int) -> slice:
+        b0, nb = self.fi[f, L.FI_BOND0], self.fi[f, L.FI_NBOND]
+        return slice(int(b0), int(b0 + nb))

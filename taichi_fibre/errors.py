@@ -1,0 +1,25 @@
+"""Errors a user can cause, each rendered as one clear line."""
+
+
+class FibreError(Exception):
+    """Base class: bad input or an impossible request. Exit code 2."""
+
+    exit_code = 2
+
+
+class ScenarioError(FibreError):
+    """A scenario file or override that cannot be used.
+
+    The message names the file, the field (dotted path) and the problem.
+    """
+
+    def __init__(self, source: str, field: str | None, problem: str):
+        self.source, self.field, self.problem = source, field, problem
+        where = f"{source}: {field}" if field else source
+        super().__init__(f"{where}: {problem}")
+
+
+class DivergedError(Exception):
+    """A run whose numbers stopped making sense (NaN, infinities). Exit code 3."""
+
+    exit_code = 3

@@ -1,0 +1,163 @@
+"""Loading controllers: boundary conditions, quasi-static scheme, stop rules.
+
+A test is a controller around the solver (Yade's UniaxialStrainer,
+stopIfDamaged), never code inside it:
+- tensile: first ball fixed (velocity and spin zero), last ball's
+  translation prescribed at the pull velocity along the axis, spin free.
+- cantilever: first ball clamped, a transverse force on the last ball.
+- torsion: first ball clamped, a torque about the axis on the last ball.
+
+Quasi-static scheme (tensile): the grip moves faster than the real
+2 mm/min by a speed-up factor S. With ``speedup: auto`` the test is made
+to last ``quasi_static_ratio`` axial wave transit times up to the expected
+end of the test (and at least ``min_steps`` steps, which bounds the
+resolution of the elongation to 1/min_steps); the balls start on the steady affine velocity profile
+(v_i = v s_i / s_last), so no start-up wave has to die out. The measured
+quasi-static indicator is the imbalance |F_pulled - F_fixed| / F_pulled
+at peak force.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .engine import layout as L
+from .engine.state import Control
+from .errors import ScenarioError
+from .scenario import Scenario
+from .specimen import Specimen, build_chain, critical_timestep, perpendicular
+
+STOP_CODES = {"first_break": L.STOP_FIRST_BREAK, "target_stress": L.STOP_TARGET_STRESS, "load_drop": L.STOP_LOAD_DROP}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Quantities derived from a scenario before running it (SI units)."""
+
+    kind: str
+    n_balls: int
+    length_m: float
+    gauge_length_m: float
+    diameter_m: float
+    ball_mass_kg: float
+    bond_kn_bar_Pa_per_m: float
+    bond_ks_bar_Pa_per_m: float
+    bond_axial_stiffness_N_per_m: float
+    critical_timestep_s: float
+    timestep_s: float
+    wave_transit_time_s: float
+    pull_velocity_m_per_s: float        # the real (scenario) velocity
+    simulated_pull_velocity_m_per_s: float
+    speedup: float
+    expected_extension_m: float
+    expected_steps: int
+    record_every: int
+    max_steps: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Control, Plan]:
+    """Build the specimen, its loading control and the plan for one scenario."""
+    spec = build_chain(scn)
+    n = spec.n_balls
+    d = scn.fibre.diameter
+    gauge = (n - 1) * d
+    area = math.pi * d**2 / 4.0
+    bp = spec.bond_prop[0]
+    k_axial = bp[L.BD_KNA]
+    dt_crit = critical_timestep(spec)
+    solver = scn.solver
+    if solver.timestep == "auto":
+        dt = solver.timestep_safety * dt_crit
+    else:
+        dt = float(solver.timestep)
+        if dt > dt_crit:
+            raise ScenarioError(source, "solver.timestep",
+                                f"{dt:.4g} s is above the critical time step {dt_crit:.4g} s")
+    transit = (n - 1) * math.sqrt(spec.mass[0] / k_axial)
+    tdir = perpendicular(spec.axis)
+    first, last = 0, n - 1
+
+    # clamp the first ball in translation and rotation (all test kinds)
+    spec.bc[first] = L.BC_TRANSLATION | L.BC_ROTATION
+
+    kind = scn.test.kind
+    if kind == "tensile":
+        end_stress = scn.test.target_stress if scn.test.stop == "target_stress" else scn.bond.tensile_strength
+        expected_ext = gauge * end_stress / scn.bond.modulus
+        v_real = scn.test.pull_velocity
+        if solver.speedup == "auto":
+            duration = max(solver.quasi_static_ratio * transit, solver.min_steps * dt)
+            speedup = max(1.0, expected_ext / duration / v_real)
+        else:
+            speedup = float(solver.speedup)
+        v_sim = v_real * speedup
+        expected_steps = max(1, math.ceil(expected_ext / (v_sim * dt)))
+        spec.bc[last] = L.BC_TRANSLATION
+        spec.ext[last, L.EXT_VEL] = v_sim * spec.axis
+        if solver.affine_start:
+            s = (spec.pos - spec.pos[0]) @ spec.axis
+            spec.vel0[:] = np.outer(v_sim * s / s[-1], spec.axis)
+        record_every = max(1, expected_steps // solver.record_points)
+        max_steps = min(solver.max_steps, 4 * expected_steps + 200 * max(1, int(transit / dt)))
+        control = Control(dt=dt, damping=solver.damping, stop=STOP_CODES[scn.test.stop], max_steps=max_steps,
+                          record_every=record_every, tdir=tdir, target_stress=scn.test.target_stress or 0.0,
+                          area=area, load_drop=scn.test.load_drop)
+    else:
+        spec.bc[first] = L.BC_TRANSLATION | L.BC_ROTATION
+        v_real = v_sim = speedup = 0.0
+        expected_ext = 0.0
+        if kind == "cantilever":
+            spec.ext[last, L.EXT_FORCE] = scn.test.tip_force * tdir
+            ei = scn.bond.modulus * bp[L.BD_INERTIA]
+            mu = spec.mass[0] / d
+            omega = 1.875**2 * math.sqrt(ei / (mu * gauge**4))
+            measure = L.MEASURE_TIP
+        else:
+            spec.ext[last, L.EXT_MOMENT] = scn.test.end_torque * spec.axis
+            c = d * math.sqrt(bp[L.BD_KSJ] / spec.inertia[0])
+            omega = 0.5 * math.pi * c / gauge
+            measure = L.MEASURE_TWIST
+        period = 2.0 * math.pi / omega
+        record_every = max(1, int(period / dt / 20))
+        expected_steps = int(20 * period / dt)
+        max_steps = solver.max_steps
+        control = Control(dt=dt, damping=solver.damping, stop=L.STOP_STATIC, max_steps=max_steps,
+                          record_every=record_every, tdir=tdir, area=area,
+                          static_tol=solver.static_tolerance, measure=measure)
+
+    plan = Plan(
+        kind=kind, n_balls=n, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
+        ball_mass_kg=float(spec.mass[0]),
+        bond_kn_bar_Pa_per_m=scn.bond.modulus / d,
+        bond_ks_bar_Pa_per_m=scn.bond.modulus / d / scn.bond.stiffness_ratio,
+        bond_axial_stiffness_N_per_m=float(k_axial),
+        critical_timestep_s=dt_crit, timestep_s=dt, wave_transit_time_s=transit,
+        pull_velocity_m_per_s=v_real, simulated_pull_velocity_m_per_s=v_sim, speedup=speedup,
+        expected_extension_m=expected_ext, expected_steps=int(expected_steps),
+        record_every=int(record_every), max_steps=int(max_steps),
+    )
+    return spec, control, plan
+
+
+def theory(scn: Scenario, plan: Plan) -> dict[str, float]:
+    """Closed forms for the chain's own bond stiffnesses (SI units).
+
+    tensile: elongation at failure (n-1) D sigma_c / E_bar;
+    cantilever: tip deflection F l^3 / (3 E_bar I) + F l / (G A), G = ks_bar L;
+    torsion: twist T l / (G J).
+    """
+    rb = scn.bond.radius_multiplier * plan.diameter_m / 2.0
+    area, inertia, polar = math.pi * rb**2, math.pi * rb**4 / 4.0, math.pi * rb**4 / 2.0
+    l = plan.gauge_length_m
+    shear_modulus = plan.bond_ks_bar_Pa_per_m * plan.diameter_m
+    if plan.kind == "tensile":
+        return {"elongation_m": l * scn.bond.tensile_strength / scn.bond.modulus}
+    if plan.kind == "cantilever":
+        f = scn.test.tip_force
+        return {"tip_deflection_m": f * l**3 / (3.0 * scn.bond.modulus * inertia) + f * l / (shear_modulus * area)}
+    return {"twist_rad": scn.test.end_torque * l / (shear_modulus * polar)}

@@ -1,0 +1,69 @@
+"""matplotlib figures (imported lazily; the Agg backend, no screen needed)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"figure.dpi": 120, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9})
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    """Save through a temporary name and a rename (no half-written figure)."""
+    import os
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, bbox_inches="tight")
+    os.replace(tmp, path)
+
+
+def load_extension(result, path: Path, band: tuple[float, float] | None = None) -> None:
+    """Load-extension curve with the failure (maximum force) marked, as the paper's Figures 4 and 7.
+
+    ``band`` optionally shades a measured elongation range [mm].
+    """
+    plt = _pyplot()
+    c = result.curve
+    fig, ax = plt.subplots(figsize=(5.0, 3.4))
+    ax.plot(c.extension_mm, c.force_N, lw=1.4, label="force at the pulled ball")
+    ax.plot(c.extension_mm, c.reaction_N, lw=0.8, ls="--", label="reaction at the fixed ball")
+    ax.plot([result.elongation_mm], [result.max_force_N], marker="v", color="k", ls="none",
+            label=f"maximum: {result.max_force_N:.3g} N at {result.elongation_mm:.3g} mm")
+    if band is not None:
+        ax.axvspan(band[0], band[1], color="0.85", zorder=0, label="measured elongation (mean ± SD)")
+    ax.set_xlabel("extension [mm]")
+    ax.set_ylabel("force [N]")
+    ax.set_title(f"{result.name}: {result.kind} test ({result.failure_mode} failure)" if result.failure_mode != "none"
+                 else f"{result.name}: {result.kind} test")
+    ax.legend(loc="upper left", fontsize=7)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def xy_with_fit(x, y, path: Path, xlabel: str, ylabel: str, title: str, fit=None, marker_y=None,
+                marker_label: str | None = None) -> None:
+    """Points with an optional fitted line (slope, intercept) and a horizontal marker."""
+    import numpy as np
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.0, 3.4))
+    ax.plot(x, y, "o", label="simulated")
+    if fit is not None:
+        xs = np.linspace(min(x), max(x), 50)
+        ax.plot(xs, fit["slope"] * xs + fit["intercept"], "-",
+                label=f"fit: slope {fit['slope']:.4g}, R² = {fit['r2']:.4f}")
+    if marker_y is not None:
+        ax.axhline(marker_y, color="k", ls=":", label=marker_label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    _save(fig, path)
+    plt.close(fig)

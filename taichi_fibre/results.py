@@ -1,0 +1,204 @@
+"""Results and curves of virtual tests, and their writers.
+
+Every key names its unit. Files are written atomically (a temporary file in
+the same folder, then a rename), so an interrupted run leaves no half file.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .engine import layout as L
+
+STATUS_NAMES = {L.DONE: "done", L.MAX_STEPS: "max_steps", L.DIVERGED: "diverged", L.RUNNING: "running"}
+MODE_NAMES = {L.MODE_NONE: "none", L.MODE_TENSION: "tension", L.MODE_SHEAR: "shear"}
+
+CURVE_COLUMNS = ["step", "time_s", "extension_mm", "force_N", "reaction_N", "stress_MPa", "strain_percent",
+                 "tip_deflection_mm", "twist_rad", "kinetic_energy_J"]
+
+
+@dataclass
+class Curve:
+    """The recorded load-extension curve (arrays, units in the names)."""
+
+    step: np.ndarray
+    time_s: np.ndarray
+    extension_mm: np.ndarray
+    force_N: np.ndarray
+    reaction_N: np.ndarray
+    stress_MPa: np.ndarray
+    strain_percent: np.ndarray
+    tip_deflection_mm: np.ndarray
+    twist_rad: np.ndarray
+    kinetic_energy_J: np.ndarray
+
+    def table(self) -> np.ndarray:
+        return np.column_stack([getattr(self, c) for c in CURVE_COLUMNS])
+
+
+@dataclass
+class Result:
+    """One virtual test. ``elongation_mm`` is the extension at maximum force."""
+
+    name: str
+    kind: str
+    status: str
+    n_balls: int
+    length_mm: float
+    gauge_length_mm: float
+    diameter_mm: float
+    max_force_N: float
+    max_stress_MPa: float
+    elongation_mm: float
+    extension_at_break_mm: float | None
+    strain_percent: float
+    gauge_strain_percent: float
+    work_of_rupture_mJ: float
+    modulus_GPa: float | None
+    modulus_cN_per_tex: float | None
+    failure_mode: str
+    failed_bond: int | None
+    broken_bonds: int
+    steps: int
+    simulated_time_s: float
+    timestep_s: float
+    speedup: float
+    pull_velocity_mm_per_min: float
+    simulated_pull_velocity_m_per_s: float
+    quasi_static_imbalance: float | None
+    wall_time_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+    curve: Curve | None = field(default=None, repr=False)
+
+    def as_dict(self) -> dict[str, Any]:
+        out = {k: v for k, v in asdict(self).items() if k not in ("curve", "extra")}
+        out.update(self.extra)
+        return out
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def initial_modulus(strain: np.ndarray, stress: np.ndarray, force: np.ndarray, peak: float) -> float | None:
+    """Least-squares slope of stress on strain [Pa] over the rise from 10 % to 50 % of the peak force.
+
+    Falls back to every point before the peak when that window holds fewer
+    than three records.
+    """
+    if not peak > 0:
+        return None
+    ipeak = int(np.argmax(force))
+    rise = slice(0, ipeak + 1)
+    s, t, fo = strain[rise], stress[rise], force[rise]
+    window = (fo >= 0.1 * peak) & (fo <= 0.5 * peak)
+    if window.sum() < 3:
+        window = np.ones_like(fo, dtype=bool)
+    if window.sum() < 2 or np.ptp(s[window]) == 0:
+        return None
+    return float(np.polyfit(s[window], t[window], 1)[0])
+
+
+def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_time: float) -> Result:
+    """Read fibre ``f`` of a finished batch into a Result."""
+    fi, ff = batch.fi[f], batch.ff[f]
+    nrec = int(min(fi[L.FI_REC_COUNT], batch.records.shape[1]))
+    rec = batch.records[f, :nrec]
+    area = math.pi * plan.diameter_m**2 / 4.0
+    ext = rec[:, L.RC_EXT]
+    force = rec[:, L.RC_FORCE]
+    stress = force / area
+    strain = ext / plan.length_m
+    curve = Curve(
+        step=rec[:, L.RC_STEP].astype(np.int64), time_s=rec[:, L.RC_TIME], extension_mm=ext * 1e3,
+        force_N=force, reaction_N=rec[:, L.RC_FORCE_FIXED], stress_MPa=stress * 1e-6,
+        strain_percent=strain * 100.0, tip_deflection_mm=rec[:, L.RC_TIP] * 1e3,
+        twist_rad=rec[:, L.RC_TWIST], kinetic_energy_J=rec[:, L.RC_KINETIC],
+    )
+    peak = float(ff[L.FF_PEAK_FORCE]) if math.isfinite(ff[L.FF_PEAK_FORCE]) else 0.0
+    elong = ff[L.FF_EXT_PEAK]
+    extra: dict[str, Any] = {}
+    if scn.test.kind == "tensile" and scn.test.stop == "target_stress":
+        elong = ff[L.FF_EXT_TARGET]
+        extra["target_stress_MPa"] = scn.test.target_stress * 1e-6
+    modulus = initial_modulus(strain, stress, force, peak) if scn.test.kind == "tensile" else None
+    n_broken = int(fi[L.FI_N_BROKEN])
+    imbalance = abs(peak - ff[L.FF_FORCE_FIXED_PEAK]) / peak if peak > 0 and scn.test.kind == "tensile" else None
+    status = STATUS_NAMES[int(fi[L.FI_STATUS])]
+    if scn.test.kind == "tensile":
+        extra["theory_elongation_mm"] = theory["elongation_m"] * 1e3
+    elif scn.test.kind == "cantilever":
+        extra["tip_deflection_mm"] = float(rec[-1, L.RC_TIP]) * 1e3 if nrec else None
+        extra["theory_tip_deflection_mm"] = theory["tip_deflection_m"] * 1e3
+    else:
+        extra["twist_rad"] = float(rec[-1, L.RC_TWIST]) if nrec else None
+        extra["theory_twist_rad"] = theory["twist_rad"]
+    return Result(
+        name=name, kind=scn.test.kind, status=status, n_balls=plan.n_balls,
+        length_mm=plan.length_m * 1e3, gauge_length_mm=plan.gauge_length_m * 1e3, diameter_mm=plan.diameter_m * 1e3,
+        max_force_N=peak, max_stress_MPa=peak / area * 1e-6, elongation_mm=float(elong) * 1e3,
+        extension_at_break_mm=float(ff[L.FF_EXT_BREAK]) * 1e3 if n_broken else None,
+        strain_percent=float(elong) / plan.length_m * 100.0,
+        gauge_strain_percent=float(elong) / plan.gauge_length_m * 100.0,
+        work_of_rupture_mJ=float(ff[L.FF_WORK_PEAK]) * 1e3,
+        modulus_GPa=modulus * 1e-9 if modulus is not None else None,
+        modulus_cN_per_tex=modulus / scn.fibre.density / 1e4 if modulus is not None else None,
+        failure_mode=MODE_NAMES[int(fi[L.FI_BREAK_MODE])],
+        failed_bond=int(fi[L.FI_BROKEN_BOND]) if n_broken else None,
+        broken_bonds=n_broken, steps=int(fi[L.FI_STEP]), simulated_time_s=float(ff[L.FF_TIME]),
+        timestep_s=plan.timestep_s, speedup=plan.speedup,
+        pull_velocity_mm_per_min=plan.pull_velocity_m_per_s * 6e4,
+        simulated_pull_velocity_m_per_s=plan.simulated_pull_velocity_m_per_s,
+        quasi_static_imbalance=_finite_or_none(imbalance) if imbalance is not None else None,
+        wall_time_s=wall_time, extra=extra, curve=curve,
+    )
+
+
+# ---------------------------------------------------------------- writers
+def atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def to_json(data: Any) -> str:
+    def default(o):
+        if isinstance(o, (np.integer,)):
+            return int(o)
+        if isinstance(o, (np.floating,)):
+            return float(o)
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        raise TypeError(type(o))
+
+    return json.dumps(data, indent=2, default=default, allow_nan=False) + "\n"
+
+
+def csv_text(columns: list[str], rows) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for row in rows:
+        w.writerow([f"{v:.10g}" if isinstance(v, float) else v for v in row])
+    return buf.getvalue()
+
+
+def curve_csv(curve: Curve) -> str:
+    return csv_text(CURVE_COLUMNS, curve.table().tolist())

@@ -1,0 +1,78 @@
+"""Run scenarios as one batch: prepare, advance, extract."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+from .engine import layout as L
+from .engine.state import Batch
+from .errors import DivergedError
+from .loading import Plan, prepare, theory
+from .results import Result, extract
+from .scenario import Scenario
+
+
+@dataclass
+class Prepared:
+    scenario: Scenario
+    plan: Plan
+    specimen: object
+    control: object
+
+
+def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = None) -> list[Prepared]:
+    sources = sources or [s.name for s in scenarios]
+    out = []
+    for scn, src in zip(scenarios, sources):
+        spec, control, plan = prepare(scn, src)
+        out.append(Prepared(scn, plan, spec, control))
+    return out
+
+
+def build_batch(prepared: Sequence[Prepared]) -> Batch:
+    capacity = max(min(p.plan.max_steps // p.plan.record_every + 2, 5 * p.scenario.solver.record_points + 10)
+                   for p in prepared)
+    return Batch([p.specimen for p in prepared], [p.control for p in prepared], record_capacity=capacity)
+
+
+def run_batch(
+    scenarios: Sequence[Scenario],
+    sources: Sequence[str] | None = None,
+    progress: Callable[[Batch], None] | None = None,
+    chunk_steps: int = 20_000,
+    raise_on_divergence: bool = True,
+) -> list[Result]:
+    """Run every scenario as one batch; results in the same order.
+
+    ``wall_time_s`` of each result is the wall time of the whole batch.
+    """
+    from .engine import runtime
+
+    if runtime.current() is None:
+        runtime.init()
+    prepared = prepare_all(scenarios, sources)
+    batch = build_batch(prepared)
+    t0 = time.perf_counter()
+    batch.run(chunk_steps=chunk_steps, progress=progress)
+    wall = time.perf_counter() - t0
+    results = [extract(batch, f, p.scenario.name, p.scenario, p.plan, theory(p.scenario, p.plan), wall)
+               for f, p in enumerate(prepared)]
+    if raise_on_divergence:
+        for f, (p, r) in enumerate(zip(prepared, results)):
+            if r.status == "diverged":
+                raise DivergedError(diagnose(batch, f, p))
+    return results
+
+
+def diagnose(batch: Batch, f: int, p: Prepared) -> str:
+    step = int(batch.fi[f, L.FI_STEP])
+    cause = "the time step override is above what the model tolerates" if p.scenario.solver.timestep != "auto" \
+        else "unstable loading or material values"
+    return (f"{p.scenario.name}: the run diverged (non-finite force or energy) at step {step} of fibre {f}; "
+            f"likely cause: {cause} (dt = {p.plan.timestep_s:.3g} s, critical {p.plan.critical_timestep_s:.3g} s)")
+
+
+def run(scenario: Scenario, progress: Callable[[Batch], None] | None = None) -> Result:
+    """Run one scenario: a batch of one."""
+    return run_batch([scenario], progress=progress)[0]

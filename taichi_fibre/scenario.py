@@ -1,0 +1,277 @@
+"""The scenario: a strict pydantic model of the YAML file, SI inside.
+
+Quantities are written with units ("25 mm", "358 MPa") or as plain SI
+numbers. ``load_scenario`` applies dotted ``--set path=value`` overrides
+before validation; every error is one line naming the file and the field.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo,
+                      field_validator, model_validator)
+
+from . import units
+from .errors import ScenarioError
+
+
+@dataclass(frozen=True)
+class QuantityKind:
+    """Marks a float field as a quantity of this kind (see ``units.KINDS``)."""
+
+    kind: str
+
+
+def _quantity(kind: str):
+    def parse(value: Any) -> float:
+        try:
+            return units.to_si(value, kind)
+        except units.UnitError as exc:
+            raise ValueError(str(exc)) from None
+
+    return Annotated[float, BeforeValidator(parse), QuantityKind(kind)]
+
+
+Length = _quantity("length")
+Velocity = _quantity("velocity")
+Pressure = _quantity("pressure")
+Density = _quantity("density")
+Force = _quantity("force")
+Torque = _quantity("torque")
+Time = _quantity("time")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True)
+
+
+class Fibre(_Strict):
+    length: Length = Field(gt=0, description="fibre length l [m]")
+    diameter: Length = Field(gt=0, description="fibre and ball diameter D [m]")
+    density: Density = Field(1480.0, gt=0, description="fibre particle density [kg/m^3]")
+    direction: tuple[float, float, float] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
+
+    @field_validator("diameter")
+    @classmethod
+    def _thinner_than_long(cls, diameter: float, info: ValidationInfo) -> float:
+        length = info.data.get("length")
+        if length is not None and diameter >= length:
+            raise ValueError(f"diameter ({diameter * 1e3:g} mm) must be smaller than length ({length * 1e3:g} mm)")
+        return diameter
+
+    @field_validator("direction")
+    @classmethod
+    def _non_zero(cls, direction):
+        if not all(math.isfinite(c) for c in direction) or sum(c * c for c in direction) == 0.0:
+            raise ValueError("direction must be a finite, non-zero vector")
+        return direction
+
+
+class Ball(_Strict):
+    modulus: Pressure = Field(1.25e7, gt=0, description="ball modulus E_c [Pa]; kn = 4 R E_c")
+    stiffness_ratio: float = Field(1.0, gt=0, description="kn/ks of the ball contact")
+    friction: float = Field(1.0, ge=0, description="ball friction coefficient")
+
+
+class Bond(_Strict):
+    modulus: Pressure = Field(gt=0, description="bond modulus E_bar [Pa]; kn_bar = E_bar / L")
+    stiffness_ratio: float = Field(1.0, gt=0, description="kn_bar/ks_bar")
+    tensile_strength: Pressure = Field(gt=0, description="sigma_c [Pa]")
+    shear_strength: Pressure = Field(gt=0, description="tau_c [Pa]")
+    radius_multiplier: float = Field(1.0, gt=0, description="lambda: bond radius = lambda R")
+
+
+class Test(_Strict):
+    kind: Literal["tensile", "cantilever", "torsion"] = "tensile"
+    pull_velocity: Velocity = Field(2.0e-3 / 60.0, gt=0, description="grip velocity [m/s]")
+    stop: Literal["first_break", "target_stress", "load_drop"] = "first_break"
+    target_stress: Pressure | None = Field(None, gt=0, description="stress that ends a target_stress test [Pa]")
+    load_drop: float = Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")
+    tip_force: Force | None = Field(None, description="cantilever: transverse force at the free end [N]")
+    end_torque: Torque | None = Field(None, description="torsion: torque about the axis at the free end [N m]")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.kind == "tensile":
+            if self.stop == "target_stress" and self.target_stress is None:
+                raise ValueError("stop is target_stress but test.target_stress is not given")
+            if self.stop != "target_stress" and self.target_stress is not None:
+                raise ValueError(f"target_stress is given but stop is {self.stop!r}; use stop: target_stress")
+            if self.tip_force is not None or self.end_torque is not None:
+                raise ValueError("tip_force and end_torque belong to cantilever and torsion tests")
+        elif self.kind == "cantilever":
+            if not self.tip_force:
+                raise ValueError("a cantilever test needs a non-zero test.tip_force (e.g. '1e-4 N')")
+        elif self.kind == "torsion":
+            if not self.end_torque:
+                raise ValueError("a torsion test needs a non-zero test.end_torque (e.g. '1e-7 N m')")
+        return self
+
+
+class Solver(_Strict):
+    damping: float = Field(0.7, ge=0, lt=1, description="PFC local damping alpha")
+    timestep_safety: float = Field(0.8, gt=0, le=1, description="dt = safety * critical step")
+    timestep: Union[Literal["auto"], Time] = Field("auto", description="'auto' or a step [s] below the critical one")
+    speedup: Union[Literal["auto"], float] = Field("auto", description="pull speed-up factor; 1 = the real speed")
+    quasi_static_ratio: float = Field(15.0, gt=0, description="auto speed-up: test time in axial wave transit times")
+    min_steps: int = Field(2000, ge=1, description="auto speed-up: at least this many steps to the expected end")
+    affine_start: bool = Field(True, description="start with the steady affine velocity profile")
+    record_points: int = Field(400, ge=10, le=100_000, description="curve points recorded per test")
+    max_steps: int = Field(200_000_000, gt=0, description="hard cap on steps per test")
+    static_tolerance: float = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.speedup != "auto" and not self.speedup >= 1.0:
+            raise ValueError(f"speedup must be 'auto' or a number >= 1, got {self.speedup}")
+        if self.timestep != "auto" and not self.timestep > 0:
+            raise ValueError(f"timestep must be 'auto' or positive, got {self.timestep}")
+        return self
+
+
+class Scenario(_Strict):
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    seed: int = 0
+    fibre: Fibre
+    ball: Ball = Ball()
+    bond: Bond
+    test: Test = Test()
+    solver: Solver = Solver()
+    calibrate: dict[str, Any] | None = None
+    sweep: dict[str, Any] | None = None
+
+    def with_overrides(self, overrides: dict[str, Any], source: str = "<override>") -> "Scenario":
+        """A copy with dotted-path values replaced (and validated)."""
+        raw = self.model_dump(mode="python")
+        for path, value in overrides.items():
+            set_path(raw, path, value, source)
+        return validate(raw, source)
+
+
+def _model_at(path: list[str]):
+    """The pydantic model class owning the last key of ``path`` (or None)."""
+    model: Any = Scenario
+    for key in path[:-1]:
+        field = model.model_fields.get(key)
+        if field is None or not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+            return None, key
+        model = field.annotation
+    return model, path[-1]
+
+
+def set_path(raw: dict, dotted: str, value: Any, source: str) -> None:
+    """Set ``raw[a][b]... = value`` for ``dotted = 'a.b...'``, checking the path."""
+    keys = dotted.split(".")
+    model, key = _model_at(keys)
+    if model is None or key not in model.model_fields:
+        known = list(model.model_fields) if model is not None else list(Scenario.model_fields)
+        hint = difflib.get_close_matches(key, known, n=1)
+        suggestion = f" (did you mean '{hint[0]}'?)" if hint else ""
+        raise ScenarioError(source, dotted, f"no such parameter{suggestion}")
+    node = raw
+    for k in keys[:-1]:
+        child = node.get(k)
+        if not isinstance(child, dict):
+            child = {} if child is None else child
+            node[k] = child
+        node = child
+    node[keys[-1]] = value
+
+
+def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
+    """'bond.modulus=1.05e10 Pa' -> ('bond.modulus', '1.05e10 Pa')."""
+    if "=" not in text:
+        raise ScenarioError(source, text, "expected PATH=VALUE, e.g. bond.modulus='1.05e10 Pa'")
+    path, _, value = text.partition("=")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else value
+    except yaml.YAMLError:
+        parsed = value
+    return path.strip(), parsed
+
+
+def _format_error(exc: ValidationError, raw: dict) -> tuple[str, str]:
+    err = exc.errors()[0]
+    loc = [str(p) for p in err["loc"] if not (isinstance(p, str) and p.startswith(("function-", "literal[", "union[")))]
+    loc = [p for p in loc if p not in ("float", "str", "constrained-float")]
+    field = ".".join(loc) or None
+    msg = err["msg"].removeprefix("Value error, ")
+    if err["type"] == "extra_forbidden" and loc:
+        model, key = _model_at(loc)
+        known = list(model.model_fields) if model is not None else []
+        hint = difflib.get_close_matches(key, known, n=1)
+        msg = "unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+    elif err["type"] == "missing":
+        msg = "required field is missing"
+    elif "input" in err and err["type"] not in ("value_error", "assertion_error") and not isinstance(err["input"], dict):
+        msg = f"{msg} (got {err['input']!r})"
+    return field, msg
+
+
+def validate(raw: Any, source: str) -> Scenario:
+    if not isinstance(raw, dict):
+        raise ScenarioError(source, None, "a scenario must be a YAML mapping of sections (name, fibre, bond, ...)")
+    try:
+        return Scenario.model_validate(raw)
+    except ValidationError as exc:
+        field, msg = _format_error(exc, raw)
+        raise ScenarioError(source, field, msg) from None
+
+
+def read_yaml(path: str | Path) -> Any:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(str(path), None, "file not found") from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), None, f"cannot read: {exc.__class__.__name__}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(str(path), None, f"invalid YAML: {where}{problem}") from None
+
+
+def load_scenario(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Scenario:
+    """Read, override and validate a scenario file."""
+    source = str(path)
+    raw = read_yaml(path)
+    if isinstance(raw, dict) and overrides:
+        items = overrides.items() if isinstance(overrides, dict) else (parse_override(o) for o in overrides)
+        for dotted, value in items:
+            set_path(raw, dotted, value, source)
+    return validate(raw, source)
+
+
+def resolved(scn: Scenario) -> dict[str, Any]:
+    """Every value after defaults and overrides, quantities with SI units."""
+
+    def walk(model: BaseModel) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, info in type(model).model_fields.items():
+            value = getattr(model, key)
+            kind = next((m.kind for m in info.metadata if isinstance(m, QuantityKind)), None)
+            if kind is None and info.annotation is not None:
+                # Union[Literal['auto'], Time]: look one level down
+                for arg in getattr(info.annotation, "__args__", ()):
+                    kind = next((m.kind for m in getattr(arg, "__metadata__", ()) if isinstance(m, QuantityKind)), kind)
+            if isinstance(value, BaseModel):
+                out[key] = walk(value)
+            elif kind is not None and isinstance(value, float):
+                out[key] = units.format_si(value, units.KINDS[kind][0])
+            elif isinstance(value, tuple):
+                out[key] = list(value)
+            else:
+                out[key] = value
+        return out
+
+    return walk(scn)

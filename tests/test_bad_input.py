@@ -1,0 +1,84 @@
+"""Bad input: exit code 2, one line naming the file and the field, no traceback, no files."""
+import copy
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from cli.app import app
+from conftest import UNRETTED
+
+runner = CliRunner()
+
+
+def variant(edit):
+    raw = copy.deepcopy(UNRETTED)
+    edit(raw)
+    return raw
+
+
+def setitem(section, key, value):
+    def edit(raw):
+        raw[section][key] = value
+    return edit
+
+
+def delitem(section, key):
+    def edit(raw):
+        del raw[section][key]
+    return edit
+
+
+# (id, document text or dict, text the error must contain)
+CASES = [
+    ("yaml-syntax", "name: x\nfibre: {length: 25 mm\n", "invalid YAML"),
+    ("not-a-mapping", "- 1\n- 2\n", "mapping"),
+    ("unknown-key", variant(setitem("fibre", "lenght", "25 mm")), "fibre.lenght: unknown key (did you mean 'length'?)"),
+    ("unknown-section", variant(lambda r: r.update(solvr={})), "solvr: unknown key (did you mean 'solver'?)"),
+    ("missing-field", variant(delitem("bond", "modulus")), "bond.modulus: required field is missing"),
+    ("missing-section", variant(lambda r: r.pop("fibre")), "fibre: required field is missing"),
+    ("wrong-unit", variant(setitem("fibre", "diameter", "0.34 kg")), "fibre.diameter"),
+    ("unknown-unit", variant(setitem("fibre", "length", "25 furlongz")), "fibre.length"),
+    ("zero-length", variant(setitem("fibre", "length", "0 mm")), "fibre.length"),
+    ("negative-diameter", variant(setitem("fibre", "diameter", "-0.34 mm")), "fibre.diameter"),
+    ("diameter-over-length", variant(setitem("fibre", "diameter", "30 mm")), "must be smaller than length"),
+    ("damping-one", variant(setitem("solver", "damping", 1.0)), "solver.damping"),
+    ("damping-negative", variant(setitem("solver", "damping", -0.1)), "solver.damping"),
+    ("modulus-word", variant(setitem("bond", "modulus", "stiff")), "bond.modulus"),
+    ("nan-strength", variant(setitem("bond", "tensile_strength", ".nan")), "bond.tensile_strength"),
+    ("bad-stop", variant(setitem("test", "stop", "whenever")), "test.stop"),
+    ("target-missing", variant(setitem("test", "stop", "target_stress")), "target_stress"),
+    ("timestep-too-long", variant(setitem("solver", "timestep", "1e-5 s")), "solver.timestep"),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_bad_scenario_gives_one_line_and_exit_2(case, tmp_path):
+    _, doc, expected = case
+    path = tmp_path / "bad.yaml"
+    path.write_text(doc if isinstance(doc, str) else yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(path), "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, r.stderr
+    assert str(path) in lines[0]
+    assert expected in lines[0]
+    assert "Traceback" not in r.output
+    assert not out.exists()
+
+
+def test_missing_file(tmp_path):
+    r = runner.invoke(app, ["run", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "file not found" in r.stderr
+
+
+def test_bad_override_path(tmp_path):
+    from conftest import SCENARIOS
+
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--set", "bond.modulos=1e10",
+                            "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "bond.modulos: no such parameter (did you mean 'modulus'?)" in r.stderr
+    assert not (tmp_path / "o").exists()

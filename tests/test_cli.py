@@ -1,0 +1,75 @@
+"""Every command through typer's CliRunner; every scenario file runs."""
+import json
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from cli.app import app
+from conftest import SCENARIOS
+
+runner = CliRunner()
+
+
+def invoke(*args):
+    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_run_writes_outputs_and_prints_table(tmp_path):
+    out = tmp_path / "res"
+    r = invoke("run", SCENARIOS / "unretted.yaml", "--out", out)
+    assert r.exit_code == 0, r.output
+    assert "elongation at maximum force [mm]" in r.stdout
+    for name in ("result.json", "curve.csv", "curve.png", "scenario.resolved.yaml"):
+        assert (out / name).is_file()
+    doc = json.loads((out / "result.json").read_text())
+    assert abs(doc["result"]["elongation_mm"] - 0.871) < 1e-3
+    header = (out / "curve.csv").read_text().splitlines()[0].split(",")
+    for col in ("extension_mm", "force_N", "reaction_N", "stress_MPa", "strain_percent"):
+        assert col in header
+    resolved = yaml.safe_load((out / "scenario.resolved.yaml").read_text())
+    assert resolved["provenance"]["version"]
+    assert resolved["bond"]["modulus"] == "1.02e+10 Pa"
+
+
+def test_run_json_prints_only_json(tmp_path):
+    r = invoke("run", SCENARIOS / "unretted.yaml", "--out", tmp_path / "o", "--json")
+    assert r.exit_code == 0
+    doc = json.loads(r.stdout)
+    for key in ("n_balls", "gauge_length_mm", "max_force_N", "max_stress_MPa", "elongation_mm", "strain_percent",
+                "work_of_rupture_mJ", "modulus_GPa", "failure_mode", "failed_bond", "steps", "wall_time_s"):
+        assert key in doc
+    assert doc["n_balls"] == 74
+
+
+def test_set_overrides_by_dotted_path(tmp_path):
+    r = invoke("run", SCENARIOS / "unretted.yaml", "--out", tmp_path / "o", "--json",
+               "--set", "bond.modulus=1.05e10 Pa", "--set", "fibre.length=30 mm")
+    doc = json.loads(r.stdout)
+    assert doc["n_balls"] == 89
+    assert abs(doc["elongation_mm"] - 88 * 0.34 * 358e6 / 1.05e10) < 2e-3
+
+
+def test_existing_results_need_force(tmp_path):
+    out = tmp_path / "o"
+    assert invoke("run", SCENARIOS / "unretted.yaml", "--out", out, "--json").exit_code == 0
+    again = invoke("run", SCENARIOS / "unretted.yaml", "--out", out, "--json")
+    assert again.exit_code == 2
+    assert "--force" in again.stderr
+    assert invoke("run", SCENARIOS / "unretted.yaml", "--out", out, "--json", "--force").exit_code == 0
+
+
+def test_show_prints_derived_quantities():
+    r = invoke("show", SCENARIOS / "unretted.yaml")
+    assert r.exit_code == 0
+    for text in ("critical time step", "quasi-static speed-up", "expected steps", "ball mass"):
+        assert text in r.stdout
+    doc = json.loads(invoke("show", SCENARIOS / "retted.yaml", "--json").stdout)
+    assert doc["derived"]["n_balls"] == 84
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.name)
+def test_every_scenario_file_runs(path, tmp_path):
+    r = invoke("run", path, "--out", tmp_path / "o", "--json", "--no-plot")
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["status"] == "done"

@@ -92,7 +92,8 @@ def run(
     _init(arch, threads, quiet, as_json)
     with render.progress(not (quiet or as_json), 1, scn.name) as update:
         result = run_batch([scn], [str(scenario)], progress=update)[0]
-    output.write_run(out_dir, result, scn, plan, plot=plot)
+    with output.staged(out_dir) as tmp:
+        output.write_run(tmp, result, scn, plan, plot=plot)
     if as_json:
         _emit_json(result.as_dict())
     else:
@@ -137,6 +138,150 @@ def show(scenario: ScenarioArg, set_: SetOpt = None, as_json: JsonOpt = False):
         ]
     rows += [("expected steps", p.expected_steps), ("record every [steps]", p.record_every)]
     render.console.print(render.key_value_table(f"{scn.name}: derived quantities", rows))
+
+
+@app.command()
+@guarded
+def calibrate(
+    scenario: ScenarioArg,
+    parameter: Annotated[Optional[str], typer.Option("--parameter", help="dotted path to calibrate [default: bond.modulus]")] = None,
+    grid: Annotated[Optional[str], typer.Option("--grid", help="comma-separated candidates: grid mode, e.g. 9.0e9,9.5e9,1.02e10")] = None,
+    solve: Annotated[bool, typer.Option("--solve", help="solve mode even if the scenario lists a grid")] = False,
+    measured_stress: Annotated[Optional[str], typer.Option("--measured-stress", help="measured maximum stress, e.g. '358 MPa'")] = None,
+    measured_elongation: Annotated[Optional[str], typer.Option("--measured-elongation", help="measured elongation, e.g. '0.88 mm'")] = None,
+    tolerance: Annotated[Optional[float], typer.Option("--tolerance", help="solve mode: relative error to reach [%]")] = None,
+    two_targets: Annotated[bool, typer.Option("--two-targets", help="bond.modulus and bond.tensile_strength from stress and elongation, with breakage")] = False,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    as_json: JsonOpt = False,
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+    arch: ArchOpt = "cpu",
+    threads: ThreadsOpt = None,
+):
+    """Calibrate a parameter so the simulated elongation matches the measured one (paper Eq. 4)."""
+    from taichi_fibre import output
+    from taichi_fibre.calibration import from_spec
+    from taichi_fibre.scenario import Calibrate, load_scenario, validate
+
+    scn = load_scenario(scenario, set_ or [])
+    src = str(scenario)
+    raw_spec = scn.calibrate.model_dump() if scn.calibrate else {}
+    for key, value in (("parameter", parameter), ("tolerance_percent", tolerance)):
+        if value is not None:
+            raw_spec[key] = value
+    measured = dict(raw_spec.get("measured") or {})
+    if measured_stress is not None:
+        measured["max_stress"] = measured_stress
+    if measured_elongation is not None:
+        measured["elongation"] = measured_elongation
+    raw_spec["measured"] = measured
+    if two_targets:
+        raw_spec["targets"] = "stress_and_elongation"
+    spec = validate({**scn.model_dump(), "calibrate": raw_spec}, src).calibrate
+    grid_values = [v.strip() for v in grid.split(",") if v.strip()] if grid is not None else None
+    out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
+    _init(arch, threads, quiet, as_json)
+    with render.progress(not (quiet or as_json), 1, f"{scn.name} calibration") as update:
+        cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src)
+    with output.staged(out_dir) as tmp:
+        output.write_calibration(tmp, cal, scn)
+    if as_json:
+        _emit_json(output.calibration_doc(cal))
+        return
+    p = cal.parameters
+    rows = [[*(r.values[k] for k in p), cal.measured_elongation_m * 1e3, r.simulated_elongation_m * 1e3,
+             r.simulated_max_stress_Pa * 1e-6, r.relative_error_percent] for r in cal.rows]
+    cols = [*p, "measured elongation [mm]", "simulated elongation [mm]", "max stress [MPa]", "RE [%]"]
+    title = f"{scn.name}: {cal.mode} calibration of {', '.join(p)}"
+    if cal.mode == "solve":
+        title += f" ({len(cal.rounds)} rounds, {len(cal.rows)} runs)"
+    render.console.print(render.rows_table(title, cols, rows, highlight=cal.rows.index(cal.best)))
+    values = ", ".join(f"{k} = {v:.6g}" for k, v in cal.calibrated.items())
+    render.console.print(f"calibrated: {values}; RE = {cal.best.relative_error_percent:.3g} %", highlight=False)
+    render.console.print(f"wrote {out_dir}/ (calibration.json, calibration.csv, calibration.png)", highlight=False)
+
+
+@app.command()
+@guarded
+def sweep(
+    scenario: ScenarioArg,
+    vary: Annotated[Optional[list[str]], typer.Option("--vary", help="PATH=V1,V2,... e.g. fibre.length=20mm,25mm,30mm")] = None,
+    zip_: Annotated[bool, typer.Option("--zip", help="pair the --vary lists instead of their cartesian product")] = False,
+    outputs: Annotated[Optional[str], typer.Option("--outputs", help="comma-separated result keys to tabulate and fit")] = None,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    as_json: JsonOpt = False,
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+    arch: ArchOpt = "cpu",
+    threads: ThreadsOpt = None,
+):
+    """Run a parameter sweep as one batch; fit a line when one number varies."""
+    from taichi_fibre import output
+    from taichi_fibre.scenario import load_scenario
+    from taichi_fibre.sweep import display, parse_vary, run_sweep, spec_from_scenario
+
+    scn = load_scenario(scenario, set_ or [])
+    src = str(scenario)
+    block_vary, block_zip, block_outputs = spec_from_scenario(scn, src)
+    pairs = [parse_vary(v) for v in vary] if vary else block_vary
+    chosen = [o.strip() for o in outputs.split(",")] if outputs else block_outputs
+    out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
+    from taichi_fibre.sweep import expand
+
+    n_points = len(expand(scn, pairs, zip_ or block_zip, src))  # validates every point before any work
+    _init(arch, threads, quiet, as_json)
+    with render.progress(not (quiet or as_json), n_points, f"{scn.name} sweep") as update:
+        sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src)
+    with output.staged(out_dir) as tmp:
+        output.write_sweep(tmp, sw, scn)
+    if as_json:
+        _emit_json(output.sweep_doc(sw))
+        return
+    cols = [f"{p} [{display(p, 0.0)[1]}]" for p in sw.paths] + sw.outputs
+    rows = [[display(p, pt.params[p])[0] if p in pt.params else pt.scenario for p in sw.paths]
+            + [r.as_dict()[o] for o in sw.outputs] for pt, r in zip(sw.points, sw.results)]
+    render.console.print(render.rows_table(f"{scn.name}: {len(rows)} points", cols, rows))
+    if sw.fits:
+        fit_rows = [[name, f.slope, f.intercept, f.r2] for name, f in sw.fits.items()]
+        unit = display(sw.paths[0], 0.0)[1]
+        render.console.print(render.rows_table(f"least-squares lines against {sw.paths[0]} [{unit}]",
+                                               ["output", "slope", "intercept", "R^2"], fit_rows))
+    render.console.print(f"wrote {out_dir}/ (sweep.csv, sweep.json, plots)", highlight=False)
+
+
+@app.command()
+@guarded
+def reproduce(
+    out: Annotated[Path, typer.Option("--out", help="report folder")] = Path("results/reproduce"),
+    as_json: JsonOpt = False,
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+    arch: ArchOpt = "cpu",
+    threads: ThreadsOpt = None,
+):
+    """Reproduce the paper's Table 3 and Figure 8 in one batch; paper, ours and difference side by side."""
+    from taichi_fibre import output
+    from taichi_fibre.reproduce import reproduce as run_reproduce
+
+    out_dir = output.check_out_dir(out, force)
+    _init(arch, threads, quiet, as_json)
+    with render.progress(not (quiet or as_json), 20, "reproduce") as update:
+        rep = run_reproduce(progress=update)
+    with output.staged(out_dir) as tmp:
+        output.write_reproduction(tmp, rep)
+    if as_json:
+        _emit_json(rep.as_dict())
+        return
+    for t in rep.tables:
+        cols = [*t.columns, "paper", "ours", "difference"]
+        render.console.print(render.rows_table(t.title, cols, [[row.get(c) for c in cols] for row in t.rows]))
+        for note in t.notes:
+            render.console.print(f"  {note}", style="dim", highlight=False)
+    checks = [[k, "pass" if v else "FAIL"] for k, v in rep.checks.items()]
+    render.console.print(render.rows_table("checks", ["check", "result"], checks))
+    render.console.print(f"wrote {out_dir}/report.md", highlight=False)
 
 
 def main() -> None:

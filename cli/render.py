@@ -79,7 +79,7 @@ def rows_table(title: str, columns: list[str], rows: list[list], highlight: int 
     for c in columns:
         t.add_column(escape(c), justify="right")
     for i, row in enumerate(rows):
-        t.add_row(*[fmt(v) for v in row], style="bold green" if i == highlight else None)
+        t.add_row(*[escape(fmt(v)) for v in row], style="bold green" if i == highlight else None)
     return t
 
 

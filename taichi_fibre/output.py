@@ -2,6 +2,10 @@
 and keep the resolved scenario, package version, seed and backend beside the results."""
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +25,27 @@ def check_out_dir(out: Path, force: bool) -> Path:
     if out.is_dir() and any(out.iterdir()) and not force:
         raise FibreError(f"{out}: results folder exists and is not empty; use --force to overwrite it")
     return out
+
+
+@contextmanager
+def staged(out: Path):
+    """Write a results folder under a temporary name, then put it in place whole.
+
+    On any error (or Ctrl-C) the temporary folder is removed and an existing
+    ``out`` is left as it was; on success an existing ``out`` (allowed by
+    --force) is replaced.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(tmp, out)
 
 
 def provenance(seed: int | None = None) -> dict[str, Any]:
@@ -51,3 +76,131 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True) -> list
         plots.load_extension(result, out / "curve.png")
         files.append(out / "curve.png")
     return files
+
+
+def write_calibration(out: Path, cal, scn: Scenario) -> None:
+    """calibration.json, calibration.csv and calibration.png (simulated elongation against the parameter)."""
+    from . import plots
+    from .results import csv_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = calibration_doc(cal)
+    doc["provenance"] = provenance(scn.seed)
+    atomic_write(out / "calibration.json", to_json(doc))
+    cols = [*cal.parameters, "round", "measured_elongation_mm", "simulated_elongation_mm",
+            "simulated_max_stress_MPa", "relative_error_percent"]
+    rows = []
+    for k, rnd in enumerate(cal.rounds):
+        for row in rnd:
+            rows.append([*(row.values[p] for p in cal.parameters), k, cal.measured_elongation_m * 1e3,
+                         row.simulated_elongation_m * 1e3, row.simulated_max_stress_Pa * 1e-6,
+                         row.relative_error_percent])
+    atomic_write(out / "calibration.csv", csv_text(cols, rows))
+    write_resolved(out, scn)
+    p = cal.parameters[0]
+    xs = [row.values[p] for row in cal.rows]
+    ys = [row.simulated_elongation_m * 1e3 for row in cal.rows]
+    plots.xy_with_fit(xs, ys, out / "calibration.png", xlabel=f"{p} [SI]", ylabel="simulated elongation [mm]",
+                      title=f"{scn.name}: calibration of {p}", marker_y=cal.measured_elongation_m * 1e3,
+                      marker_label="measured elongation")
+
+
+def calibration_doc(cal) -> dict[str, Any]:
+    def row(r):
+        return {"values": r.values, "simulated_elongation_mm": r.simulated_elongation_m * 1e3,
+                "simulated_max_stress_MPa": r.simulated_max_stress_Pa * 1e-6,
+                "relative_error_percent": r.relative_error_percent,
+                **({"stress_error_percent": r.stress_error_percent} if r.stress_error_percent is not None else {})}
+
+    doc: dict[str, Any] = {
+        "mode": cal.mode, "parameters": cal.parameters, "calibrated": cal.calibrated,
+        "relative_error_percent": cal.best.relative_error_percent,
+        "measured_elongation_mm": cal.measured_elongation_m * 1e3,
+        "measured_max_stress_MPa": cal.measured_max_stress_Pa * 1e-6,
+        "tolerance_percent": cal.tolerance_percent,
+    }
+    if cal.best.stress_error_percent is not None:
+        doc["stress_error_percent"] = cal.best.stress_error_percent
+    if cal.mode == "grid":
+        doc["rows"] = [row(r) for r in cal.rows]
+    else:
+        doc["rounds"] = [[row(r) for r in rnd] for rnd in cal.rounds]
+    return doc
+
+
+def write_sweep(out: Path, sweep, scn: Scenario) -> None:
+    """sweep.csv, sweep.json and one plot per output (with the fitted line when there is one)."""
+    from . import plots
+    from .results import csv_text
+    from .sweep import display
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = sweep.rows()
+    cols = list(rows[0])
+    atomic_write(out / "sweep.csv", csv_text(cols, [[r[c] for c in cols] for r in rows]))
+    atomic_write(out / "sweep.json", to_json({**sweep_doc(sweep), "provenance": provenance(scn.seed)}))
+    write_resolved(out, scn)
+    if len(sweep.paths) == 1 and sweep.paths[0] in sweep.points[0].params:
+        path = sweep.paths[0]
+        x = [display(path, pt.params[path])[0] for pt in sweep.points]
+        unit = display(path, 0.0)[1]
+        for name in sweep.outputs:
+            y = [r.as_dict()[name] for r in sweep.results]
+            fit = sweep.fits.get(name)
+            plots.xy_with_fit(x, y, out / f"sweep_{name}.png", xlabel=f"{path} [{unit}]", ylabel=name,
+                              title=f"{scn.name}: {name} against {path}",
+                              fit=fit.__dict__ if fit else None)
+
+
+def sweep_doc(sweep) -> dict[str, Any]:
+    from .sweep import display
+
+    points = []
+    for pt, r in zip(sweep.points, sweep.results):
+        params = {p: {"value": display(p, v)[0], "unit": display(p, v)[1], "si": v} for p, v in pt.params.items()}
+        points.append({"parameters": params, **r.as_dict()})
+    return {"parameters": sweep.paths, "points": points,
+            "fit": {k: {"slope": f.slope, "intercept": f.intercept, "r2": f.r2} for k, f in sweep.fits.items()}}
+
+
+def _md_value(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def write_reproduction(out: Path, rep) -> None:
+    """report.md (tables: paper, ours, difference; figures) and reproduce.json."""
+    from . import plots
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "reproduce.json", to_json({**rep.as_dict(), "provenance": provenance()}))
+    for fibre in ("unretted", "retted"):
+        s = rep.series[f"table3_{fibre}"]
+        plots.xy_with_fit(s["x"], s["ours"], out / f"table3_{fibre}.png", xlabel="bond modulus E_bar [Pa]",
+                          ylabel="elongation at measured max stress [mm]", title=f"Table 3, {fibre}: ours (points)")
+    for key, label in (("fig8a", "fibre length [mm]"), ("fig8b", "fibre diameter [mm]")):
+        s = rep.series[key]
+        fit = dict(zip(("slope", "intercept", "r2"), s["fit"]))
+        plots.xy_with_fit(s["x"], s["ours"], out / f"{key}.png", xlabel=label, ylabel="elongation [mm]",
+                          title=f"Figure 8{key[-1]}: simulated elongation, unretted", fit=fit)
+    lines = ["# Sadek et al. (2014) reproduced with taichi-fibre", "",
+             f"taichi-fibre {__version__}. Paper values from the packaged reference data; ours from the physics.", ""]
+    for t in rep.tables:
+        lines += [f"## {t.title}", ""]
+        header = [*t.columns, "paper", "ours", "difference"]
+        lines.append("| " + " | ".join(header) + " |")
+        lines.append("|" + "---|" * len(header))
+        for row in t.rows:
+            lines.append("| " + " | ".join(_md_value(row.get(c)) for c in header) + " |")
+        lines.append("")
+        lines += [f"_{n}_" for n in t.notes] + [""]
+    lines += ["## Checks", ""] + [f"- {k}: {'pass' if v else 'FAIL'}" for k, v in rep.checks.items()] + [""]
+    lines += ["## Figures", "", "![Table 3 unretted](table3_unretted.png) ![Table 3 retted](table3_retted.png)", "",
+              "![Figure 8a](fig8a.png) ![Figure 8b](fig8b.png)", ""]
+    atomic_write(out / "report.md", "\n".join(lines))

@@ -180,6 +180,8 @@ def atomic_write(path: Path, text: str) -> None:
 
 def to_json(data: Any) -> str:
     def default(o):
+        if isinstance(o, np.bool_):
+            return bool(o)
         if isinstance(o, (np.integer,)):
             return int(o)
         if isinstance(o, (np.floating,)):
@@ -196,7 +198,7 @@ def csv_text(columns: list[str], rows) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
     for row in rows:
-        w.writerow([f"{v:.10g}" if isinstance(v, float) else v for v in row])
+        w.writerow([f"{v + 0.0:.10g}" if isinstance(v, float) else v for v in row])  # + 0.0: no "-0"
     return buf.getvalue()
 
 

@@ -134,8 +134,27 @@ class Solver(_Strict):
         return self
 
 
+class Measured(_Strict):
+    max_stress: Pressure = Field(gt=0, description="measured maximum stress [Pa] (Table 1)")
+    elongation: Length = Field(gt=0, description="measured elongation at maximum load [m] (Table 1)")
+
+
+class Calibrate(_Strict):
+    """What to calibrate and against which measurement (paper section 3.2.2)."""
+
+    parameter: str = "bond.modulus"
+    targets: Literal["elongation", "stress_and_elongation"] = Field(
+        "elongation", description="elongation: one parameter at the measured stress; stress_and_elongation: "
+                                  "bond.modulus and bond.tensile_strength with real breakage")
+    measured: Measured
+    grid: list[Union[float, str]] | None = Field(None, description="candidate values (grid mode)")
+    bracket: tuple[Union[float, str], Union[float, str]] | None = None
+    tolerance_percent: float = Field(0.1, gt=0, description="solve mode: relative error to reach [%]")
+    candidates_per_round: int = Field(4, ge=1, le=64)
+
+
 class Scenario(_Strict):
-    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.+-]+$")
     description: str = ""
     seed: int = 0
     fibre: Fibre
@@ -143,7 +162,7 @@ class Scenario(_Strict):
     bond: Bond
     test: Test = Test()
     solver: Solver = Solver()
-    calibrate: dict[str, Any] | None = None
+    calibrate: Calibrate | None = None
     sweep: dict[str, Any] | None = None
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<override>") -> "Scenario":
@@ -275,3 +294,22 @@ def resolved(scn: Scenario) -> dict[str, Any]:
         return out
 
     return walk(scn)
+
+
+def get_path(scn: Scenario, dotted: str) -> Any:
+    """The value at a dotted path, e.g. get_path(scn, 'bond.modulus') -> 1.02e10."""
+    node: Any = scn
+    for key in dotted.split("."):
+        if not isinstance(node, BaseModel) or key not in type(node).model_fields:
+            raise ScenarioError("<scenario>", dotted, "no such parameter")
+        node = getattr(node, key)
+    return node
+
+
+def quantity_kind(dotted: str) -> str | None:
+    """The quantity kind ('length', 'pressure', ...) of a dotted path, or None."""
+    model, key = _model_at(dotted.split("."))
+    if model is None or key not in model.model_fields:
+        return None
+    info = model.model_fields[key]
+    return next((m.kind for m in info.metadata if isinstance(m, QuantityKind)), None)

@@ -49,6 +49,7 @@ def advance(
             if fi[f, FI_STATUS] != RUNNING:
                 break
             step = fi[f, FI_STEP]
+            ext = (pos[last] - x0_last).dot(axis)
             for i in range(b0, b0 + nb):
                 force[i] = vec3(0.0)
                 moment[i] = vec3(0.0)
@@ -77,22 +78,25 @@ def advance(
                         bond_prop[b, BD_POLAR], bond_prop[b, BD_RADIUS],
                         bond_prop[b, BD_SIGMA_C], bond_prop[b, BD_TAU_C])
                     if mode != MODE_NONE:
+                        # A bond that reaches its strength carries this step's
+                        # force and nothing from the next step on.
                         bond_broken[b] = mode
-                        fn = 0.0
-                        mt = 0.0
-                        fs = vec3(0.0)
-                        mb = vec3(0.0)
                         if fi[f, FI_N_BROKEN] == 0:
                             fi[f, FI_BROKEN_BOND] = b - fi[f, FI_BOND0]
                             fi[f, FI_BREAK_MODE] = mode
                             fi[f, FI_BREAK_STEP] = step
-                            ff[f, FF_EXT_BREAK] = ff[f, FF_EXT]
+                            ff[f, FF_EXT_BREAK] = ext
                         fi[f, FI_N_BROKEN] += 1
-                    bond_vec[b, BV_SHEAR] = fs
-                    bond_vec[b, BV_BENDING] = mb
+                        bond_vec[b, BV_SHEAR] = vec3(0.0)
+                        bond_vec[b, BV_BENDING] = vec3(0.0)
+                        bond_scal[b, BS_NORMAL] = 0.0
+                        bond_scal[b, BS_TWIST] = 0.0
+                    else:
+                        bond_vec[b, BV_SHEAR] = fs
+                        bond_vec[b, BV_BENDING] = mb
+                        bond_scal[b, BS_NORMAL] = fn
+                        bond_scal[b, BS_TWIST] = mt
                     bond_vec[b, BV_NORMAL] = n
-                    bond_scal[b, BS_NORMAL] = fn
-                    bond_scal[b, BS_TWIST] = mt
                     f_b = -fn * n + fs
                     m_b = mt * n + mb
                     force[ib] = force[ib] + f_b
@@ -131,7 +135,6 @@ def advance(
             # ---- what the test machine sees at time t ---------------------
             f_pull = -force[last].dot(axis)  # the grip's pull on the last ball, tension +
             f_fixed = force[b0].dot(axis)  # the bonds' pull on the fixed ball
-            ext = (pos[last] - x0_last).dot(axis)
             ext_prev = ff[f, FF_EXT]
             f_prev = ff[f, FF_FORCE]
             if step > 0:
@@ -150,8 +153,6 @@ def advance(
             status = RUNNING
             if _finite(f_pull) == 0 or _finite(ext) == 0:
                 status = DIVERGED
-            elif stop == STOP_FIRST_BREAK and fi[f, FI_N_BROKEN] > 0:
-                status = DONE
             elif stop == STOP_TARGET_STRESS and f_pull >= ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]:
                 target = ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]
                 frac = 1.0
@@ -159,6 +160,11 @@ def advance(
                     frac = (target - f_prev) / (f_pull - f_prev)
                 ff[f, FF_EXT_TARGET] = ext_prev + frac * (ext - ext_prev)
                 status = DONE
+            elif stop == STOP_TARGET_STRESS and fi[f, FI_N_BROKEN] > 0:
+                status = DONE
+            elif stop == STOP_FIRST_BREAK and fi[f, FI_N_BROKEN] > 0 and \
+                    step >= fi[f, FI_BREAK_STEP] + fi[f, FI_POST_BREAK]:
+                status = DONE  # after a short window that records the drop
             elif stop == STOP_LOAD_DROP and ff[f, FF_PEAK_FORCE] > 0.0 and \
                     f_pull < (1.0 - ff[f, FF_LOAD_DROP]) * ff[f, FF_PEAK_FORCE]:
                 status = DONE

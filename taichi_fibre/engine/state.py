@@ -30,6 +30,7 @@ class Control:
     load_drop: float = 0.1      # STOP_LOAD_DROP
     static_tol: float = 1e-7    # STOP_STATIC
     measure: int = L.MEASURE_EXTENSION
+    post_break_steps: int = 0   # STOP_FIRST_BREAK: steps run after the first break
 
 
 def _offsets(counts: Sequence[int]) -> np.ndarray:
@@ -94,6 +95,7 @@ class Batch:
             self.fi[f, L.FI_MAX_STEPS] = c.max_steps
             self.fi[f, L.FI_REC_EVERY] = max(1, int(c.record_every))
             self.fi[f, L.FI_MEASURE] = c.measure
+            self.fi[f, L.FI_POST_BREAK] = c.post_break_steps
             self.ff[f, L.FF_DT] = c.dt
             self.ff[f, L.FF_DAMPING] = c.damping
             self.ff[f, L.FF_TARGET_STRESS] = c.target_stress

@@ -1,0 +1,242 @@
+"""Calibration (Sadek et al. 2014, section 3.2.2), built on batched runs.
+
+The paper's procedure: pull until the fibre stress reaches the measured
+maximum stress, record the extension, compare with the measured elongation
+through RE = |e_m - e_s| * 100 / e_m (Eq. 4). Grid mode evaluates given
+candidates; solve mode brackets the value, each round evaluating several
+candidates as one batch. Two targets at once (bond modulus and tensile
+strength) use real breakage (first_break) and match the measured maximum
+stress and elongation together.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import FibreError, ScenarioError
+from .scenario import Scenario, get_path
+
+
+def relative_error(measured: float, simulated: float) -> float:
+    """Paper Eq. 4, in percent."""
+    return abs(measured - simulated) * 100.0 / measured
+
+
+@dataclass
+class Row:
+    values: dict[str, float]          # parameter path -> SI value
+    simulated_elongation_m: float
+    simulated_max_stress_Pa: float
+    relative_error_percent: float      # on the elongation
+    stress_error_percent: float | None = None
+    result: Any = field(default=None, repr=False)
+
+
+@dataclass
+class Calibration:
+    parameters: list[str]
+    measured_elongation_m: float
+    measured_max_stress_Pa: float
+    mode: str                          # "grid" or "solve"
+    rows: list[Row]                    # every candidate evaluated, in order
+    rounds: list[list[Row]]            # solve mode: the candidates of each round
+    best: Row
+    tolerance_percent: float
+
+    @property
+    def calibrated(self) -> dict[str, float]:
+        return dict(self.best.values)
+
+
+def _stress_target(base: Scenario, max_stress: float) -> Scenario:
+    return base.with_overrides({"test.kind": "tensile", "test.stop": "target_stress", "test.target_stress": max_stress})
+
+
+def _first_break(base: Scenario) -> Scenario:
+    return base.with_overrides({"test.kind": "tensile", "test.stop": "first_break", "test.target_stress": None})
+
+
+def _evaluate(base: Scenario, candidates: Sequence[dict[str, float]], e_m: float, s_m: float,
+              progress=None, source: str = "<calibrate>") -> list[Row]:
+    from .runner import run_batch
+
+    scns = []
+    for i, values in enumerate(candidates):
+        scns.append(base.with_overrides({**values, "name": f"{base.name}-candidate-{i}"}, source))
+    results = run_batch(scns, [source] * len(scns), progress=progress)
+    rows = []
+    for values, r in zip(candidates, results):
+        e_s = r.elongation_mm * 1e-3
+        s_s = r.max_stress_MPa * 1e6
+        stress_err = relative_error(s_m, s_s) if len(values) > 1 else None
+        rows.append(Row(dict(values), e_s, s_s, relative_error(e_m, e_s), stress_err, r))
+    return rows
+
+
+def _score(row: Row) -> float:
+    return max(row.relative_error_percent, row.stress_error_percent or 0.0)
+
+
+def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elongation: float,
+         measured_max_stress: float, progress=None, source: str = "<calibrate>") -> Calibration:
+    """Table 3 style: one row per candidate value, stopping at the measured maximum stress."""
+    if not values:
+        raise ScenarioError(source, "grid", "the grid is empty")
+    for v in values:
+        if not v > 0:
+            raise ScenarioError(source, "grid", f"grid values must be positive, got {v:g}")
+    scn = _stress_target(base, measured_max_stress)
+    rows = _evaluate(scn, [{parameter: float(v)} for v in values], measured_elongation, measured_max_stress,
+                     progress, source)
+    best = min(rows, key=_score)
+    return Calibration([parameter], measured_elongation, measured_max_stress, "grid", rows, [rows], best, 0.0)
+
+
+def solve(base: Scenario, parameter: str, measured_elongation: float, measured_max_stress: float,
+          tolerance_percent: float = 0.1, bracket: tuple[float, float] | None = None, per_round: int = 4,
+          max_rounds: int = 30, progress=None, source: str = "<calibrate>") -> Calibration:
+    """Find the value whose simulated elongation matches the measured one to ``tolerance_percent``.
+
+    Each round evaluates ``per_round`` candidates spread over the current
+    bracket as one batch and keeps the sub-interval where the elongation
+    crosses the measured one. Without a bracket one is found by widening
+    [v/2, 2v] around the scenario's value, up to a factor 1e4 each way.
+    """
+    scn = _stress_target(base, measured_max_stress)
+    e_m = measured_elongation
+    rows: list[Row] = []
+    rounds: list[list[Row]] = []
+
+    def run(values):
+        r = _evaluate(scn, [{parameter: float(v)} for v in values], e_m, measured_max_stress, progress, source)
+        rows.extend(r)
+        rounds.append(r)
+        return r
+
+    if bracket is None:
+        v0 = float(get_path(base, parameter))
+        lo, hi = v0 / 2.0, v0 * 2.0
+    else:
+        lo, hi = map(float, bracket)
+        if not (0 < lo < hi):
+            raise ScenarioError(source, "bracket", f"needs 0 < low < high, got [{lo:g}, {hi:g}]")
+    widen = 0
+    while True:
+        ends = run([lo, hi])
+        r_lo, r_hi = (row.simulated_elongation_m - e_m for row in ends)
+        if r_lo * r_hi <= 0:
+            break
+        if bracket is not None or widen >= 13:
+            raise FibreError(
+                f"{source}: cannot bracket {parameter}: simulated elongation is "
+                f"{ends[0].simulated_elongation_m * 1e3:.4g} mm at {lo:.4g} and "
+                f"{ends[1].simulated_elongation_m * 1e3:.4g} mm at {hi:.4g}, "
+                f"measured {e_m * 1e3:.4g} mm")
+        lo, hi = lo / 2.0, hi * 2.0
+        widen += 1
+    best = min(rows, key=_score)
+    while best.relative_error_percent > tolerance_percent and len(rounds) < max_rounds:
+        xs = np.linspace(lo, hi, per_round + 2)[1:-1]
+        inner = run(xs)
+        grid_x = [lo, *xs, hi]
+        res = [r_lo, *(row.simulated_elongation_m - e_m for row in inner), r_hi]
+        for i in range(len(grid_x) - 1):
+            if res[i] * res[i + 1] <= 0:
+                lo, hi, r_lo, r_hi = grid_x[i], grid_x[i + 1], res[i], res[i + 1]
+                break
+        best = min(rows, key=_score)
+    return Calibration([parameter], e_m, measured_max_stress, "solve", rows, rounds, best, tolerance_percent)
+
+
+def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: float,
+              tolerance_percent: float = 0.1, per_round: int = 3, max_rounds: int = 30, progress=None,
+              source: str = "<calibrate>", parameters: tuple[str, str] = ("bond.modulus", "bond.tensile_strength"),
+              ) -> Calibration:
+    """Bond modulus and tensile strength together, with real breakage.
+
+    Each round evaluates a per_round x per_round grid of (modulus, strength)
+    as one batch; the strength bracket is narrowed on the maximum stress and
+    the modulus bracket on the elongation (each along the row or column
+    nearest the best candidate). The shear strength follows the tensile one
+    (tau_c = sigma_c, as in the paper).
+    """
+    p_mod, p_str = parameters
+    scn = _first_break(base)
+    e_m, s_m = measured_elongation, measured_max_stress
+    rows: list[Row] = []
+    rounds: list[list[Row]] = []
+    m0 = float(get_path(base, p_mod))
+    brackets = {p_mod: [m0 / 4.0, m0 * 4.0], p_str: [s_m / 2.0, s_m * 2.0]}
+
+    def values_for(p):
+        lo, hi = brackets[p]
+        return list(np.linspace(lo, hi, per_round))
+
+    best = None
+    widened = {p_mod: 0, p_str: 0}
+    for _ in range(max_rounds):
+        mods, strs = values_for(p_mod), values_for(p_str)
+        cands = [{p_mod: m, p_str: s, "bond.shear_strength": s} for m in mods for s in strs]
+        got = _evaluate(scn, cands, e_m, s_m, progress, source)
+        for row in got:
+            row.values.pop("bond.shear_strength", None)
+        rows.extend(got)
+        rounds.append(got)
+        best = min(rows, key=_score)
+        if _score(best) <= tolerance_percent:
+            break
+        table = {(row.values[p_mod], row.values[p_str]): row for row in got}
+        # strength: along the column of moduli nearest the best modulus
+        m_near = min(mods, key=lambda m: abs(m - best.values[p_mod]))
+        stress_res = [table[(m_near, s)].simulated_max_stress_Pa - s_m for s in strs]
+        s_near = min(strs, key=lambda s: abs(s - best.values[p_str]))
+        elong_res = [table[(m, s_near)].simulated_elongation_m - e_m for m in mods]
+        for p, xs, res in ((p_str, strs, stress_res), (p_mod, mods, elong_res)):
+            for i in range(len(xs) - 1):
+                if res[i] * res[i + 1] <= 0:
+                    brackets[p] = [xs[i], xs[i + 1]]
+                    break
+            else:
+                # the other parameter moved the crossing out: widen around the best
+                widened[p] += 1
+                if widened[p] > 8:
+                    raise FibreError(f"{source}: cannot bracket {p} between {xs[0]:.4g} and {xs[-1]:.4g}")
+                brackets[p] = [best.values[p] / 1.5, best.values[p] * 1.5]
+    return Calibration([p_mod, p_str], e_m, s_m, "solve", rows, rounds, best, tolerance_percent)
+
+
+def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, force_solve: bool = False,
+              progress=None, source: str = "<calibrate>") -> Calibration:
+    """Run the calibration a scenario's ``calibrate:`` block (or the CLI) asks for."""
+    from . import units
+    from .scenario import quantity_kind
+
+    if spec.targets == "stress_and_elongation":
+        return solve_two(base, spec.measured.elongation, spec.measured.max_stress, spec.tolerance_percent,
+                         per_round=max(2, min(spec.candidates_per_round, 5)), progress=progress, source=source)
+    if not isinstance(get_path_safe(base, spec.parameter, source), float):
+        raise ScenarioError(source, "calibrate.parameter", f"{spec.parameter!r} is not a numeric scenario parameter")
+    kind = quantity_kind(spec.parameter)
+
+    def si(v, field_name):
+        try:
+            return units.to_si(v, kind) if kind else float(v)
+        except (units.UnitError, ValueError) as exc:
+            raise ScenarioError(source, field_name, str(exc)) from None
+
+    values = grid_values if grid_values is not None else (None if force_solve else spec.grid)
+    if values is not None and not force_solve:
+        return grid(base, spec.parameter, [si(v, "calibrate.grid") for v in values], spec.measured.elongation,
+                    spec.measured.max_stress, progress, source)
+    bracket = tuple(si(v, "calibrate.bracket") for v in spec.bracket) if spec.bracket else None
+    return solve(base, spec.parameter, spec.measured.elongation, spec.measured.max_stress, spec.tolerance_percent,
+                 bracket, spec.candidates_per_round, progress=progress, source=source)
+
+
+def get_path_safe(base: Scenario, path: str, source: str):
+    try:
+        return get_path(base, path)
+    except ScenarioError:
+        raise ScenarioError(source, "calibrate.parameter", f"{path!r}: no such parameter") from None

@@ -1,0 +1,43 @@
+"""The paper's tables as packaged data (Sadek et al. 2014), for comparison only."""
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from typing import Any
+
+import yaml
+
+
+@lru_cache(maxsize=1)
+def sadek2014() -> dict[str, Any]:
+    text = resources.files("taichi_fibre").joinpath("data/sadek2014.yaml").read_text(encoding="utf-8")
+    return yaml.safe_load(text)
+
+
+def paper_inputs(fibre: str) -> dict[str, Any]:
+    """A raw scenario dict of Table 2 (model inputs) for 'unretted' or 'retted', SI strings with units.
+
+    Only the inputs come from here; the bond modulus is the one to calibrate
+    and is set by the caller.
+    """
+    ref = sadek2014()
+    t2 = ref["table2_model_inputs"][fibre]
+    return {
+        "name": f"paper-{fibre}",
+        "fibre": {"length": f"{t2['length_mm']} mm", "diameter": f"{t2['diameter_mm']} mm",
+                  "density": f"{ref['table1_measured']['fibre_particle_density_kg_per_m3']} kg/m^3"},
+        "ball": {"modulus": f"{t2['ball_modulus_Pa']} Pa", "stiffness_ratio": t2["ball_stiffness_ratio_kn_ks"],
+                 "friction": t2["ball_friction"]},
+        "bond": {"modulus": "1e10 Pa", "stiffness_ratio": 1.0,
+                 "tensile_strength": f"{t2['bond_normal_strength_Pa']} Pa",
+                 "shear_strength": f"{t2['bond_shear_strength_Pa']} Pa",
+                 "radius_multiplier": t2["bond_radius_multiplier"]},
+        "test": {"kind": "tensile", "pull_velocity": f"{ref['table2_model_inputs']['pull_velocity_mm_per_min']} mm/min"},
+    }
+
+
+def measured(fibre: str) -> dict[str, float]:
+    """Table 1 means in SI: max_stress [Pa], elongation [m], max_load [N], diameter [m]."""
+    t1 = sadek2014()["table1_measured"][fibre]
+    return {"max_stress": t1["max_stress_MPa"]["mean"] * 1e6, "elongation": t1["elongation_mm"]["mean"] * 1e-3,
+            "max_load": t1["max_load_N"]["mean"], "diameter": t1["diameter_mm"]["mean"] * 1e-3}

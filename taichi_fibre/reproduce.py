@@ -1,0 +1,141 @@
+"""Reproduce Sadek et al. (2014): Table 3 and both Figure 8 sweeps, in one batch.
+
+Inputs come from the paper's Table 2 and Table 1 (as model inputs and
+calibration targets); the paper's outputs are only set beside ours.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import reference
+from .calibration import relative_error
+from .scenario import validate
+from .sweep import linear_fit
+
+
+@dataclass
+class Comparison:
+    title: str
+    columns: list[str]
+    rows: list[dict[str, Any]]          # each: label columns + {paper, ours, difference}
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Reproduction:
+    tables: list[Comparison]
+    checks: dict[str, bool]
+    series: dict[str, dict[str, list[float]]]  # for the figures
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"tables": [{"title": t.title, "rows": t.rows, "notes": t.notes} for t in self.tables],
+                "checks": self.checks}
+
+
+def _row(label: dict[str, Any], paper: float | None, ours: float) -> dict[str, Any]:
+    diff = None if paper is None else ours - paper
+    return {**label, "paper": paper, "ours": ours, "difference": diff}
+
+
+def reproduce(progress=None) -> Reproduction:
+    from .runner import run_batch
+
+    ref = reference.sadek2014()
+    t3 = ref["table3_calibration"]
+    f8 = ref["figure8_sweeps"]
+
+    scenarios, tags = [], []
+    for fibre in ("unretted", "retted"):
+        m = reference.measured(fibre)
+        raw = reference.paper_inputs(fibre)
+        raw["test"].update({"stop": "target_stress", "target_stress": m["max_stress"]})
+        for modulus, *_ in t3[fibre]["rows"]:
+            raw["bond"]["modulus"] = float(modulus)
+            raw["name"] = f"table3-{fibre}-{modulus:.3g}"
+            scenarios.append(validate(raw, "reproduce"))
+            tags.append(("table3", fibre, float(modulus)))
+    unretted = reference.paper_inputs("unretted")
+    unretted["bond"]["modulus"] = float(t3["unretted"]["selected_E_bar_Pa"])
+    unretted["test"]["stop"] = "first_break"
+    for length in f8["length_sweep"]["lengths_mm"]:
+        raw = {**unretted, "name": f"fig8a-{length}mm",
+               "fibre": {**unretted["fibre"], "length": f"{length} mm", "diameter": f"{f8['length_sweep']['diameter_mm']} mm"}}
+        scenarios.append(validate(raw, "reproduce"))
+        tags.append(("length", None, float(length)))
+    for diameter in f8["diameter_sweep"]["diameters_mm"]:
+        raw = {**unretted, "name": f"fig8b-{diameter}mm",
+               "fibre": {**unretted["fibre"], "length": f"{f8['diameter_sweep']['length_mm']} mm", "diameter": f"{diameter} mm"}}
+        scenarios.append(validate(raw, "reproduce"))
+        tags.append(("diameter", None, float(diameter)))
+
+    results = run_batch(scenarios, ["reproduce"] * len(scenarios), progress=progress)
+    by_tag = dict(zip(tags, results))
+
+    tables, checks, series = [], {}, {}
+    # ---- Table 3
+    for fibre in ("unretted", "retted"):
+        e_m = t3[fibre]["measured_elongation_mm"]
+        rows, ours_re = [], []
+        for modulus, paper_e, paper_re in t3[fibre]["rows"]:
+            r = by_tag[("table3", fibre, float(modulus))]
+            re = relative_error(e_m, r.elongation_mm)
+            ours_re.append(re)
+            rows.append(_row({"bond_modulus_Pa": modulus, "quantity": "simulated elongation [mm]"}, paper_e, r.elongation_mm))
+            rows.append(_row({"bond_modulus_Pa": modulus, "quantity": "relative error [%]"}, paper_re, re))
+        moduli = [row[0] for row in t3[fibre]["rows"]]
+        ours_sel = moduli[int(np.argmin(ours_re))]
+        rows.append(_row({"bond_modulus_Pa": None, "quantity": "selected bond modulus [Pa]"},
+                         t3[fibre]["selected_E_bar_Pa"], ours_sel))
+        elong_diffs = [abs(row["difference"]) for row in rows if row["quantity"].startswith("simulated")]
+        checks[f"table3_{fibre}_elongations_within_0.015_mm"] = bool(max(elong_diffs) <= 0.015)
+        checks[f"table3_{fibre}_same_selected_modulus"] = ours_sel == t3[fibre]["selected_E_bar_Pa"]
+        n = results[tags.index(("table3", fibre, float(moduli[0])))].n_balls
+        tables.append(Comparison(
+            f"Table 3, {fibre}: stop at the measured maximum stress, measured elongation {e_m} mm",
+            ["bond_modulus_Pa", "quantity"], rows,
+            notes=[f"n = {n} balls, gauge length (n-1)D; the paper's relative errors come from its rounded "
+                   f"elongations, ours from unrounded ones, hence their small differences."]))
+        series[f"table3_{fibre}"] = {"x": moduli, "ours": [by_tag[("table3", fibre, float(m))].elongation_mm for m in moduli],
+                                     "paper": [row[1] for row in t3[fibre]["rows"]]}
+
+    # ---- Figure 8a: length sweep
+    ls = f8["length_sweep"]
+    lengths = [float(v) for v in ls["lengths_mm"]]
+    e = np.array([by_tag[("length", None, v)].elongation_mm for v in lengths])
+    strain = np.array([by_tag[("length", None, v)].strain_percent for v in lengths])
+    fit = linear_fit(np.array(lengths), e)
+    rows = [
+        _row({"quantity": f"elongation at {lengths[0]:g} mm [mm]"}, ls["elongation_range_mm"][0], float(e[0])),
+        _row({"quantity": f"elongation at {lengths[-1]:g} mm [mm]"}, ls["elongation_range_mm"][1], float(e[-1])),
+        _row({"quantity": "R^2 of the linear fit"}, 0.99, fit.r2),
+        _row({"quantity": "mean strain [%]"}, ls["mean_strain_percent"], float(strain.mean())),
+        _row({"quantity": "strain SD [%]"}, ls["strain_sd_percent"], float(strain.std(ddof=1))),
+        _row({"quantity": "slope [mm/mm]"}, None, fit.slope),
+    ]
+    notes = ["n = floor(l/D) + 1, so the gauge length (n-1)D falls short of l by up to one diameter; "
+             "strain is elongation over l, as a tester reports it, which spreads the strains by about 0.01 %."]
+    checks["fig8a_linear_r2_at_least_0.99"] = bool(fit.r2 >= 0.99)
+    checks["fig8a_range_within_0.015_mm"] = bool(abs(e[0] - ls["elongation_range_mm"][0]) <= 0.015
+                                                 and abs(e[-1] - ls["elongation_range_mm"][1]) <= 0.015)
+    checks["fig8a_mean_strain_within_0.05"] = bool(abs(strain.mean() - ls["mean_strain_percent"]) <= 0.05)
+    tables.append(Comparison(f"Figure 8a: elongation against length, D = {ls['diameter_mm']} mm", ["quantity"], rows, notes))
+    series["fig8a"] = {"x": lengths, "ours": e.tolist(), "fit": [fit.slope, fit.intercept, fit.r2]}
+
+    # ---- Figure 8b: diameter sweep
+    ds = f8["diameter_sweep"]
+    diameters = [float(v) for v in ds["diameters_mm"]]
+    e = np.array([by_tag[("diameter", None, v)].elongation_mm for v in diameters])
+    spread = float((e.max() - e.min()) / e.mean() * 100.0)
+    rows = [_row({"quantity": f"elongation at D = {d:g} mm [mm]"}, None, float(v)) for d, v in zip(diameters, e)]
+    rows.append(_row({"quantity": "spread (max - min) / mean [%]"}, None, spread))
+    fitd = linear_fit(np.array(diameters), e)
+    rows.append(_row({"quantity": "slope [mm/mm]"}, None, fitd.slope))
+    checks["fig8b_flat_within_2_percent"] = bool(spread <= 2.0)
+    tables.append(Comparison(f"Figure 8b: elongation against diameter, l = {ds['length_mm']} mm "
+                             f"(paper: {ds['finding']})", ["quantity"], rows,
+                             ["The remaining spread comes from rounding n down: (n-1)D differs from l by up to one D."]))
+    series["fig8b"] = {"x": diameters, "ours": e.tolist(), "fit": [fitd.slope, fitd.intercept, fitd.r2]}
+    return Reproduction(tables, checks, series)

@@ -1,0 +1,155 @@
+"""Sweeps: a spec of varied parameters expanded into validated scenarios,
+run as one batch, with a least-squares line when one number varies."""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import FibreError, ScenarioError
+from .scenario import Scenario, get_path, parse_override, quantity_kind
+
+# The unit each kind is shown in at the boundary (tables, CSV, fits).
+DISPLAY_UNITS = {"length": ("mm", 1e3), "pressure": ("MPa", 1e-6), "velocity": ("mm/min", 6e4),
+                 "force": ("N", 1.0), "torque": ("N m", 1.0), "density": ("kg/m^3", 1.0), "time": ("s", 1.0)}
+DEFAULT_OUTPUTS = ["elongation_mm", "strain_percent", "max_force_N", "max_stress_MPa", "work_of_rupture_mJ"]
+
+
+def display(path: str, si_value: float) -> tuple[float, str]:
+    """A parameter value in its display unit (mm for lengths, MPa for stresses ...)."""
+    kind = quantity_kind(path)
+    unit, factor = DISPLAY_UNITS.get(kind, ("", 1.0))
+    return si_value * factor, unit
+
+
+def parse_vary(text: str, source: str = "--vary") -> tuple[str, list[Any]]:
+    """'fibre.length=20mm,25mm' -> ('fibre.length', ['20mm', '25mm'])."""
+    path, value = parse_override(text, source)
+    values = value if isinstance(value, list) else [v.strip() for v in str(value).split(",") if v.strip()]
+    if not values:
+        raise ScenarioError(source, path, "no values to vary")
+    return path, values
+
+
+@dataclass
+class Point:
+    params: dict[str, float]  # SI values
+    scenario: Scenario
+
+
+@dataclass
+class Fit:
+    slope: float
+    intercept: float
+    r2: float
+
+
+@dataclass
+class SweepResult:
+    paths: list[str]
+    points: list[Point]
+    results: list
+    fits: dict[str, Fit] = field(default_factory=dict)
+    outputs: list[str] = field(default_factory=lambda: list(DEFAULT_OUTPUTS))
+
+    def rows(self) -> list[dict[str, Any]]:
+        out = []
+        for p, r in zip(self.points, self.results):
+            row = {}
+            for path, v in p.params.items():
+                value, unit = display(path, v)
+                row[f"{path} [{unit}]" if unit else path] = value
+            row.update(r.as_dict())
+            out.append(row)
+        return out
+
+
+def expand(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = False,
+           source: str = "--vary") -> list[Point]:
+    """Scenarios for the cartesian product (or, with ``zip_``, the pairing) of the values."""
+    if not vary:
+        raise ScenarioError(source, None, "nothing to vary: give --vary PATH=V1,V2,... or a sweep: block")
+    paths = [p for p, _ in vary]
+    lists = [vs for _, vs in vary]
+    if zip_:
+        if len({len(v) for v in lists}) != 1:
+            raise ScenarioError(source, ", ".join(paths), "--zip needs the same number of values for each parameter")
+        combos = list(zip(*lists))
+    else:
+        combos = list(itertools.product(*lists))
+    points = []
+    for combo in combos:
+        overrides = dict(zip(paths, combo))
+        scn = base.with_overrides(overrides, source)
+        scn = scn.with_overrides({"name": _point_name(base.name, paths, scn)}, source)
+        points.append(Point({p: float(get_path(scn, p)) for p in paths if _is_number(get_path(scn, p))}, scn))
+    return points
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _point_name(name: str, paths: list[str], scn: Scenario) -> str:
+    parts = []
+    for p in paths:
+        v = get_path(scn, p)
+        parts.append(f"{p.split('.')[-1]}-{display(p, v)[0]:.6g}" if _is_number(v) else f"{p.split('.')[-1]}-{v}")
+    return "_".join([name] + parts).replace(" ", "")
+
+
+def linear_fit(x: np.ndarray, y: np.ndarray) -> Fit | None:
+    """Least-squares line y = slope x + intercept and its R^2."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if len(x) < 2 or np.ptp(x) == 0:
+        return None
+    slope, intercept = np.polyfit(x, y, 1)
+    ss_res = float(((y - (slope * x + intercept)) ** 2).sum())
+    ss_tot = float(((y - y.mean()) ** 2).sum())
+    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else 1.0
+    return Fit(float(slope), float(intercept), r2)
+
+
+def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = False,
+              outputs: Sequence[str] | None = None, progress=None, source: str = "--vary") -> SweepResult:
+    """Expand, run every point as one batch, fit each output when one number varies."""
+    from .runner import run_batch
+
+    points = expand(base, vary, zip_, source)
+    results = run_batch([p.scenario for p in points], [source] * len(points), progress=progress)
+    outputs = list(outputs or DEFAULT_OUTPUTS)
+    for name in outputs:
+        if name not in results[0].as_dict():
+            raise FibreError(f"{source}: unknown output {name!r}; choose from {', '.join(results[0].as_dict())}")
+    sr = SweepResult([p for p, _ in vary], points, results, outputs=outputs)
+    numeric = [p for p in sr.paths if all(p in pt.params for pt in points)]
+    if len(sr.paths) == 1 and numeric:
+        path = numeric[0]
+        x = np.array([display(path, pt.params[path])[0] for pt in points])
+        for name in outputs:
+            y = np.array([r.as_dict()[name] if r.as_dict()[name] is not None else np.nan for r in results], float)
+            fit = linear_fit(x, y)
+            if fit is not None:
+                sr.fits[name] = fit
+    return sr
+
+
+def spec_from_scenario(scn: Scenario, source: str) -> tuple[list[tuple[str, list[Any]]], bool, list[str] | None]:
+    """Read a ``sweep:`` block: {vary: {path: [values]}, zip: bool, outputs: [...]}."""
+    block = scn.sweep or {}
+    unknown = set(block) - {"vary", "zip", "outputs"}
+    if unknown:
+        raise ScenarioError(source, f"sweep.{sorted(unknown)[0]}", "unknown key (use vary, zip, outputs)")
+    vary = block.get("vary") or {}
+    if not isinstance(vary, dict):
+        raise ScenarioError(source, "sweep.vary", "must map parameter paths to lists of values")
+    pairs = []
+    for path, values in vary.items():
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(source, f"sweep.vary.{path}", "must be a non-empty list of values")
+        pairs.append((path, values))
+    return pairs, bool(block.get("zip", False)), block.get("outputs")

@@ -86,6 +86,9 @@ def bond_properties(scn: Scenario, radius_a: float, radius_b: float, length0: fl
     row[L.BD_SIGMA_C] = scn.bond.tensile_strength
     row[L.BD_TAU_C] = scn.bond.shear_strength
     row[L.BD_LENGTH0] = length0
+    row[L.BD_INV_AREA] = 1.0 / area
+    row[L.BD_R_OVER_I] = rb / inertia
+    row[L.BD_R_OVER_J] = rb / polar
     return row
 
 

@@ -10,20 +10,49 @@ vec3 = ti.math.vec3
 
 
 @ti.func
-def carry_into_plane(v: vec3, n_old: vec3, n_new: vec3, spin_angle: ti.f64) -> vec3:
-    """Rotate a vector stored in the old bond plane into the new one.
+def cos_sin(angle: ti.f64):
+    """cos and sin; a Taylor series for the tiny per-step angles (exact to
+    rounding below 1e-2 rad), the library functions otherwise."""
+    c = 0.0
+    s = 0.0
+    if ti.abs(angle) < 1e-2:
+        a2 = angle * angle
+        c = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 / 720.0))
+        s = angle * (1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 / 5040.0)))
+    else:
+        c = ti.cos(angle)
+        s = ti.sin(angle)
+    return c, s
+
+
+@ti.func
+def carry_into_plane(u: vec3, v: vec3, n_old: vec3, n_new: vec3, spin_angle: ti.f64):
+    """Rotate two vectors stored in the old bond plane into the new one.
 
     First the smallest rotation taking ``n_old`` to ``n_new`` (Rodrigues:
-    v + k x v + k x (k x v) / (1 + c), k = n_old x n_new, c = n_old . n_new),
+    w + k x w + k x (k x w) / (1 + c), k = n_old x n_new, c = n_old . n_new),
     then the rotation by ``spin_angle`` about ``n_new`` (the pair's mean spin
     about the bond axis times dt). A rigid rotation of the bonded pair thus
     carries the stored shear force and bending moment with it.
     """
     k = n_old.cross(n_new)
-    c = n_old.dot(n_new)
-    w = v + k.cross(v) + k.cross(k.cross(v)) / (1.0 + c)
-    w = w - w.dot(n_new) * n_new  # keep it exactly in the plane
-    return w * ti.cos(spin_angle) + n_new.cross(w) * ti.sin(spin_angle)
+    inv = 1.0 / (1.0 + n_old.dot(n_new))
+    cs, sn = cos_sin(spin_angle)
+    u1 = u + k.cross(u) + k.cross(k.cross(u)) * inv
+    v1 = v + k.cross(v) + k.cross(k.cross(v)) * inv
+    u1 = u1 - u1.dot(n_new) * n_new  # keep them exactly in the plane
+    v1 = v1 - v1.dot(n_new) * n_new
+    return u1 * cs + n_new.cross(u1) * sn, v1 * cs + n_new.cross(v1) * sn
+
+
+@ti.func
+def carry_one_into_plane(u: vec3, n_old: vec3, n_new: vec3, spin_angle: ti.f64) -> vec3:
+    """``carry_into_plane`` for a single vector (contact shear force)."""
+    k = n_old.cross(n_new)
+    u1 = u + k.cross(u) + k.cross(k.cross(u)) / (1.0 + n_old.dot(n_new))
+    u1 = u1 - u1.dot(n_new) * n_new
+    cs, sn = cos_sin(spin_angle)
+    return u1 * cs + n_new.cross(u1) * sn
 
 
 @ti.func
@@ -62,8 +91,8 @@ def parallel_bond_forces(n: vec3, dist: ti.f64, dU: vec3, dTheta: vec3,
 
 
 @ti.func
-def bond_failure(fn: ti.f64, fs: vec3, mt: ti.f64, mb: vec3, area: ti.f64, inertia: ti.f64,
-                 polar: ti.f64, radius: ti.f64, sigma_c: ti.f64, tau_c: ti.f64) -> ti.i32:
+def bond_failure(fn: ti.f64, fs: vec3, mt: ti.f64, mb: vec3, inv_area: ti.f64, r_over_i: ti.f64,
+                 r_over_j: ti.f64, sigma_c: ti.f64, tau_c: ti.f64) -> ti.i32:
     """P&C 2004 Eq. 15: maximum tensile and shear stress at the bond periphery.
 
       sigma_max = Fn/A + |Mb| R/I   (tension positive)
@@ -71,12 +100,12 @@ def bond_failure(fn: ti.f64, fs: vec3, mt: ti.f64, mb: vec3, area: ti.f64, inert
     Returns 0 (intact), 1 (tension) or 2 (shear); the criterion exceeded by
     the larger ratio wins when both are.
     """
-    sigma = fn / area + mb.norm() * radius / inertia
-    tau = fs.norm() / area + ti.abs(mt) * radius / polar
+    sigma = fn * inv_area + mb.norm() * r_over_i
+    tau = fs.norm() * inv_area + ti.abs(mt) * r_over_j
     mode = 0
     if sigma >= sigma_c or tau >= tau_c:
         mode = 1
-        if tau / tau_c > sigma / sigma_c:
+        if tau * sigma_c > sigma * tau_c:
             mode = 2
     return mode
 

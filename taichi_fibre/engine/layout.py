@@ -16,10 +16,10 @@ EXT_VEL, EXT_SPIN, EXT_FORCE, EXT_MOMENT = 0, 1, 2, 3
 N_EXT = 4
 
 # --- parallel bonds ----------------------------------------------------
-# prop (M, 11): stiffness products, section, strengths, rest length
+# prop (M, 14): stiffness products, section, strengths, rest length, section factors for the strength check
 (BD_KNA, BD_KSA, BD_KSJ, BD_KNI, BD_AREA, BD_INERTIA, BD_POLAR, BD_RADIUS,
- BD_SIGMA_C, BD_TAU_C, BD_LENGTH0) = range(11)
-N_BOND_PROP = 11
+ BD_SIGMA_C, BD_TAU_C, BD_LENGTH0, BD_INV_AREA, BD_R_OVER_I, BD_R_OVER_J) = range(14)
+N_BOND_PROP = 14
 # history vectors (M, 3) of vec3: shear force, bending moment, last normal
 BV_SHEAR, BV_BENDING, BV_NORMAL = 0, 1, 2
 N_BOND_VEC = 3

@@ -67,16 +67,15 @@ def advance(
                     dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
                     twist_angle = 0.5 * (wa + wb).dot(n) * dt
                     n_old = bond_vec[b, BV_NORMAL]
-                    fs = laws.carry_into_plane(bond_vec[b, BV_SHEAR], n_old, n, twist_angle)
-                    mb = laws.carry_into_plane(bond_vec[b, BV_BENDING], n_old, n, twist_angle)
+                    fs, mb = laws.carry_into_plane(bond_vec[b, BV_SHEAR], bond_vec[b, BV_BENDING], n_old, n,
+                                                   twist_angle)
                     fn, fs, mt, mb = laws.parallel_bond_forces(
                         n, dist, dU, (wb - wa) * dt, fs, mb, bond_scal[b, BS_TWIST],
                         bond_prop[b, BD_KNA], bond_prop[b, BD_KSA], bond_prop[b, BD_KSJ],
                         bond_prop[b, BD_KNI], bond_prop[b, BD_LENGTH0])
                     mode = laws.bond_failure(
-                        fn, fs, mt, mb, bond_prop[b, BD_AREA], bond_prop[b, BD_INERTIA],
-                        bond_prop[b, BD_POLAR], bond_prop[b, BD_RADIUS],
-                        bond_prop[b, BD_SIGMA_C], bond_prop[b, BD_TAU_C])
+                        fn, fs, mt, mb, bond_prop[b, BD_INV_AREA], bond_prop[b, BD_R_OVER_I],
+                        bond_prop[b, BD_R_OVER_J], bond_prop[b, BD_SIGMA_C], bond_prop[b, BD_TAU_C])
                     if mode != MODE_NONE:
                         # A bond that reaches its strength carries this step's
                         # force and nothing from the next step on.
@@ -112,14 +111,16 @@ def advance(
                 xb = pos[ib]
                 ra = ball_prop[ia, BP_RADIUS]
                 rb = ball_prop[ib, BP_RADIUS]
-                n, dist, xc = laws.contact_point(xa, xb, ra, rb)
-                overlap = ra + rb - dist
-                if overlap > 0.0:
+                if (xb - xa).norm_sqr() < (ra + rb) ** 2:  # touching: the law applies
+                    n, dist, xc = laws.contact_point(xa, xb, ra, rb)
+                    overlap = ra + rb - dist
                     wa = spin[ia]
                     wb = spin[ib]
                     dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
                     twist_angle = 0.5 * (wa + wb).dot(n) * dt
-                    fs = laws.carry_into_plane(con_vec[c, CV_SHEAR], con_vec[c, CV_NORMAL], n, twist_angle)
+                    fs = con_vec[c, CV_SHEAR]
+                    if fs.norm_sqr() > 0.0:  # a contact just made has no history to carry
+                        fs = laws.carry_one_into_plane(fs, con_vec[c, CV_NORMAL], n, twist_angle)
                     fn, fs = laws.linear_contact_forces(
                         n, overlap, dU, fs, con_prop[c, CP_KN], con_prop[c, CP_KS], con_prop[c, CP_MU])
                     con_vec[c, CV_SHEAR] = fs
@@ -128,9 +129,9 @@ def advance(
                     force[ia] = force[ia] - f_b
                     moment[ib] = moment[ib] + (xc - xb).cross(f_b)
                     moment[ia] = moment[ia] - (xc - xa).cross(f_b)
+                    con_vec[c, CV_NORMAL] = n
                 else:
                     con_vec[c, CV_SHEAR] = vec3(0.0)
-                con_vec[c, CV_NORMAL] = n
 
             # ---- what the test machine sees at time t ---------------------
             f_pull = -force[last].dot(axis)  # the grip's pull on the last ball, tension +

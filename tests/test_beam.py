@@ -26,8 +26,9 @@ def test_cantilever_converges_with_ball_count():
 
 
 def test_cantilever_along_another_direction():
-    ref = run_batch([cantilever(11)])[0]
-    tilted = cantilever(11)
+    # a tight static criterion, so both runs stop as close to equilibrium as the comparison needs
+    ref = run_batch([cantilever(11, static_tolerance=1e-11)])[0]
+    tilted = cantilever(11, static_tolerance=1e-11)
     tilted = tilted.with_overrides({"fibre.direction": [1.0, -2.0, 0.5]})
     r = run_batch([tilted])[0]
     assert close(r.extra["tip_deflection_mm"], ref.extra["tip_deflection_mm"], rtol=1e-6)

@@ -150,8 +150,7 @@ def _rigid_rotation(fs0: ti.math.vec3, mb0: ti.math.vec3, omega: ti.math.vec3, s
             n, dist, xc = laws.contact_point(xa, xb, 0.5e-3, 0.5e-3)
             du = laws.relative_velocity(xc, xa, omega.cross(xa), omega, xb, omega.cross(xb), omega) * dt
             twist = omega.dot(n) * dt
-            fs = laws.carry_into_plane(fs, n_old, n, twist)
-            mb = laws.carry_into_plane(mb, n_old, n, twist)
+            fs, mb = laws.carry_into_plane(fs, mb, n_old, n, twist)
             fn_new, fs_new, mt_new, mb_new = laws.parallel_bond_forces(
                 n, dist, du, ti.math.vec3(0.0), fs, mb, 0.0, 1.0, 1.0, 1.0, 1.0, 1e-3)
             fs = fs_new

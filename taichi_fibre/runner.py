@@ -30,9 +30,18 @@ def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = N
     return out
 
 
+def record_capacity(p: Prepared) -> int:
+    """Curve records to allocate: the expected ones with a margin (the kernel keeps the last slot for the end)."""
+    plan, scn = p.plan, p.scenario
+    ceiling = plan.max_steps // plan.record_every + 2
+    if plan.kind == "tensile" and scn.test.stop != "load_drop":
+        expected = (plan.expected_steps + p.control.post_break_steps) // plan.record_every
+        return int(min(ceiling, 1.25 * expected + 16))
+    return int(min(ceiling, 5 * scn.solver.record_points + 16))
+
+
 def build_batch(prepared: Sequence[Prepared]) -> Batch:
-    capacity = max(min(p.plan.max_steps // p.plan.record_every + 2, 5 * p.scenario.solver.record_points + 10)
-                   for p in prepared)
+    capacity = max(record_capacity(p) for p in prepared)
     return Batch([p.specimen for p in prepared], [p.control for p in prepared], record_capacity=capacity)
 
 

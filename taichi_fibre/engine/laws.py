@@ -60,7 +60,7 @@ def contact_point(xa: vec3, xb: vec3, ra: ti.f64, rb: ti.f64):
     """Unit normal from A to B, centre distance and the contact point [m]."""
     d = xb - xa
     dist = d.norm()
-    n = d / dist
+    n = d * (1.0 / dist)
     xc = xa + n * (ra + 0.5 * (dist - ra - rb))
     return n, dist, xc
 
@@ -100,10 +100,15 @@ def bond_failure(fn: ti.f64, fs: vec3, mt: ti.f64, mb: vec3, inv_area: ti.f64, r
     Returns 0 (intact), 1 (tension) or 2 (shear); the criterion exceeded by
     the larger ratio wins when both are.
     """
-    sigma = fn * inv_area + mb.norm() * r_over_i
-    tau = fs.norm() * inv_area + ti.abs(mt) * r_over_j
+    # sigma_max >= sigma_c  <=>  |Mb| R/I >= sigma_c - Fn/A, tested on squares (no sqrt) when it can be
+    need_s = sigma_c - fn * inv_area
+    need_t = tau_c - ti.abs(mt) * r_over_j
+    broke_s = need_s <= 0.0 or mb.norm_sqr() * r_over_i * r_over_i >= need_s * need_s
+    broke_t = need_t <= 0.0 or fs.norm_sqr() * inv_area * inv_area >= need_t * need_t
     mode = 0
-    if sigma >= sigma_c or tau >= tau_c:
+    if broke_s or broke_t:
+        sigma = fn * inv_area + mb.norm() * r_over_i
+        tau = fs.norm() * inv_area + ti.abs(mt) * r_over_j
         mode = 1
         if tau * sigma_c > sigma * tau_c:
             mode = 2

@@ -6,9 +6,9 @@ batch size. Columns are named here once; nothing else hard-codes them.
 """
 
 # --- balls -------------------------------------------------------------
-# prop (N, 3): static per-ball material and geometry
-BP_MASS, BP_INERTIA, BP_RADIUS = 0, 1, 2
-N_BALL_PROP = 3
+# prop (N, 5): static per-ball material and geometry, with reciprocals for the law of motion
+BP_MASS, BP_INERTIA, BP_RADIUS, BP_INV_MASS, BP_INV_INERTIA = range(5)
+N_BALL_PROP = 5
 # bc (N,): bit mask of prescribed degrees of freedom
 BC_TRANSLATION, BC_ROTATION = 1, 2
 # ext (N, 4) of vec3: prescribed velocity, prescribed spin, external force, external moment

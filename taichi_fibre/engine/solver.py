@@ -194,7 +194,11 @@ def advance(
                     if fi[f, FI_STATIC_HITS] >= 3:
                         status = DONE
                 r = fi[f, FI_REC_COUNT]
-                if r < rec.shape[1]:
+                if r >= rec.shape[1] - 1 and status == RUNNING:
+                    r = -1  # full: keep the last slot for the final state
+                elif r >= rec.shape[1]:
+                    r = rec.shape[1] - 1
+                if r >= 0:
                     rec[f, r, RC_STEP] = step
                     rec[f, r, RC_TIME] = ff[f, FF_TIME]
                     rec[f, r, RC_EXT] = ext
@@ -215,13 +219,13 @@ def advance(
                     vel[i] = ball_ext[i, EXT_VEL]
                 else:
                     ftot = laws.local_damping(force[i] + ball_ext[i, EXT_FORCE], vel[i], alpha)
-                    vel[i] = vel[i] + ftot * (dt / ball_prop[i, BP_MASS])
+                    vel[i] = vel[i] + ftot * (dt * ball_prop[i, BP_INV_MASS])
                 pos[i] = pos[i] + vel[i] * dt
                 if bc & BC_ROTATION:
                     spin[i] = ball_ext[i, EXT_SPIN]
                 else:
                     mtot = laws.local_damping(moment[i] + ball_ext[i, EXT_MOMENT], spin[i], alpha)
-                    spin[i] = spin[i] + mtot * (dt / ball_prop[i, BP_INERTIA])
+                    spin[i] = spin[i] + mtot * (dt * ball_prop[i, BP_INV_INERTIA])
                 rot[i] = rot[i] + spin[i] * dt
             fi[f, FI_STEP] = step + 1
             ff[f, FF_TIME] += dt

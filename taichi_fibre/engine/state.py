@@ -54,6 +54,8 @@ class Batch:
         self.ball_prop[:, L.BP_MASS] = cat([s.mass for s in specimens])
         self.ball_prop[:, L.BP_INERTIA] = cat([s.inertia for s in specimens])
         self.ball_prop[:, L.BP_RADIUS] = cat([s.radius for s in specimens])
+        self.ball_prop[:, L.BP_INV_MASS] = 1.0 / self.ball_prop[:, L.BP_MASS]
+        self.ball_prop[:, L.BP_INV_INERTIA] = 1.0 / self.ball_prop[:, L.BP_INERTIA]
         self.ball_bc = cat([s.bc for s in specimens]).astype(np.int32)
         self.ball_ext = cat([s.ext for s in specimens]).astype(np.float64)
         self.bond_balls = cat([s.bonds + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)

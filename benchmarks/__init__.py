@@ -1,0 +1,1 @@
+"""Benchmarks of taichi-fibre: `python -m benchmarks` (see README)."""

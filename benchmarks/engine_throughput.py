@@ -1,0 +1,92 @@
+"""One throughput measurement in a fresh process (the thread count is fixed at init).
+
+python -m benchmarks.engine_throughput --fibres N --threads T --ball-steps S [--minimal]
+prints one JSON line: balls x steps / wall time of the kernel launches alone.
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def full_model_batch(n_fibres: int):
+    """The unretted fibre, n_fibres copies, bonds made unbreakable so every fibre runs all steps."""
+    from taichi_fibre.engine import layout as L
+    from taichi_fibre.runner import build_batch, prepare_all
+    from taichi_fibre.scenario import load_scenario
+
+    scn = load_scenario(ROOT / "scenarios" / "unretted.yaml")
+    p = prepare_all([scn])[0]
+    b = build_batch([p] * n_fibres)
+    b.fi[:, L.FI_MAX_STEPS] = 2**31 - 1
+    b.fi[:, L.FI_REC_EVERY] = 2**31 - 1
+    b.bond_prop[:, L.BD_SIGMA_C] = np.inf
+    b.bond_prop[:, L.BD_TAU_C] = np.inf
+    return b, p.plan.n_balls
+
+
+def minimal_kernel():
+    """Axial springs only: the same chain, same loop structure, nothing else."""
+    import taichi as ti
+
+    @ti.kernel
+    def axial(x: ti.types.ndarray(dtype=ti.f64, ndim=2), v: ti.types.ndarray(dtype=ti.f64, ndim=2),
+              f: ti.types.ndarray(dtype=ti.f64, ndim=2), k: ti.f64, m: ti.f64, l0: ti.f64, dt: ti.f64,
+              n_steps: ti.i32):
+        ti.loop_config(block_dim=1)
+        for fib in range(x.shape[0]):
+            nb = x.shape[1]
+            for _ in range(n_steps):
+                for i in range(nb):
+                    f[fib, i] = 0.0
+                for i in range(nb - 1):
+                    t = k * (x[fib, i + 1] - x[fib, i] - l0)
+                    f[fib, i] = f[fib, i] + t
+                    f[fib, i + 1] = f[fib, i + 1] - t
+                for i in range(1, nb):
+                    v[fib, i] = v[fib, i] + f[fib, i] / m * dt
+                    x[fib, i] = x[fib, i] + v[fib, i] * dt
+
+    return axial
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fibres", type=int, required=True)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--ball-steps", type=float, default=2e7)
+    ap.add_argument("--minimal", action="store_true")
+    args = ap.parse_args()
+
+    from taichi_fibre.engine import runtime
+
+    runtime.init(threads=args.threads)
+    b, n_balls = full_model_batch(args.fibres)
+    steps = max(50, int(args.ball_steps / (args.fibres * n_balls)))
+    if args.minimal:
+        kernel = minimal_kernel()
+        x = np.tile(np.arange(n_balls) * 0.34e-3, (args.fibres, 1)) * 1.001
+        v = np.zeros_like(x)
+        f = np.zeros_like(x)
+        k, m, dt = 2.72e6, 3.05e-8, 3.38e-8
+        kernel(x, v, f, k, m, 0.34e-3, dt, 10)
+        t0 = time.perf_counter()
+        kernel(x, v, f, k, m, 0.34e-3, dt, steps)
+        wall = time.perf_counter() - t0
+    else:
+        b.advance(10)
+        t0 = time.perf_counter()
+        b.advance(steps)
+        wall = time.perf_counter() - t0
+    print(json.dumps({"fibres": args.fibres, "threads": args.threads, "steps": steps, "balls": n_balls,
+                      "wall_s": wall, "ball_steps_per_s": args.fibres * n_balls * steps / wall,
+                      "model": "minimal" if args.minimal else "full"}))
+
+
+if __name__ == "__main__":
+    main()

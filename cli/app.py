@@ -25,6 +25,7 @@ ForceOpt = Annotated[bool, typer.Option("--force", help="overwrite an existing r
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")]
 ArchOpt = Annotated[str, typer.Option("--arch", help="Taichi backend: cpu, cuda, vulkan, metal, gpu")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, help="CPU threads [default: all cores]")]
+ResumeOpt = Annotated[bool, typer.Option("--resume", help="complete an interrupted run in --out, keeping its finished points")]
 
 
 def _fail(message: str, code: int) -> None:
@@ -39,7 +40,7 @@ def guarded(fn):
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         from taichi_fibre.engine.runtime import BackendError
-        from taichi_fibre.errors import DivergedError, FibreError
+        from taichi_fibre.errors import DivergedError, FibreError, Interrupted
 
         try:
             return fn(*args, **kwargs)
@@ -49,8 +50,8 @@ def guarded(fn):
             _fail(str(exc), 2)
         except DivergedError as exc:
             _fail(str(exc), 3)
-        except KeyboardInterrupt:
-            _fail("interrupted", 130)
+        except (KeyboardInterrupt, Interrupted):
+            _fail("interrupted; nothing was written", 130)
 
     return wrapper
 
@@ -155,13 +156,14 @@ def calibrate(
     out: OutOpt = None,
     as_json: JsonOpt = False,
     force: ForceOpt = False,
+    resume: ResumeOpt = False,
     quiet: QuietOpt = False,
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
 ):
     """Calibrate a parameter so the simulated elongation matches the measured one (paper Eq. 4)."""
     from taichi_fibre import output
-    from taichi_fibre.calibration import from_spec
+    from taichi_fibre.calibration import CalibrationInterrupted, cache_from_doc, from_spec
     from taichi_fibre.scenario import Calibrate, load_scenario, validate
 
     scn = load_scenario(scenario, set_ or [])
@@ -180,10 +182,17 @@ def calibrate(
         raw_spec["targets"] = "stress_and_elongation"
     spec = validate({**scn.model_dump(), "calibrate": raw_spec}, src).calibrate
     grid_values = [v.strip() for v in grid.split(",") if v.strip()] if grid is not None else None
-    out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
+    out_dir = output.check_out_dir(out or Path("results") / scn.name, force, resume)
+    cache = cache_from_doc(output.load_partial(out_dir, "calibration.json")) if resume else None
     _init(arch, threads, quiet, as_json)
-    with render.progress(not (quiet or as_json), 1, f"{scn.name} calibration") as update:
-        cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src)
+    try:
+        with render.progress(not (quiet or as_json), 1, f"{scn.name} calibration") as update:
+            cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache)
+    except CalibrationInterrupted as exc:
+        with output.staged(out_dir) as tmp:
+            output.write_partial_calibration(tmp, exc.rows, scn)
+        _fail(f"interrupted: kept {len(exc.rows)} evaluated candidates in {out_dir}/calibration.json "
+              f"(partial); rerun with --resume to continue", 130)
     with output.staged(out_dir) as tmp:
         output.write_calibration(tmp, cal, scn)
     if as_json:
@@ -213,6 +222,7 @@ def sweep(
     out: OutOpt = None,
     as_json: JsonOpt = False,
     force: ForceOpt = False,
+    resume: ResumeOpt = False,
     quiet: QuietOpt = False,
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
@@ -220,20 +230,31 @@ def sweep(
     """Run a parameter sweep as one batch; fit a line when one number varies."""
     from taichi_fibre import output
     from taichi_fibre.scenario import load_scenario
-    from taichi_fibre.sweep import display, parse_vary, run_sweep, spec_from_scenario
+    from taichi_fibre.results import Result
+    from taichi_fibre.sweep import SweepInterrupted, display, expand, parse_vary, run_sweep, spec_from_scenario
 
     scn = load_scenario(scenario, set_ or [])
     src = str(scenario)
     block_vary, block_zip, block_outputs = spec_from_scenario(scn, src)
     pairs = [parse_vary(v) for v in vary] if vary else block_vary
     chosen = [o.strip() for o in outputs.split(",")] if outputs else block_outputs
-    out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
-    from taichi_fibre.sweep import expand
-
-    n_points = len(expand(scn, pairs, zip_ or block_zip, src))  # validates every point before any work
+    out_dir = output.check_out_dir(out or Path("results") / scn.name, force, resume)
+    points = expand(scn, pairs, zip_ or block_zip, src)  # validates every point before any work
+    done = {}
+    if resume:
+        saved = output.load_partial(out_dir, "sweep.json").get("points", [])
+        done = {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"}) for p in saved}
     _init(arch, threads, quiet, as_json)
-    with render.progress(not (quiet or as_json), n_points, f"{scn.name} sweep") as update:
-        sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src)
+    try:
+        with render.progress(not (quiet or as_json), len(points) - len(done), f"{scn.name} sweep") as update:
+            sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done)
+    except SweepInterrupted as exc:
+        kept = {pt.scenario.name for pt in exc.partial.points}
+        missing = [pt.scenario.name for pt in points if pt.scenario.name not in kept]
+        with output.staged(out_dir) as tmp:
+            output.write_sweep(tmp, exc.partial, scn, missing=missing)
+        _fail(f"interrupted: kept {len(kept)} of {len(points)} points in {out_dir}/sweep.json (partial); "
+              f"rerun with --resume to complete it", 130)
     with output.staged(out_dir) as tmp:
         output.write_sweep(tmp, sw, scn)
     if as_json:

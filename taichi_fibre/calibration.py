@@ -58,21 +58,56 @@ def _first_break(base: Scenario) -> Scenario:
     return base.with_overrides({"test.kind": "tensile", "test.stop": "first_break", "test.target_stress": None})
 
 
-def _evaluate(base: Scenario, candidates: Sequence[dict[str, float]], e_m: float, s_m: float,
-              progress=None, source: str = "<calibrate>") -> list[Row]:
-    from .runner import run_batch
+class CalibrationInterrupted(Exception):
+    """Ctrl-C during a calibration: ``rows`` holds every candidate evaluated so far."""
 
-    scns = []
-    for i, values in enumerate(candidates):
-        scns.append(base.with_overrides({**values, "name": f"{base.name}-candidate-{i}"}, source))
-    results = run_batch(scns, [source] * len(scns), progress=progress)
-    rows = []
-    for values, r in zip(candidates, results):
-        e_s = r.elongation_mm * 1e-3
-        s_s = r.max_stress_MPa * 1e6
-        stress_err = relative_error(s_m, s_s) if len(values) > 1 else None
-        rows.append(Row(dict(values), e_s, s_s, relative_error(e_m, e_s), stress_err, r))
-    return rows
+    exit_code = 130
+
+    def __init__(self, rows: list["Row"]):
+        super().__init__("interrupted")
+        self.rows = rows
+
+
+def _key(values: dict[str, float]) -> tuple:
+    return tuple(sorted((k, float(v)) for k, v in values.items()))
+
+
+class Evaluator:
+    """Runs candidates as batches; remembers every row (a resumed calibration starts from saved rows)."""
+
+    def __init__(self, base: Scenario, e_m: float, s_m: float, progress=None, source: str = "<calibrate>",
+                 cache: dict[tuple, "Row"] | None = None):
+        self.base, self.e_m, self.s_m, self.progress, self.source = base, e_m, s_m, progress, source
+        self.cache = dict(cache or {})
+        self.evaluated: list[Row] = []
+
+    def __call__(self, candidates: Sequence[dict[str, float]]) -> list[Row]:
+        from .errors import Interrupted
+        from .runner import run_batch
+
+        todo = [c for c in candidates if _key(c) not in self.cache]
+        scns = [self.base.with_overrides({**c, "name": f"{self.base.name}-candidate-{i}"}, self.source)
+                for i, c in enumerate(todo)]
+        try:
+            results = run_batch(scns, [self.source] * len(scns), progress=self.progress) if scns else []
+        except Interrupted as exc:
+            self._keep(todo, exc.results)
+            raise CalibrationInterrupted(self.evaluated) from None
+        self._keep(todo, results)
+        rows = [self.cache[_key(c)] for c in candidates]
+        return [Row(dict(c), r.simulated_elongation_m, r.simulated_max_stress_Pa, r.relative_error_percent,
+                    r.stress_error_percent, r.result) for c, r in zip(candidates, rows)]
+
+    def _keep(self, candidates, results) -> None:
+        for values, r in zip(candidates, results):
+            if r is None:
+                continue
+            e_s = r.elongation_mm * 1e-3
+            s_s = r.max_stress_MPa * 1e6
+            stress_err = relative_error(self.s_m, s_s) if len(values) > 1 else None
+            row = Row(dict(values), e_s, s_s, relative_error(self.e_m, e_s), stress_err, r)
+            self.cache[_key(values)] = row
+            self.evaluated.append(row)
 
 
 def _score(row: Row) -> float:
@@ -80,7 +115,7 @@ def _score(row: Row) -> float:
 
 
 def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elongation: float,
-         measured_max_stress: float, progress=None, source: str = "<calibrate>") -> Calibration:
+         measured_max_stress: float, progress=None, source: str = "<calibrate>", cache=None) -> Calibration:
     """Table 3 style: one row per candidate value, stopping at the measured maximum stress."""
     if not values:
         raise ScenarioError(source, "grid", "the grid is empty")
@@ -88,15 +123,15 @@ def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elong
         if not v > 0:
             raise ScenarioError(source, "grid", f"grid values must be positive, got {v:g}")
     scn = _stress_target(base, measured_max_stress)
-    rows = _evaluate(scn, [{parameter: float(v)} for v in values], measured_elongation, measured_max_stress,
-                     progress, source)
+    ev = Evaluator(scn, measured_elongation, measured_max_stress, progress, source, cache)
+    rows = ev([{parameter: float(v)} for v in values])
     best = min(rows, key=_score)
     return Calibration([parameter], measured_elongation, measured_max_stress, "grid", rows, [rows], best, 0.0)
 
 
 def solve(base: Scenario, parameter: str, measured_elongation: float, measured_max_stress: float,
           tolerance_percent: float = 0.1, bracket: tuple[float, float] | None = None, per_round: int = 4,
-          max_rounds: int = 30, progress=None, source: str = "<calibrate>") -> Calibration:
+          max_rounds: int = 30, progress=None, source: str = "<calibrate>", cache=None) -> Calibration:
     """Find the value whose simulated elongation matches the measured one to ``tolerance_percent``.
 
     Each round evaluates ``per_round`` candidates spread over the current
@@ -109,8 +144,10 @@ def solve(base: Scenario, parameter: str, measured_elongation: float, measured_m
     rows: list[Row] = []
     rounds: list[list[Row]] = []
 
+    ev = Evaluator(scn, e_m, measured_max_stress, progress, source, cache)
+
     def run(values):
-        r = _evaluate(scn, [{parameter: float(v)} for v in values], e_m, measured_max_stress, progress, source)
+        r = ev([{parameter: float(v)} for v in values])
         rows.extend(r)
         rounds.append(r)
         return r
@@ -153,7 +190,7 @@ def solve(base: Scenario, parameter: str, measured_elongation: float, measured_m
 def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: float,
               tolerance_percent: float = 0.1, per_round: int = 3, max_rounds: int = 30, progress=None,
               source: str = "<calibrate>", parameters: tuple[str, str] = ("bond.modulus", "bond.tensile_strength"),
-              ) -> Calibration:
+              cache=None) -> Calibration:
     """Bond modulus and tensile strength together, with real breakage.
 
     Each round evaluates a per_round x per_round grid of (modulus, strength)
@@ -176,10 +213,11 @@ def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: f
 
     best = None
     widened = {p_mod: 0, p_str: 0}
+    ev = Evaluator(scn, e_m, s_m, progress, source, cache)
     for _ in range(max_rounds):
         mods, strs = values_for(p_mod), values_for(p_str)
         cands = [{p_mod: m, p_str: s, "bond.shear_strength": s} for m in mods for s in strs]
-        got = _evaluate(scn, cands, e_m, s_m, progress, source)
+        got = ev(cands)
         for row in got:
             row.values.pop("bond.shear_strength", None)
         rows.extend(got)
@@ -208,14 +246,15 @@ def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: f
 
 
 def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, force_solve: bool = False,
-              progress=None, source: str = "<calibrate>") -> Calibration:
+              progress=None, source: str = "<calibrate>", cache=None) -> Calibration:
     """Run the calibration a scenario's ``calibrate:`` block (or the CLI) asks for."""
     from . import units
     from .scenario import quantity_kind
 
     if spec.targets == "stress_and_elongation":
         return solve_two(base, spec.measured.elongation, spec.measured.max_stress, spec.tolerance_percent,
-                         per_round=max(2, min(spec.candidates_per_round, 5)), progress=progress, source=source)
+                         per_round=max(2, min(spec.candidates_per_round, 5)), progress=progress, source=source,
+                         cache=cache)
     if not isinstance(get_path_safe(base, spec.parameter, source), float):
         raise ScenarioError(source, "calibrate.parameter", f"{spec.parameter!r} is not a numeric scenario parameter")
     kind = quantity_kind(spec.parameter)
@@ -229,10 +268,10 @@ def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, fo
     values = grid_values if grid_values is not None else (None if force_solve else spec.grid)
     if values is not None and not force_solve:
         return grid(base, spec.parameter, [si(v, "calibrate.grid") for v in values], spec.measured.elongation,
-                    spec.measured.max_stress, progress, source)
+                    spec.measured.max_stress, progress, source, cache)
     bracket = tuple(si(v, "calibrate.bracket") for v in spec.bracket) if spec.bracket else None
     return solve(base, spec.parameter, spec.measured.elongation, spec.measured.max_stress, spec.tolerance_percent,
-                 bracket, spec.candidates_per_round, progress=progress, source=source)
+                 bracket, spec.candidates_per_round, progress=progress, source=source, cache=cache)
 
 
 def get_path_safe(base: Scenario, path: str, source: str):
@@ -240,3 +279,14 @@ def get_path_safe(base: Scenario, path: str, source: str):
         return get_path(base, path)
     except ScenarioError:
         raise ScenarioError(source, "calibrate.parameter", f"{path!r}: no such parameter") from None
+
+
+def cache_from_doc(doc: dict) -> dict[tuple, Row]:
+    """Rows saved in a calibration.json (complete or partial) as an Evaluator cache."""
+    saved = doc.get("evaluated") or []
+    cache = {}
+    for r in saved:
+        values = {k: float(v) for k, v in r["values"].items()}
+        cache[_key(values)] = Row(values, r["simulated_elongation_mm"] * 1e-3, r["simulated_max_stress_MPa"] * 1e6,
+                                  r["relative_error_percent"], r.get("stress_error_percent"), None)
+    return cache

@@ -23,3 +23,16 @@ class DivergedError(Exception):
     """A run whose numbers stopped making sense (NaN, infinities). Exit code 3."""
 
     exit_code = 3
+
+
+class Interrupted(Exception):
+    """Ctrl-C during a batch. ``results`` holds each finished specimen's result, None for the others.
+
+    Exit code 130; callers keep what was completed.
+    """
+
+    exit_code = 130
+
+    def __init__(self, results=None, message: str = "interrupted"):
+        super().__init__(message)
+        self.results = results or []

@@ -27,7 +27,7 @@ from .engine import layout as L
 from .engine.state import Control
 from .errors import ScenarioError
 from .scenario import Scenario
-from .specimen import Specimen, build_chain, critical_timestep, perpendicular
+from .specimen import Specimen, ball_count, build_chain, critical_timestep, perpendicular
 
 STOP_CODES = {"first_break": L.STOP_FIRST_BREAK, "target_stress": L.STOP_TARGET_STRESS, "load_drop": L.STOP_LOAD_DROP}
 
@@ -60,8 +60,35 @@ class Plan:
         return asdict(self)
 
 
+# Engine memory per ball, all arrays of a batch included (measured by the benchmarks: about 0.6 KiB).
+BYTES_PER_BALL = 700
+
+
+def memory_limit_bytes() -> int:
+    """Half the machine's physical memory: what one run may plan to use."""
+    import os
+
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def check_size(scn: Scenario, source: str) -> int:
+    """Refuse, before allocating anything, a fibre that cannot fit in memory."""
+    n = ball_count(scn.fibre.length, scn.fibre.diameter)
+    need = n * BYTES_PER_BALL
+    limit = memory_limit_bytes()
+    if n > 2**31 - 1 or need > limit:
+        raise ScenarioError(source, "fibre.length",
+                            f"{n:.3g} balls would need about {need / 2**30:.3g} GiB, more than the "
+                            f"{limit / 2**30:.3g} GiB allowed (half of this machine's memory)")
+    return n
+
+
 def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Control, Plan]:
     """Build the specimen, its loading control and the plan for one scenario."""
+    check_size(scn, source)
     spec = build_chain(scn)
     n = spec.n_balls
     d = scn.fibre.diameter

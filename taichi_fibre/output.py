@@ -17,14 +17,28 @@ from .results import atomic_write, curve_csv, to_json
 from .scenario import Scenario, resolved
 
 
-def check_out_dir(out: Path, force: bool) -> Path:
-    """Fail before any work if ``out`` already holds results and ``force`` is not set."""
+def check_out_dir(out: Path, force: bool, resume: bool = False) -> Path:
+    """Fail before any work if ``out`` already holds results and neither ``force`` nor ``resume`` is set."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise FibreError(f"{out}: --out exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise FibreError(f"{out}: results folder exists and is not empty; use --force to overwrite it")
+    if out.is_dir() and any(out.iterdir()) and not (force or resume):
+        raise FibreError(f"{out}: results folder exists and is not empty; use --force to overwrite it"
+                         f" (or --resume to complete an interrupted run)")
     return out
+
+
+def load_partial(out: Path, name: str) -> dict[str, Any]:
+    """The saved document ``name`` of an earlier run in ``out`` for --resume ({} if there is none)."""
+    import json
+
+    path = Path(out) / name
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise FibreError(f"{path}: cannot be read to resume from; remove it or use --force") from None
 
 
 @contextmanager
@@ -106,13 +120,24 @@ def write_calibration(out: Path, cal, scn: Scenario) -> None:
                       marker_label="measured elongation")
 
 
-def calibration_doc(cal) -> dict[str, Any]:
-    def row(r):
-        return {"values": r.values, "simulated_elongation_mm": r.simulated_elongation_m * 1e3,
-                "simulated_max_stress_MPa": r.simulated_max_stress_Pa * 1e-6,
-                "relative_error_percent": r.relative_error_percent,
-                **({"stress_error_percent": r.stress_error_percent} if r.stress_error_percent is not None else {})}
+def calibration_row(r) -> dict[str, Any]:
+    return {"values": r.values, "simulated_elongation_mm": r.simulated_elongation_m * 1e3,
+            "simulated_max_stress_MPa": r.simulated_max_stress_Pa * 1e-6,
+            "relative_error_percent": r.relative_error_percent,
+            **({"stress_error_percent": r.stress_error_percent} if r.stress_error_percent is not None else {})}
 
+
+def write_partial_calibration(out: Path, rows, scn: Scenario) -> None:
+    """An interrupted calibration: every candidate evaluated so far, for --resume."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"partial": True, "evaluated": [calibration_row(r) for r in rows], "provenance": provenance(scn.seed)}
+    atomic_write(out / "calibration.json", to_json(doc))
+    write_resolved(out, scn)
+
+
+def calibration_doc(cal) -> dict[str, Any]:
+    row = calibration_row
     doc: dict[str, Any] = {
         "mode": cal.mode, "parameters": cal.parameters, "calibrated": cal.calibrated,
         "relative_error_percent": cal.best.relative_error_percent,
@@ -126,11 +151,17 @@ def calibration_doc(cal) -> dict[str, Any]:
         doc["rows"] = [row(r) for r in cal.rows]
     else:
         doc["rounds"] = [[row(r) for r in rnd] for rnd in cal.rounds]
+    doc["partial"] = False
+    doc["evaluated"] = [row(r) for r in cal.rows]
     return doc
 
 
-def write_sweep(out: Path, sweep, scn: Scenario) -> None:
-    """sweep.csv, sweep.json and one plot per output (with the fitted line when there is one)."""
+def write_sweep(out: Path, sweep, scn: Scenario, missing: list[str] | None = None) -> None:
+    """sweep.csv, sweep.json and one plot per output (with the fitted line when there is one).
+
+    With ``missing`` (an interrupted sweep) the files hold the completed points
+    and sweep.json says ``partial: true`` and which points are missing.
+    """
     from . import plots
     from .results import csv_text
     from .sweep import display
@@ -138,10 +169,13 @@ def write_sweep(out: Path, sweep, scn: Scenario) -> None:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = sweep.rows()
-    cols = list(rows[0])
+    cols = list(rows[0]) if rows else ["name"]
     atomic_write(out / "sweep.csv", csv_text(cols, [[r[c] for c in cols] for r in rows]))
-    atomic_write(out / "sweep.json", to_json({**sweep_doc(sweep), "provenance": provenance(scn.seed)}))
+    doc = {**sweep_doc(sweep), "partial": bool(missing), "missing": missing or [], "provenance": provenance(scn.seed)}
+    atomic_write(out / "sweep.json", to_json(doc))
     write_resolved(out, scn)
+    if missing or not rows:
+        return
     if len(sweep.paths) == 1 and sweep.paths[0] in sweep.points[0].params:
         path = sweep.paths[0]
         x = [display(path, pt.params[path])[0] for pt in sweep.points]

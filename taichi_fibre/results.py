@@ -84,6 +84,15 @@ class Result:
         out.update(self.extra)
         return out
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Result":
+        """Back from ``as_dict`` (a saved result; no curve)."""
+        from dataclasses import fields
+
+        names = {f.name for f in fields(cls)} - {"curve", "extra"}
+        return cls(**{k: v for k, v in d.items() if k in names},
+                   extra={k: v for k, v in d.items() if k not in names})
+
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None

@@ -7,7 +7,7 @@ from typing import Callable, Sequence
 
 from .engine import layout as L
 from .engine.state import Batch
-from .errors import DivergedError
+from .errors import DivergedError, Interrupted
 from .loading import Plan, prepare, theory
 from .results import Result, extract
 from .scenario import Scenario
@@ -63,10 +63,19 @@ def run_batch(
     prepared = prepare_all(scenarios, sources)
     batch = build_batch(prepared)
     t0 = time.perf_counter()
-    batch.run(chunk_steps=chunk_steps, progress=progress)
-    wall = time.perf_counter() - t0
-    results = [extract(batch, f, p.scenario.name, p.scenario, p.plan, theory(p.scenario, p.plan), wall)
-               for f, p in enumerate(prepared)]
+
+    def results_of(done):
+        wall = time.perf_counter() - t0
+        return [extract(batch, f, p.scenario.name, p.scenario, p.plan, theory(p.scenario, p.plan), wall)
+                if done[f] else None for f, p in enumerate(prepared)]
+
+    try:
+        batch.run(chunk_steps=chunk_steps, progress=progress)
+    except KeyboardInterrupt:
+        # kernels return between launches: every fibre that had stopped is complete
+        partial = [r if r is None or r.status != "diverged" else None for r in results_of(~batch.running)]
+        raise Interrupted(partial) from None
+    results = results_of([True] * len(prepared))
     if raise_on_divergence:
         for f, (p, r) in enumerate(zip(prepared, results)):
             if r.status == "diverged":

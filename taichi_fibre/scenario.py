@@ -125,13 +125,19 @@ class Solver(_Strict):
     max_steps: int = Field(200_000_000, gt=0, description="hard cap on steps per test")
     static_tolerance: float = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")
 
-    @model_validator(mode="after")
-    def _check(self):
-        if self.speedup != "auto" and not self.speedup >= 1.0:
-            raise ValueError(f"speedup must be 'auto' or a number >= 1, got {self.speedup}")
-        if self.timestep != "auto" and not self.timestep > 0:
-            raise ValueError(f"timestep must be 'auto' or positive, got {self.timestep}")
-        return self
+    @field_validator("speedup")
+    @classmethod
+    def _speedup(cls, v):
+        if v != "auto" and not (v >= 1.0 and math.isfinite(v)):
+            raise ValueError(f"must be 'auto' or a finite number >= 1, got {v}")
+        return v
+
+    @field_validator("timestep")
+    @classmethod
+    def _timestep(cls, v):
+        if v != "auto" and not v > 0:
+            raise ValueError(f"must be 'auto' or a positive time, got {v} s")
+        return v
 
 
 class Measured(_Strict):
@@ -215,10 +221,18 @@ def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
     return path.strip(), parsed
 
 
-def _format_error(exc: ValidationError, raw: dict) -> tuple[str, str]:
-    err = exc.errors()[0]
+def _clean_loc(err) -> list[str]:
     loc = [str(p) for p in err["loc"] if not (isinstance(p, str) and p.startswith(("function-", "literal[", "union[")))]
-    loc = [p for p in loc if p not in ("float", "str", "constrained-float")]
+    return [p for p in loc if p not in ("float", "str", "constrained-float")]
+
+
+def _format_error(exc: ValidationError, raw: dict) -> tuple[str, str]:
+    errors = exc.errors()
+    err = errors[0]
+    loc = _clean_loc(err)
+    # a union ('auto' or a quantity): the quantity's complaint says more than "should be 'auto'"
+    if err["type"] == "literal_error":
+        err = next((e for e in errors if _clean_loc(e) == loc and e["type"] != "literal_error"), err)
     field = ".".join(loc) or None
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden" and loc:

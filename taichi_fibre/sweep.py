@@ -114,18 +114,40 @@ def linear_fit(x: np.ndarray, y: np.ndarray) -> Fit | None:
     return Fit(float(slope), float(intercept), r2)
 
 
+class SweepInterrupted(Exception):
+    """Ctrl-C during a sweep: ``partial`` holds the points completed so far."""
+
+    exit_code = 130
+
+    def __init__(self, partial: "SweepResult"):
+        super().__init__("interrupted")
+        self.partial = partial
+
+
 def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = False,
-              outputs: Sequence[str] | None = None, progress=None, source: str = "--vary") -> SweepResult:
-    """Expand, run every point as one batch, fit each output when one number varies."""
+              outputs: Sequence[str] | None = None, progress=None, source: str = "--vary",
+              done: dict[str, Any] | None = None) -> SweepResult:
+    """Expand, run every point not in ``done`` (results by point name) as one batch, fit when one number varies."""
+    from .errors import Interrupted
     from .runner import run_batch
 
     points = expand(base, vary, zip_, source)
-    results = run_batch([p.scenario for p in points], [source] * len(points), progress=progress)
+    done = dict(done or {})
+    todo = [p for p in points if p.scenario.name not in done]
     outputs = list(outputs or DEFAULT_OUTPUTS)
+    paths = [p for p, _ in vary]
+    try:
+        fresh = run_batch([p.scenario for p in todo], [source] * len(todo), progress=progress) if todo else []
+    except Interrupted as exc:
+        done.update({p.scenario.name: r for p, r in zip(todo, exc.results) if r is not None})
+        kept = [p for p in points if p.scenario.name in done]
+        raise SweepInterrupted(SweepResult(paths, kept, [done[p.scenario.name] for p in kept], outputs=outputs)) from None
+    done.update({p.scenario.name: r for p, r in zip(todo, fresh)})
+    results = [done[p.scenario.name] for p in points]
     for name in outputs:
         if name not in results[0].as_dict():
             raise FibreError(f"{source}: unknown output {name!r}; choose from {', '.join(results[0].as_dict())}")
-    sr = SweepResult([p for p, _ in vary], points, results, outputs=outputs)
+    sr = SweepResult(paths, points, results, outputs=outputs)
     numeric = [p for p in sr.paths if all(p in pt.params for pt in points)]
     if len(sr.paths) == 1 and numeric:
         path = numeric[0]

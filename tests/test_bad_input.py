@@ -49,6 +49,38 @@ CASES = [
     ("bad-stop", variant(setitem("test", "stop", "whenever")), "test.stop"),
     ("target-missing", variant(setitem("test", "stop", "target_stress")), "target_stress"),
     ("timestep-too-long", variant(setitem("solver", "timestep", "1e-5 s")), "solver.timestep"),
+    ("timestep-negative", variant(setitem("solver", "timestep", "-1e-8 s")), "solver.timestep"),
+    ("timestep-wrong-unit", variant(setitem("solver", "timestep", "1e-8 m")), "solver.timestep"),
+    ("length-list", variant(setitem("fibre", "length", [1, 2])), "fibre.length"),
+    ("length-bool", variant(setitem("fibre", "length", True)), "fibre.length"),
+    ("length-infinite", variant(setitem("fibre", "length", ".inf")), "fibre.length"),
+    ("direction-two-components", variant(setitem("fibre", "direction", [1, 0])), "fibre.direction"),
+    ("direction-zero", variant(setitem("fibre", "direction", [0, 0, 0])), "fibre.direction"),
+    ("density-wrong-unit", variant(setitem("fibre", "density", "1480 kg")), "fibre.density"),
+    ("pull-velocity-zero", variant(setitem("test", "pull_velocity", "0 mm/min")), "test.pull_velocity"),
+    ("pull-velocity-wrong-unit", variant(setitem("test", "pull_velocity", "2 mm")), "test.pull_velocity"),
+    ("strength-infinite", variant(setitem("bond", "shear_strength", ".inf")), "bond.shear_strength"),
+    ("strength-negative", variant(setitem("bond", "tensile_strength", "-358 MPa")), "bond.tensile_strength"),
+    ("stiffness-ratio-zero", variant(setitem("bond", "stiffness_ratio", 0)), "bond.stiffness_ratio"),
+    ("friction-negative", variant(setitem("ball", "friction", -1)), "ball.friction"),
+    ("radius-multiplier-negative", variant(setitem("bond", "radius_multiplier", -1)), "bond.radius_multiplier"),
+    ("record-points-too-few", variant(setitem("solver", "record_points", 5)), "solver.record_points"),
+    ("speedup-below-one", variant(setitem("solver", "speedup", 0.5)), "solver"),
+    ("safety-over-one", variant(setitem("solver", "timestep_safety", 1.5)), "solver.timestep_safety"),
+    ("static-tolerance-zero", variant(setitem("solver", "static_tolerance", 0)), "solver.static_tolerance"),
+    ("max-steps-zero", variant(setitem("solver", "max_steps", 0)), "solver.max_steps"),
+    ("unknown-test-kind", variant(setitem("test", "kind", "bending")), "test.kind"),
+    ("cantilever-without-force", variant(setitem("test", "kind", "cantilever")), "tip_force"),
+    ("torsion-without-torque", variant(setitem("test", "kind", "torsion")), "end_torque"),
+    ("tip-force-on-tensile", variant(setitem("test", "tip_force", "1e-4 N")), "tip_force"),
+    ("target-with-first-break", variant(setitem("test", "target_stress", "300 MPa")), "target_stress"),
+    ("load-drop-one", variant(setitem("test", "load_drop", 1.0)), "test.load_drop"),
+    ("name-empty", variant(lambda r: r.update(name="")), "name"),
+    ("name-with-slash", variant(lambda r: r.update(name="a/b")), "name"),
+    ("fibre-too-large", variant(setitem("fibre", "length", "1e5 m")), "fibre.length: 2.94e+08 balls would need"),
+    ("empty-file", "", "mapping"),
+    ("yaml-tab-indent", "name: x\nfibre:\n\tlength: 25 mm\n", "invalid YAML"),
+    ("yaml-duplicate-colon", "name: x: y\n", "invalid YAML"),
 ]
 
 
@@ -72,6 +104,26 @@ def test_missing_file(tmp_path):
     r = runner.invoke(app, ["run", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2
     assert "file not found" in r.stderr
+
+
+def test_corpus_is_large():
+    assert len(CASES) >= 40
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["--set", "novalue"], "expected PATH=VALUE"),
+    (["--set", "fibre.length=12 kg"], "fibre.length"),
+    (["--set", "solver.damping=2"], "solver.damping"),
+    (["--threads", "0"], "--threads"),
+])
+def test_bad_command_lines(args, expected, tmp_path):
+    from conftest import SCENARIOS
+
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), *args, "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert expected in r.output
+    assert "Traceback" not in r.output
+    assert not (tmp_path / "o").exists()
 
 
 def test_bad_override_path(tmp_path):

@@ -45,6 +45,7 @@ def advance(
         axis = vec3(ff[f, FF_DIR_X], ff[f, FF_DIR_Y], ff[f, FF_DIR_Z])
         tdir = vec3(ff[f, FF_TDIR_X], ff[f, FF_TDIR_Y], ff[f, FF_TDIR_Z])
         x0_last = vec3(ff[f, FF_X0_X], ff[f, FF_X0_Y], ff[f, FF_X0_Z])
+        span = (x0_last - pos[b0]).norm()  # the fibre's length, for the divergence bound
         for _ in range(n_steps):
             if fi[f, FI_STATUS] != RUNNING:
                 break
@@ -152,8 +153,8 @@ def advance(
 
             stop = fi[f, FI_STOP]
             status = RUNNING
-            if _finite(f_pull) == 0 or _finite(ext) == 0:
-                status = DIVERGED
+            if _finite(f_pull) == 0 or _finite(ext) == 0 or ti.abs(ext) > 100.0 * span:
+                status = DIVERGED  # non-finite, or the free end flew a hundred fibre lengths
             elif stop == STOP_TARGET_STRESS and f_pull >= ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]:
                 target = ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]
                 frac = 1.0

@@ -1,0 +1,141 @@
+"""Numerical faults, interruption and resume, and a fuzzed loader."""
+import json
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from cli.app import app
+from conftest import SCENARIOS, UNRETTED, scenario
+from taichi_fibre.engine import state
+from taichi_fibre.errors import DivergedError, FibreError
+from taichi_fibre.runner import run_batch
+from taichi_fibre.scenario import load_scenario
+
+runner = CliRunner()
+
+
+@pytest.fixture
+def unstable_timestep(monkeypatch):
+    """Make the 'critical' step 20 times too long, as a wrong override would."""
+    import taichi_fibre.loading as loading
+
+    real = loading.critical_timestep
+    monkeypatch.setattr(loading, "critical_timestep", lambda spec: 20.0 * real(spec))
+
+
+def test_divergence_is_detected_and_diagnosed(unstable_timestep):
+    with pytest.raises(DivergedError, match=r"diverged .* at step \d+ of fibre 0"):
+        run_batch([scenario(fibre={"length": "5 mm"})])
+
+
+def test_divergence_exit_code_3_and_no_files(unstable_timestep, tmp_path):
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 3, r.output
+    assert "diverged" in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.fixture
+def ctrl_c_after(monkeypatch):
+    """Ctrl-C on the n-th kernel launch, each launch advancing 500 steps."""
+    calls = {"n": 0, "limit": None}
+    real = state.Batch.advance
+
+    def advance(self, n_steps):
+        calls["n"] += 1
+        if calls["limit"] is not None and calls["n"] > calls["limit"]:
+            raise KeyboardInterrupt
+        real(self, min(n_steps, 500))
+
+    monkeypatch.setattr(state.Batch, "advance", advance)
+
+    def arm(limit):
+        calls["n"], calls["limit"] = 0, limit
+
+    return arm
+
+
+def test_interrupted_sweep_keeps_finished_points_and_resumes(ctrl_c_after, tmp_path, monkeypatch):
+    out = tmp_path / "s"
+    args = ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=3mm,40mm", "--out", str(out)]
+    ctrl_c_after(6)  # 3000 steps: the 3 mm fibre is done, the 40 mm one is not
+    r = runner.invoke(app, args)
+    assert r.exit_code == 130, r.output
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["partial"] is True
+    assert len(doc["points"]) == 1 and len(doc["missing"]) == 1
+    first = doc["points"][0]["elongation_mm"]
+
+    ctrl_c_after(None)
+    assert runner.invoke(app, args).exit_code == 2  # no silent overwrite
+    r = runner.invoke(app, args + ["--resume", "--json"])
+    assert r.exit_code == 0, r.output
+    done = json.loads((out / "sweep.json").read_text())
+    assert done["partial"] is False and len(done["points"]) == 2
+    assert done["points"][0]["elongation_mm"] == first
+    fresh = run_batch([load_scenario(SCENARIOS / "unretted.yaml", ["fibre.length=40mm"])])[0]
+    assert done["points"][1]["elongation_mm"] == fresh.elongation_mm
+
+
+def test_interrupted_calibration_resumes_from_saved_candidates(ctrl_c_after, tmp_path):
+    out = tmp_path / "c"
+    args = ["calibrate", str(SCENARIOS / "calibrate_unretted.yaml"), "--solve", "--out", str(out)]
+    ctrl_c_after(14)  # a few rounds in
+    r = runner.invoke(app, args)
+    assert r.exit_code == 130, r.output
+    saved = json.loads((out / "calibration.json").read_text())
+    assert saved["partial"] is True and saved["evaluated"]
+    ctrl_c_after(None)
+    r = runner.invoke(app, args + ["--resume", "--json"])
+    assert r.exit_code == 0, r.output
+    resumed = json.loads(r.stdout)
+    r2 = runner.invoke(app, ["calibrate", str(SCENARIOS / "calibrate_unretted.yaml"), "--solve", "--json",
+                             "--out", str(tmp_path / "fresh")])
+    assert resumed["calibrated"] == json.loads(r2.stdout)["calibrated"]
+
+
+def test_ctrl_c_during_run_exits_130_and_writes_nothing(ctrl_c_after, tmp_path):
+    ctrl_c_after(1)
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 130
+    assert not (tmp_path / "o").exists()
+
+
+values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
+                   st.text(max_size=12), st.sampled_from(["25 mm", "0 Pa", "1e10", "-3 mm/min", "nan m", "auto"]))
+documents = st.recursive(values, lambda c: st.one_of(st.lists(c, max_size=3),
+                                                     st.dictionaries(st.text(max_size=8), c, max_size=4)), max_leaves=12)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(doc=documents)
+def test_random_documents_never_crash_the_loader(doc, tmp_path_factory):
+    path = tmp_path_factory.mktemp("fuzz") / "s.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    try:
+        load_scenario(path)
+    except FibreError:
+        pass
+
+
+fields = st.sampled_from([("fibre", "length"), ("fibre", "diameter"), ("bond", "modulus"),
+                          ("bond", "tensile_strength"), ("solver", "damping"), ("test", "pull_velocity"),
+                          ("solver", "timestep"), ("fibre", "direction"), ("test", "stop")])
+
+
+@settings(max_examples=150, deadline=None)
+@given(field=fields, value=values)
+def test_random_values_in_a_valid_scenario_never_crash(field, value, tmp_path_factory):
+    import copy
+
+    raw = copy.deepcopy(UNRETTED)
+    raw[field[0]][field[1]] = value
+    path = tmp_path_factory.mktemp("fuzz") / "s.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    try:
+        load_scenario(path)
+    except FibreError:
+        pass

@@ -152,6 +152,8 @@ def calibrate(
     measured_elongation: Annotated[Optional[str], typer.Option("--measured-elongation", help="measured elongation, e.g. '0.88 mm'")] = None,
     tolerance: Annotated[Optional[float], typer.Option("--tolerance", help="solve mode: relative error to reach [%]")] = None,
     two_targets: Annotated[bool, typer.Option("--two-targets", help="bond.modulus and bond.tensile_strength from stress and elongation, with breakage")] = False,
+    measured_file: Annotated[Optional[Path], typer.Option("--measured", help="summary.json of 'fibre measure': take the targets from it")] = None,
+    group: Annotated[Optional[str], typer.Option("--group", help="the group of --measured to calibrate against")] = None,
     set_: SetOpt = None,
     out: OutOpt = None,
     as_json: JsonOpt = False,
@@ -173,6 +175,16 @@ def calibrate(
         if value is not None:
             raw_spec[key] = value
     measured = dict(raw_spec.get("measured") or {})
+    if measured_file is not None:
+        from taichi_fibre.measure import targets_from_summary
+        from taichi_fibre.output import load_partial
+
+        if group is None:
+            _fail("--measured needs --group (e.g. --group unretted)", 2)
+        summary = load_partial(measured_file.parent, measured_file.name)
+        if not summary:
+            _fail(f"{measured_file}: file not found", 2)
+        measured.update(targets_from_summary(summary, group, str(measured_file)))
     if measured_stress is not None:
         measured["max_stress"] = measured_stress
     if measured_elongation is not None:
@@ -303,6 +315,49 @@ def reproduce(
     checks = [[k, "pass" if v else "FAIL"] for k, v in rep.checks.items()]
     render.console.print(render.rows_table("checks", ["check", "result"], checks))
     render.console.print(f"wrote {out_dir}/report.md", highlight=False)
+
+
+@app.command()
+@guarded
+def measure(
+    samples: Annotated[Path, typer.Argument(help="sample table (CSV): id, group, mass and length with units")],
+    curves: Annotated[Optional[list[Path]], typer.Argument(help="load-extension files [default: <id>.csv/.txt beside the table]")] = None,
+    gauge_length: Annotated[str, typer.Option("--gauge-length", help="gauge length when the table has none")] = "25 mm",
+    density: Annotated[str, typer.Option("--density", help="fibre density for Eq. 1")] = "1480 kg/m^3",
+    out: Annotated[Optional[Path], typer.Option("--out", help="results folder [default: results/measure/]")] = None,
+    as_json: JsonOpt = False,
+    force: ForceOpt = False,
+):
+    """Table 1 from lab files: per-sample properties, group means and SDs, Student's t-tests."""
+    from taichi_fibre import measure as M
+    from taichi_fibre import output, units
+
+    try:
+        gl = units.to_si(gauge_length, "length")
+        rho = units.to_si(density, "density")
+    except units.UnitError as exc:
+        _fail(f"--gauge-length/--density: {exc}", 2)
+    out_dir = output.check_out_dir(out or Path("results") / "measure", force)
+    m = M.measure(samples, curves or [], gauge_length=gl, density=rho)
+    with output.staged(out_dir) as tmp:
+        output.write_measurement(tmp, m)
+    if as_json:
+        cols, rows = M.samples_rows(m)
+        _emit_json({"samples": [dict(zip(cols, r)) for r in rows], **m.summary()})
+        return
+    cols = ["group", "property", "mean", "SD", "n"]
+    rows = [[g, p, v["mean"], v["sd"], v["n"]] for g, props in m.groups.items() for p, v in props.items()]
+    render.console.print(render.rows_table("measured properties (Table 1)", cols, rows))
+    if m.ttests:
+        trows = [[p, t["t"], t["p"], "yes" if t["significant"] else "no"] for p, t in m.ttests.items()]
+        g = next(iter(m.ttests.values()))["groups"]
+        render.console.print(render.rows_table(f"Student's t-test, {g[0]} vs {g[1]} (p = 0.05)",
+                                               ["property", "t", "p", "significant"], trows))
+    types = [[g, *(f"{v:.0%}" for v in t.values())] for g, t in m.curve_types.items()]
+    render.console.print(render.rows_table("curve types", ["group", "linear-brittle", "polynomial-brittle", "gradual"], types))
+    for e in m.errors:
+        render.err_console.print(f"[yellow]not measured:[/] {e}", highlight=False, soft_wrap=True)
+    render.console.print(f"wrote {out_dir}/ (samples.csv, summary.json, summary.csv, curves.png)", highlight=False)
 
 
 def main() -> None:

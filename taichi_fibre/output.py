@@ -238,3 +238,25 @@ def write_reproduction(out: Path, rep) -> None:
     lines += ["## Figures", "", "![Table 3 unretted](table3_unretted.png) ![Table 3 retted](table3_retted.png)", "",
               "![Figure 8a](fig8a.png) ![Figure 8b](fig8b.png)", ""]
     atomic_write(out / "report.md", "\n".join(lines))
+
+
+def write_measurement(out: Path, m) -> None:
+    """samples.csv, summary.json, summary.csv and curves.png (each group's curves overlaid)."""
+    from .measure import PROPERTIES, samples_rows
+    from .results import csv_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols, rows = samples_rows(m)
+    atomic_write(out / "samples.csv", csv_text(cols, rows))
+    atomic_write(out / "summary.json", to_json({**m.summary(), "provenance": provenance()}))
+    srows = []
+    for g, props in m.groups.items():
+        for p in PROPERTIES:
+            t = m.ttests.get(p, {})
+            srows.append([g, p, props[p]["mean"], props[p]["sd"], props[p]["n"], t.get("t"), t.get("p"),
+                          t.get("significant")])
+    atomic_write(out / "summary.csv", csv_text(["group", "property", "mean", "sd", "n", "t", "p", "significant"], srows))
+    from . import plots
+
+    plots.group_curves(m.curves, {r.id: r.group for r in m.samples}, out / "curves.png")

@@ -67,3 +67,20 @@ def xy_with_fit(x, y, path: Path, xlabel: str, ylabel: str, title: str, fit=None
     ax.legend(fontsize=7)
     _save(fig, path)
     plt.close(fig)
+
+
+def group_curves(curves: dict, groups: dict[str, str], path: Path) -> None:
+    """Measured load-extension curves, one colour per group."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.0, 3.4))
+    colours = {}
+    for sid, c in curves.items():
+        g = groups.get(sid, "?")
+        colour = colours.setdefault(g, f"C{len(colours)}")
+        ax.plot(c.extension_m * 1e3, c.load_N, lw=0.8, color=colour, label=g if g not in ax.get_legend_handles_labels()[1] else None)
+    ax.set_xlabel("extension [mm]")
+    ax.set_ylabel("load [N]")
+    ax.set_title("measured curves by group")
+    ax.legend(fontsize=7)
+    _save(fig, path)
+    plt.close(fig)

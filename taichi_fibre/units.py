@@ -18,6 +18,7 @@ KINDS: dict[str, tuple[str, str]] = {
     "force": ("N", "1e-4 N"),
     "torque": ("N*m", "1e-7 N m"),
     "time": ("s", "5e-8 s"),
+    "mass": ("kg", "3.5 mg"),
 }
 
 

@@ -50,6 +50,7 @@ def advance(
             if fi[f, FI_STATUS] != RUNNING:
                 break
             step = fi[f, FI_STEP]
+            broken_before = fi[f, FI_N_BROKEN]
             ext = (pos[last] - x0_last).dot(axis)
             for i in range(b0, b0 + nb):
                 force[i] = vec3(0.0)
@@ -173,8 +174,9 @@ def advance(
             elif step >= fi[f, FI_MAX_STEPS]:
                 status = MAX_STEPS
 
-            # ---- record every K steps and at the end -----------------------
-            if step % fi[f, FI_REC_EVERY] == 0 or status != RUNNING:
+            # ---- record every K steps, at the first break (the peak of a brittle fibre) and at the end
+            first_break = broken_before == 0 and fi[f, FI_N_BROKEN] > 0
+            if step % fi[f, FI_REC_EVERY] == 0 or status != RUNNING or first_break:
                 kinetic = 0.0
                 for i in range(b0, b0 + nb):
                     kinetic += 0.5 * ball_prop[i, BP_MASS] * vel[i].norm_sqr() \

@@ -27,7 +27,7 @@ from .engine import layout as L
 from .engine.state import Control
 from .errors import ScenarioError
 from .scenario import Scenario
-from .specimen import Specimen, ball_count, build_chain, critical_timestep, perpendicular
+from .specimen import Specimen, ball_count, bond_properties, build_chain, critical_timestep, perpendicular
 
 STOP_CODES = {"first_break": L.STOP_FIRST_BREAK, "target_stress": L.STOP_TARGET_STRESS, "load_drop": L.STOP_LOAD_DROP}
 
@@ -38,6 +38,7 @@ class Plan:
 
     kind: str
     n_balls: int
+    strands: int
     length_m: float
     gauge_length_m: float
     diameter_m: float
@@ -86,14 +87,38 @@ def check_size(scn: Scenario, source: str) -> int:
     return n
 
 
+def slowest_transit(scn: Scenario, spec: Specimen, n: int, k_axial: float) -> float:
+    """The slowest of the fibre's own time scales that a quasi-static pull must outlast [s].
+
+    The axial wave's transit of a strand, (n-1) sqrt(m / kn_bar A); for a bundle
+    the transit of shear coupling through the interface bonds, (n-1) sqrt(m / ks A);
+    for a crimped fibre the flexural period of one crimp wavelength,
+    2 pi / ((2 pi / lambda)^2 sqrt(E_bar I / mu)).
+    """
+    m = spec.mass[0]
+    times = [(n - 1) * math.sqrt(m / k_axial)]
+    if spec.strands > 1:
+        row = bond_properties(scn.interface, spec.radius[0], spec.radius[0], scn.fibre.diameter)
+        times.append((n - 1) * math.sqrt(m / row[L.BD_KSA]))
+    if scn.fibre.crimp is not None:
+        ei = scn.bond.modulus * spec.bond_prop[0, L.BD_INERTIA]
+        mu = m / scn.fibre.diameter
+        times.append(2 * math.pi / ((2 * math.pi / scn.fibre.crimp.wavelength) ** 2 * math.sqrt(ei / mu)))
+    return max(times)
+
+
 def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Control, Plan]:
     """Build the specimen, its loading control and the plan for one scenario."""
+    drawn = scn.distributions()
+    if drawn:
+        raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
     check_size(scn, source)
     spec = build_chain(scn)
-    n = spec.n_balls
+    k = spec.strands
+    n = spec.n_balls // k  # balls per strand
     d = scn.fibre.diameter
-    gauge = (n - 1) * d
-    area = math.pi * d**2 / 4.0
+    gauge = float((spec.pos[-1] - spec.pos[k - 1]) @ spec.axis)  # clamp to clamp, along the axis
+    area = k * math.pi * d**2 / 4.0
     bp = spec.bond_prop[0]
     k_axial = bp[L.BD_KNA]
     dt_crit = critical_timestep(spec)
@@ -105,17 +130,18 @@ def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Contro
         if dt > dt_crit:
             raise ScenarioError(source, "solver.timestep",
                                 f"{dt:.4g} s is above the critical time step {dt_crit:.4g} s")
-    transit = (n - 1) * math.sqrt(spec.mass[0] / k_axial)
+    transit = slowest_transit(scn, spec, n, k_axial)
     tdir = perpendicular(spec.axis)
-    first, last = 0, n - 1
+    last = spec.n_balls - 1
 
-    # clamp the first ball in translation and rotation (all test kinds)
-    spec.bc[first] = L.BC_TRANSLATION | L.BC_ROTATION
+    # clamp the first balls (one per strand) in translation and rotation (all test kinds)
+    spec.bc[:k] = L.BC_TRANSLATION | L.BC_ROTATION
 
     kind = scn.test.kind
     if kind == "tensile":
         end_stress = scn.test.target_stress if scn.test.stop == "target_stress" else scn.bond.tensile_strength
-        expected_ext = gauge * end_stress / scn.bond.modulus
+        arc = (n - 1) * d  # a crimped strand straightens first
+        expected_ext = gauge * end_stress / scn.bond.modulus + (arc - gauge)
         v_real = scn.test.pull_velocity
         if solver.speedup == "auto":
             duration = max(solver.quasi_static_ratio * transit, solver.min_steps * dt)
@@ -124,19 +150,19 @@ def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Contro
             speedup = float(solver.speedup)
         v_sim = v_real * speedup
         expected_steps = max(1, math.ceil(expected_ext / (v_sim * dt)))
-        spec.bc[last] = L.BC_TRANSLATION
-        spec.ext[last, L.EXT_VEL] = v_sim * spec.axis
+        spec.bc[-k:] = L.BC_TRANSLATION
+        spec.ext[-k:, L.EXT_VEL] = v_sim * spec.axis
         if solver.affine_start:
             s = (spec.pos - spec.pos[0]) @ spec.axis
             spec.vel0[:] = np.outer(v_sim * s / s[-1], spec.axis)
+            spec.vel0[:k] = 0.0
         record_every = max(1, expected_steps // solver.record_points)
         max_steps = min(solver.max_steps, 4 * expected_steps + 200 * max(1, int(transit / dt)))
         control = Control(dt=dt, damping=solver.damping, stop=STOP_CODES[scn.test.stop], max_steps=max_steps,
                           record_every=record_every, tdir=tdir, target_stress=scn.test.target_stress or 0.0,
                           area=area, load_drop=scn.test.load_drop,
                           post_break_steps=2 * max(1, int(transit / dt)))
-    else:
-        spec.bc[first] = L.BC_TRANSLATION | L.BC_ROTATION
+    else:  # cantilever and torsion: single strands (the scenario refuses bundles)
         v_real = v_sim = speedup = 0.0
         expected_ext = 0.0
         if kind == "cantilever":
@@ -159,7 +185,7 @@ def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Contro
                           static_tol=solver.static_tolerance, measure=measure)
 
     plan = Plan(
-        kind=kind, n_balls=n, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
+        kind=kind, n_balls=spec.n_balls, strands=k, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
         ball_mass_kg=float(spec.mass[0]),
         bond_kn_bar_Pa_per_m=scn.bond.modulus / d,
         bond_ks_bar_Pa_per_m=scn.bond.modulus / d / scn.bond.stiffness_ratio,

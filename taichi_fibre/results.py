@@ -122,7 +122,7 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
     fi, ff = batch.fi[f], batch.ff[f]
     nrec = int(min(fi[L.FI_REC_COUNT], batch.records.shape[1]))
     rec = batch.records[f, :nrec]
-    area = math.pi * plan.diameter_m**2 / 4.0
+    area = plan.strands * math.pi * plan.diameter_m**2 / 4.0  # all strands carry the load
     ext = rec[:, L.RC_EXT]
     force = rec[:, L.RC_FORCE]
     stress = force / area

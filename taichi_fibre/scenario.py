@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
+import numpy as np
 import yaml
 from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo,
                       field_validator, model_validator)
@@ -50,18 +51,84 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True)
 
 
+def _distribution(kind: str, quantity):
+    """A distribution of a quantity: normal truncated at a positive minimum, lognormal, or measured values."""
+
+    class Distribution(_Strict):
+        distribution: Literal["normal", "lognormal", "values"]
+        mean: quantity | None = Field(None, gt=0)
+        sd: quantity | None = Field(None, ge=0)
+        min: quantity | None = Field(None, gt=0, description="normal: truncation (default mean/10)")
+        values: list[quantity] | None = None
+
+        @model_validator(mode="after")
+        def _check(self):
+            if self.distribution == "values":
+                if not self.values or any(not v > 0 for v in self.values):
+                    raise ValueError("'values' needs a non-empty list of positive values")
+            elif self.mean is None or self.sd is None:
+                raise ValueError(f"a {self.distribution} distribution needs mean and sd")
+            return self
+
+        @property
+        def typical(self) -> float:
+            return float(np.mean(self.values)) if self.distribution == "values" else float(self.mean)
+
+        def draw(self, rng) -> float:
+            if self.distribution == "values":
+                return float(rng.choice(self.values))
+            if self.distribution == "lognormal":
+                s2 = math.log1p((self.sd / self.mean) ** 2)
+                return float(rng.lognormal(math.log(self.mean) - s2 / 2, math.sqrt(s2)))
+            lo = self.min if self.min is not None else self.mean / 10
+            for _ in range(10_000):
+                x = rng.normal(self.mean, self.sd)
+                if x >= lo:
+                    return float(x)
+            raise ValueError(f"the normal distribution hardly reaches its minimum {lo:g}")
+
+    Distribution.__name__ = Distribution.__qualname__ = f"{kind.title()}Distribution"
+    return Distribution
+
+
+LengthDistribution = _distribution("length", Length)
+PressureDistribution = _distribution("pressure", Pressure)
+
+
+class Crimp(_Strict):
+    """Initial waviness: ball centres on a sine of this amplitude and wavelength in the fibre's plane."""
+
+    amplitude: Length = Field(gt=0)
+    wavelength: Length = Field(gt=0)
+
+
+class Interface(_Strict):
+    """Bonds joining neighbouring strands of a bundle, ball to ball across."""
+
+    modulus: Pressure = Field(gt=0)
+    stiffness_ratio: float = Field(1.0, gt=0)
+    tensile_strength: Pressure = Field(gt=0)
+    shear_strength: Pressure = Field(gt=0)
+    radius_multiplier: float = Field(0.5, gt=0, le=1)
+
+
 class Fibre(_Strict):
     length: Length = Field(gt=0, description="fibre length l [m]")
-    diameter: Length = Field(gt=0, description="fibre and ball diameter D [m]")
+    diameter: Union[Length, LengthDistribution] = Field(description="fibre (strand) and ball diameter D [m]")
     density: Density = Field(1480.0, gt=0, description="fibre particle density [kg/m^3]")
     direction: tuple[float, float, float] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
+    crimp: Crimp | None = None
+    strands: int = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
 
     @field_validator("diameter")
     @classmethod
-    def _thinner_than_long(cls, diameter: float, info: ValidationInfo) -> float:
+    def _thinner_than_long(cls, diameter, info: ValidationInfo):
         length = info.data.get("length")
-        if length is not None and diameter >= length:
-            raise ValueError(f"diameter ({diameter * 1e3:g} mm) must be smaller than length ({length * 1e3:g} mm)")
+        d = diameter if isinstance(diameter, float) else diameter.typical
+        if not d > 0:
+            raise ValueError(f"must be positive, got {d}")
+        if length is not None and d >= length:
+            raise ValueError(f"diameter ({d * 1e3:g} mm) must be smaller than length ({length * 1e3:g} mm)")
         return diameter
 
     @field_validator("direction")
@@ -79,11 +146,19 @@ class Ball(_Strict):
 
 
 class Bond(_Strict):
-    modulus: Pressure = Field(gt=0, description="bond modulus E_bar [Pa]; kn_bar = E_bar / L")
+    modulus: Union[Pressure, PressureDistribution] = Field(description="bond modulus E_bar [Pa]; kn_bar = E_bar / L")
     stiffness_ratio: float = Field(1.0, gt=0, description="kn_bar/ks_bar")
-    tensile_strength: Pressure = Field(gt=0, description="sigma_c [Pa]")
+    tensile_strength: Union[Pressure, PressureDistribution] = Field(description="sigma_c [Pa] (Weibull scale when weibull_modulus is set)")
     shear_strength: Pressure = Field(gt=0, description="tau_c [Pa]")
     radius_multiplier: float = Field(1.0, gt=0, description="lambda: bond radius = lambda R")
+    weibull_modulus: float | None = Field(None, gt=0, description="per-bond strength scatter: Weibull modulus m")
+
+    @field_validator("modulus", "tensile_strength")
+    @classmethod
+    def _positive(cls, v):
+        if isinstance(v, float) and not v > 0:
+            raise ValueError(f"must be positive, got {v}")
+        return v
 
 
 class Test(_Strict):
@@ -168,8 +243,31 @@ class Scenario(_Strict):
     bond: Bond
     test: Test = Test()
     solver: Solver = Solver()
+    interface: Interface | None = None
     calibrate: Calibrate | None = None
     sweep: dict[str, Any] | None = None
+
+    @model_validator(mode="after")
+    def _bundle(self):
+        if self.fibre.strands > 1 and self.interface is None:
+            raise ValueError("fibre.strands > 1 needs an interface: block (modulus, tensile_strength, shear_strength)")
+        if self.fibre.strands > 1 and self.test.kind != "tensile":
+            raise ValueError("bundles (fibre.strands > 1) support tensile tests only")
+        return self
+
+    def distributions(self) -> dict[str, Any]:
+        """Dotted path -> distribution, for every value drawn per fibre of a population."""
+        out = {}
+        for path in ("fibre.diameter", "bond.modulus", "bond.tensile_strength"):
+            v = get_path(self, path)
+            if isinstance(v, BaseModel):
+                out[path] = v
+        return out
+
+    def draw(self, rng) -> "Scenario":
+        """One concrete fibre: every distribution replaced by a draw."""
+        values = {p: d.draw(rng) for p, d in self.distributions().items()}
+        return self.with_overrides(values) if values else self
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<override>") -> "Scenario":
         """A copy with dotted-path values replaced (and validated)."""
@@ -292,11 +390,7 @@ def resolved(scn: Scenario) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for key, info in type(model).model_fields.items():
             value = getattr(model, key)
-            kind = next((m.kind for m in info.metadata if isinstance(m, QuantityKind)), None)
-            if kind is None and info.annotation is not None:
-                # Union[Literal['auto'], Time]: look one level down
-                for arg in getattr(info.annotation, "__args__", ()):
-                    kind = next((m.kind for m in getattr(arg, "__metadata__", ()) if isinstance(m, QuantityKind)), kind)
+            kind = _kind_of(info)
             if isinstance(value, BaseModel):
                 out[key] = walk(value)
             elif kind is not None and isinstance(value, float):
@@ -325,5 +419,12 @@ def quantity_kind(dotted: str) -> str | None:
     model, key = _model_at(dotted.split("."))
     if model is None or key not in model.model_fields:
         return None
-    info = model.model_fields[key]
-    return next((m.kind for m in info.metadata if isinstance(m, QuantityKind)), None)
+    return _kind_of(model.model_fields[key])
+
+
+def _kind_of(info) -> str | None:
+    """The quantity kind of a field, looking inside Union[quantity, ...] too."""
+    kind = next((m.kind for m in info.metadata if isinstance(m, QuantityKind)), None)
+    for arg in getattr(info.annotation, "__args__", ()) if kind is None else ():
+        kind = next((m.kind for m in getattr(arg, "__metadata__", ()) if isinstance(m, QuantityKind)), kind)
+    return kind

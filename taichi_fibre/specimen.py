@@ -29,6 +29,7 @@ class Specimen:
     contacts: np.ndarray     # (c, 2) candidate pairs for the ball contact law
     contact_prop: np.ndarray  # (c, N_CONTACT_PROP)
     axis: np.ndarray         # (3,) unit fibre axis
+    strands: int = 1         # the first and the last ``strands`` balls are the two ends
     # boundary conditions, filled by the loading controller
     bc: np.ndarray = field(default=None)        # (n,) bit mask
     ext: np.ndarray = field(default=None)       # (n, 4, 3)
@@ -66,14 +67,14 @@ def perpendicular(axis: np.ndarray) -> np.ndarray:
     return t / np.linalg.norm(t)
 
 
-def bond_properties(scn: Scenario, radius_a: float, radius_b: float, length0: float) -> np.ndarray:
-    """One row of parallel-bond properties (P&C 2004; paper Eq. 3b)."""
-    rb = scn.bond.radius_multiplier * min(radius_a, radius_b)
+def bond_properties(bond, radius_a: float, radius_b: float, length0: float) -> np.ndarray:
+    """One row of parallel-bond properties (P&C 2004; paper Eq. 3b) for a ``Bond`` or ``Interface`` spec."""
+    rb = bond.radius_multiplier * min(radius_a, radius_b)
     area = math.pi * rb**2
     inertia = math.pi * rb**4 / 4.0
     polar = math.pi * rb**4 / 2.0
-    kn_bar = scn.bond.modulus / length0
-    ks_bar = kn_bar / scn.bond.stiffness_ratio
+    kn_bar = bond.modulus / length0
+    ks_bar = kn_bar / bond.stiffness_ratio
     row = np.zeros(L.N_BOND_PROP)
     row[L.BD_KNA] = kn_bar * area
     row[L.BD_KSA] = ks_bar * area
@@ -83,8 +84,8 @@ def bond_properties(scn: Scenario, radius_a: float, radius_b: float, length0: fl
     row[L.BD_INERTIA] = inertia
     row[L.BD_POLAR] = polar
     row[L.BD_RADIUS] = rb
-    row[L.BD_SIGMA_C] = scn.bond.tensile_strength
-    row[L.BD_TAU_C] = scn.bond.shear_strength
+    row[L.BD_SIGMA_C] = bond.tensile_strength
+    row[L.BD_TAU_C] = bond.shear_strength
     row[L.BD_LENGTH0] = length0
     row[L.BD_INV_AREA] = 1.0 / area
     row[L.BD_R_OVER_I] = rb / inertia
@@ -103,30 +104,93 @@ def contact_properties(scn: Scenario, radius: np.ndarray, pairs: np.ndarray) -> 
     return prop
 
 
-def build_chain(scn: Scenario) -> Specimen:
-    """The paper's virtual fibre: n equal balls in a straight line, bonded neighbours.
+def strand_offsets(k: int, spacing: float) -> np.ndarray:
+    """Cross-section positions (u, v) of k touching strands: the k hexagonal-lattice points
+    nearest the origin, centred."""
+    pts = [(a + b / 2.0, b * math.sqrt(3) / 2.0) for a in range(-4, 5) for b in range(-4, 5)]
+    pts.sort(key=lambda p: (round(p[0] ** 2 + p[1] ** 2, 9), math.atan2(p[1], p[0])))
+    uv = np.array(pts[:k]) * spacing
+    return uv - uv.mean(axis=0)
 
-    Contact candidates are every pair of balls up to two apart along the
-    chain: the only pairs a straight or moderately bent chain can bring into
-    touch (no neighbour search is done).
+
+def axial_positions(scn: Scenario, d: float) -> np.ndarray:
+    """(n, 2) ball centres along the axis and across it (in the crimp plane), spaced d along the line."""
+    length = scn.fibre.length
+    crimp = scn.fibre.crimp
+    if crimp is None:
+        n = ball_count(length, d)
+        return np.column_stack([np.arange(n) * d, np.zeros(n)])
+    x = np.linspace(0.0, length, 20_001)
+    y = crimp.amplitude * np.sin(2.0 * math.pi * x / crimp.wavelength)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    n = ball_count(arc[-1], d)
+    a = np.arange(n) * d
+    return np.column_stack([np.interp(a, arc, x), np.interp(a, arc, y)])
+
+
+def build_chain(scn: Scenario) -> Specimen:
+    """The paper's virtual fibre, and beyond: strands of equal balls, bonded neighbours.
+
+    - A strand is n balls of diameter D, n = floor(l/D) + 1 (Eq. 2), along the
+      axis, or along a sine when ``fibre.crimp`` is set (spaced D along the
+      curve, bonds stress-free in the crimped shape).
+    - ``fibre.strands: k`` lays k touching strands side by side; balls facing
+      each other across neighbouring strands are joined by interface bonds.
+      Ball index = i k + s, so the first k balls are the fixed end and the
+      last k the pulled end.
+    - ``bond.weibull_modulus: m`` draws each axial bond's tensile strength
+      from a Weibull distribution of modulus m and scale bond.tensile_strength
+      (shear strength in the same proportion), from ``seed``.
+
+    Contact candidates: balls up to two apart along a strand, and balls up to
+    one apart along neighbouring strands (no general neighbour search).
     """
     d = scn.fibre.diameter
     r = d / 2.0
-    n = ball_count(scn.fibre.length, d)
+    k = scn.fibre.strands
     axis = unit(scn.fibre.direction)
-    pos = np.outer(np.arange(n) * d, axis)
-    radius = np.full(n, r)
-    mass = np.full(n, scn.fibre.density * 4.0 / 3.0 * math.pi * r**3)
+    t1 = perpendicular(axis)
+    t2 = np.cross(axis, t1)
+    line = axial_positions(scn, d)
+    n = len(line)
+    uv = strand_offsets(k, d)
+    idx = lambda i, s: i * k + s  # noqa: E731
+    centre = np.outer(line[:, 0], axis) + np.outer(line[:, 1], t1)
+    pos = (centre[:, None, :] + uv[None, :, 0, None] * t1 + uv[None, :, 1, None] * t2).reshape(n * k, 3)
+    total = n * k
+    radius = np.full(total, r)
+    mass = np.full(total, scn.fibre.density * 4.0 / 3.0 * math.pi * r**3)
     inertia = 0.4 * mass * r**2
-    bonds = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1).astype(np.int32)
-    bond_prop = np.tile(bond_properties(scn, r, r, d), (n - 1, 1))
-    gap = [np.stack([np.arange(n - k), np.arange(k, n)], axis=1) for k in (1, 2) if n > k]
-    contacts = np.concatenate(gap).astype(np.int32)
+
+    i = np.arange(n - 1)
+    axial = np.concatenate([np.stack([idx(i, s), idx(i + 1, s)], axis=1) for s in range(k)])
+    rest = np.linalg.norm(pos[axial[:, 1]] - pos[axial[:, 0]], axis=1)
+    bond_prop = np.tile(bond_properties(scn.bond, r, r, d), (len(axial), 1))
+    if scn.fibre.crimp is not None:  # rest lengths of the crimped shape: kn_bar = E_bar / L0
+        for col in (L.BD_KNA, L.BD_KSA, L.BD_KSJ, L.BD_KNI):
+            bond_prop[:, col] *= d / rest
+        bond_prop[:, L.BD_LENGTH0] = rest
+    if scn.bond.weibull_modulus:
+        rng = np.random.default_rng(scn.seed)
+        w = rng.weibull(scn.bond.weibull_modulus, size=len(axial))
+        bond_prop[:, L.BD_SIGMA_C] = scn.bond.tensile_strength * w
+        bond_prop[:, L.BD_TAU_C] = scn.bond.shear_strength * w
+    neighbours = [(s, t) for s in range(k) for t in range(s + 1, k)
+                  if abs(np.linalg.norm(uv[s] - uv[t]) - d) < 1e-9 * d]
+    bonds, props = [axial], [bond_prop]
+    contacts = [np.stack([idx(np.arange(n - g), s), idx(np.arange(g, n), s)], axis=1)
+                for s in range(k) for g in (1, 2) if n > g]
+    for s, t in neighbours:
+        across = np.stack([idx(np.arange(n), s), idx(np.arange(n), t)], axis=1)
+        bonds.append(across)
+        props.append(np.tile(bond_properties(scn.interface, r, r, d), (n, 1)))
+        contacts += [across, np.stack([idx(i, s), idx(i + 1, t)], axis=1), np.stack([idx(i + 1, s), idx(i, t)], axis=1)]
+    contacts = np.concatenate(contacts).astype(np.int32)
     return Specimen(
         pos=pos, radius=radius, mass=mass, inertia=inertia,
-        bonds=bonds, bond_prop=bond_prop,
+        bonds=np.concatenate(bonds).astype(np.int32), bond_prop=np.concatenate(props),
         contacts=contacts, contact_prop=contact_properties(scn, radius, contacts),
-        axis=axis,
+        axis=axis, strands=k,
     )
 
 

@@ -136,8 +136,11 @@ def advance(
                     con_vec[c, CV_SHEAR] = vec3(0.0)
 
             # ---- what the test machine sees at time t ---------------------
-            f_pull = -force[last].dot(axis)  # the grip's pull on the last ball, tension +
-            f_fixed = force[b0].dot(axis)  # the bonds' pull on the fixed ball
+            f_pull = 0.0  # the grip's pull on the last balls (one per strand), tension +
+            f_fixed = 0.0  # the bonds' pull on the fixed first balls
+            for j in range(fi[f, FI_NGRIP]):
+                f_pull -= force[last - j].dot(axis)
+                f_fixed += force[b0 + j].dot(axis)
             ext_prev = ff[f, FF_EXT]
             f_prev = ff[f, FF_FORCE]
             if step > 0:
@@ -145,7 +148,10 @@ def advance(
             ff[f, FF_EXT] = ext
             ff[f, FF_FORCE] = f_pull
             ff[f, FF_FORCE_FIXED] = f_fixed
-            if f_pull > ff[f, FF_PEAK_FORCE]:
+            # the peak of a first_break test is the load the fibre carried up to its first break,
+            # not the grip's overshoot while the release wave travels back
+            counts = fi[f, FI_STOP] != STOP_FIRST_BREAK or broken_before == 0
+            if counts and f_pull > ff[f, FF_PEAK_FORCE]:
                 ff[f, FF_PEAK_FORCE] = f_pull
                 ff[f, FF_EXT_PEAK] = ext
                 ff[f, FF_WORK_PEAK] = ff[f, FF_WORK]

@@ -98,6 +98,7 @@ class Batch:
             self.fi[f, L.FI_REC_EVERY] = max(1, int(c.record_every))
             self.fi[f, L.FI_MEASURE] = c.measure
             self.fi[f, L.FI_POST_BREAK] = c.post_break_steps
+            self.fi[f, L.FI_NGRIP] = getattr(s, "strands", 1)
             self.ff[f, L.FF_DT] = c.dt
             self.ff[f, L.FF_DAMPING] = c.damping
             self.ff[f, L.FF_TARGET_STRESS] = c.target_stress

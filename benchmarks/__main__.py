@@ -100,11 +100,9 @@ def main() -> None:
     t0 = time.perf_counter()
     r = run_batch([scn])[0]
     wall = time.perf_counter() - t0
-    peak_step = int(r.steps)  # includes the post-break window
     answer = {"ours": {"elongation_mm": r.elongation_mm, "closed_form_mm": closed * 1e3,
                        "error_percent": (r.elongation_mm / (closed * 1e3) - 1) * 100,
-                       "steps_to_break": int(round(r.elongation_mm * 1e-3 / (plan.simulated_pull_velocity_m_per_s * plan.timestep_s))),
-                       "steps_total": peak_step, "wall_s_in_process": wall}}
+                       "steps_to_break": int(r.steps), "wall_s_in_process": wall}}
     if lmp is not None:
         for v, label in ((1.0, "lammps_1m_per_s"), (plan.simulated_pull_velocity_m_per_s, "lammps_our_speed")):
             t0 = time.perf_counter()
@@ -202,7 +200,7 @@ def print_table(report: dict) -> None:
     for col in ("run", "steps", "error (%)", "wall (s)"):
         t2.add_column(col, justify="right")
     o = a["ours"]
-    t2.add_row("taichi-fibre (in process, kernels warm)", f"{o['steps_to_break']} ({o['steps_total']} with the post-break window)",
+    t2.add_row("taichi-fibre (in process, kernels warm)", str(o["steps_to_break"]),
                f"{o['error_percent']:.4f}", f"{o['wall_s_in_process']:.4f}")
     for key in ("lammps_1m_per_s", "lammps_our_speed"):
         if key in a:

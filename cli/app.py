@@ -360,6 +360,75 @@ def measure(
     render.console.print(f"wrote {out_dir}/ (samples.csv, summary.json, summary.csv, curves.png)", highlight=False)
 
 
+@app.command()
+@guarded
+def population(
+    scenario: ScenarioArg,
+    count: Annotated[int, typer.Option("--count", min=1, help="virtual fibres to draw")] = 1000,
+    seed: Annotated[Optional[int], typer.Option("--seed", help="population seed [default: the scenario's seed]")] = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="fibres per batch (memory)")] = 2048,
+    reference: Annotated[Optional[str], typer.Option("--reference", help="Table 1 column to compare with: unretted or retted")] = None,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    as_json: JsonOpt = False,
+    force: ForceOpt = False,
+    resume: ResumeOpt = False,
+    quiet: QuietOpt = False,
+    arch: ArchOpt = "cpu",
+    threads: ThreadsOpt = None,
+):
+    """Draw a population of fibres from the scenario's distributions and describe it like Table 1."""
+    from taichi_fibre import output
+    from taichi_fibre.population import PopulationInterrupted, paper_curve_fractions, run_population, table1_comparison
+    from taichi_fibre.scenario import load_scenario
+
+    scn = load_scenario(scenario, set_ or [])
+    if reference not in (None, "unretted", "retted"):
+        _fail(f"--reference: must be unretted or retted, got {reference!r}", 2)
+    seed = scn.seed if seed is None else seed
+    out_dir = output.check_out_dir(out or Path("results") / f"{scn.name}-population", force, resume)
+    done = {}
+    if resume:
+        saved = output.load_partial(out_dir, "population.json")
+        if saved and (saved.get("count"), saved.get("seed")) != (count, seed):
+            _fail(f"{out_dir}: the saved population has count {saved.get('count')} and seed {saved.get('seed')}; "
+                  f"resume with the same --count and --seed", 2)
+        done = {int(i): r for i, r in (saved.get("done") or {}).items()}
+    _init(arch, threads, quiet, as_json)
+    try:
+        with render.progress(not (quiet or as_json), count - len(done), f"{scn.name} population") as update:
+            pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference, done=done)
+    except PopulationInterrupted as exc:
+        with output.staged(out_dir) as tmp:
+            output.write_partial_population(tmp, scn, count, seed, exc.rows, exc.drawn)
+        _fail(f"interrupted: kept {len(exc.rows)} of {count} fibres in {out_dir}/population.json (partial); "
+              f"rerun with --resume to complete it", 130)
+    with output.staged(out_dir) as tmp:
+        output.write_population(tmp, pop)
+    if as_json:
+        _emit_json(output.population_doc(pop))
+        return
+    rows = [[k, v["mean"], v["sd"], v["p5"], v["p50"], v["p95"]] for k, v in pop.stats.items()]
+    render.console.print(render.rows_table(f"{scn.name}: {count} virtual fibres (seed {seed})",
+                                           ["property", "mean", "SD", "p5", "p50", "p95"], rows))
+    t1 = table1_comparison(pop)
+    if t1:
+        render.console.print(render.rows_table(f"beside Table 1 of the paper ({pop.reference})",
+                                               ["property", "ours mean", "ours SD", "paper mean", "paper SD"],
+                                               [[r["property"], r["ours_mean"], r["ours_sd"], r["paper_mean"], r["paper_sd"]] for r in t1]))
+    frac = [[t, f"{v:.0%}"] for t, v in pop.curve_fractions.items()]
+    paper = paper_curve_fractions(pop)
+    title = "curve types" + (f" (paper: {', '.join(f'{k} {v:.0%}' for k, v in paper.items())})" if paper else "")
+    render.console.print(render.rows_table(title, ["type", "fraction"], frac))
+    w = pop.weibull
+    if w:
+        render.console.print(f"Weibull fit of the strengths: m = {w['modulus_m']:.3g} "
+                             f"[{w['modulus_ci95'][0]:.3g}, {w['modulus_ci95'][1]:.3g}], scale = {w['scale_MPa']:.4g} MPa "
+                             f"[{w['scale_ci95_MPa'][0]:.4g}, {w['scale_ci95_MPa'][1]:.4g}] (95 % bootstrap)", highlight=False)
+    render.console.print(f"wrote {out_dir}/ (population.csv, population.json, histograms.png, curves.png) "
+                         f"in {pop.wall_time_s:.1f} s", highlight=False)
+
+
 def main() -> None:
     app()
 

@@ -160,8 +160,7 @@ def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Contro
         max_steps = min(solver.max_steps, 4 * expected_steps + 200 * max(1, int(transit / dt)))
         control = Control(dt=dt, damping=solver.damping, stop=STOP_CODES[scn.test.stop], max_steps=max_steps,
                           record_every=record_every, tdir=tdir, target_stress=scn.test.target_stress or 0.0,
-                          area=area, load_drop=scn.test.load_drop,
-                          post_break_steps=2 * max(1, int(transit / dt)))
+                          area=area, load_drop=scn.test.load_drop)
     else:  # cantilever and torsion: single strands (the scenario refuses bundles)
         v_real = v_sim = speedup = 0.0
         expected_ext = 0.0

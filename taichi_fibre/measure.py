@@ -194,29 +194,34 @@ def modulus_window(load: np.ndarray, i_max: int) -> np.ndarray:
     return sel
 
 
-def classify(extension: np.ndarray, load: np.ndarray) -> str:
-    """linear-brittle, polynomial-brittle or gradual (paper section 2.3.1, Figure 4).
+def rise_shape(extension: np.ndarray, load: np.ndarray) -> str:
+    """'polynomial' when the rise to the maximum stiffens (the secant slope from 50 % to 100 %
+    of the maximum exceeds that from 0 to 50 % by more than 25 %), else 'linear'."""
+    i_max = int(np.argmax(load))
+    if i_max < 2:
+        return "linear"
+    peak = load[i_max]
+    rise_e, rise_f = extension[: i_max + 1], load[: i_max + 1]
+    half = int(np.clip(np.argmin(np.abs(rise_f - 0.5 * peak)), 1, i_max - 1))
+    lower = (rise_f[half] - rise_f[0]) / max(rise_e[half] - rise_e[0], 1e-30)
+    upper = (rise_f[i_max] - rise_f[half]) / max(rise_e[i_max] - rise_e[half], 1e-30)
+    return "polynomial" if upper > 1.25 * lower else "linear"
 
-    - gradual: after the maximum the load does not fall below 20 % of it within
-      an extra 5 % of the elongation at maximum (or never does): a fibre that
-      fails strand by strand;
-    - otherwise brittle; polynomial when the rise stiffens: the secant slope
-      over the upper half of the rise (50-100 % of the maximum) exceeds the
-      one over the lower half (0-50 %) by more than 25 %; linear else.
+
+def classify(extension: np.ndarray, load: np.ndarray) -> str:
+    """linear-brittle, polynomial-brittle or gradual for a measured curve (paper section 2.3.1, Figure 4).
+
+    gradual when, after the maximum, the load does not fall below 20 % of it
+    within a further 5 % of the elongation at maximum (or never does): a fibre
+    that fails strand by strand; otherwise brittle, of the ``rise_shape``.
     """
     i_max = int(np.argmax(load))
     peak, e_peak = load[i_max], extension[i_max]
     after = slice(i_max, None)
     window = extension[after] <= e_peak * 1.05 + 1e-15
-    dropped = np.nonzero(load[after][window] < 0.2 * peak)[0]
-    if len(dropped) == 0:
+    if not np.any(load[after][window] < 0.2 * peak):
         return "gradual"
-    rise_e, rise_f = extension[: i_max + 1], load[: i_max + 1]
-    half = np.searchsorted(rise_f, 0.5 * peak) if np.all(np.diff(rise_f) >= 0) else int(np.argmin(abs(rise_f - 0.5 * peak)))
-    half = int(min(max(half, 1), i_max - 1)) if i_max >= 2 else 1
-    lower = (rise_f[half] - rise_f[0]) / max(rise_e[half] - rise_e[0], 1e-30)
-    upper = (rise_f[i_max] - rise_f[half]) / max(rise_e[i_max] - rise_e[half], 1e-30)
-    return "polynomial-brittle" if upper > 1.25 * lower else "linear-brittle"
+    return f"{rise_shape(extension, load)}-brittle"
 
 
 def properties(sample: Sample, curve: Curve, density: float = DENSITY) -> Measured:

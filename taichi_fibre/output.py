@@ -260,3 +260,55 @@ def write_measurement(out: Path, m) -> None:
     from . import plots
 
     plots.group_curves(m.curves, {r.id: r.group for r in m.samples}, out / "curves.png")
+
+
+def population_doc(pop) -> dict[str, Any]:
+    from .population import paper_curve_fractions, table1_comparison
+
+    return {"count": pop.count, "seed": pop.seed, "reference": pop.reference, "stats": pop.stats,
+            "table1": table1_comparison(pop), "curve_types": pop.curve_fractions,
+            "paper_curve_types": paper_curve_fractions(pop), "weibull_strength": pop.weibull,
+            "wall_time_s": pop.wall_time_s, "partial": False}
+
+
+def population_rows(drawn, rows) -> tuple[list[str], list[list[Any]]]:
+    keys = ["max_force_N", "max_stress_MPa", "strain_percent", "elongation_mm", "work_of_rupture_mJ",
+            "modulus_GPa", "modulus_cN_per_tex", "failure_mode", "broken_bonds", "curve_type", "status"]
+    cols = ["fibre", "seed", "diameter_m", "bond_modulus_Pa", "bond_tensile_strength_Pa"] + keys
+    out = []
+    for d in drawn:
+        r = rows.get(d["fibre"]) if isinstance(rows, dict) else rows[d["fibre"]]
+        if r is None:
+            continue
+        out.append([d["fibre"], d["seed"], d["fibre.diameter"], d["bond.modulus"], d["bond.tensile_strength"]]
+                   + [r.get(k) for k in keys])
+    return cols, out
+
+
+def write_population(out: Path, pop) -> None:
+    """population.csv (one row per fibre, drawn parameters and results), population.json, histograms, curves."""
+    from . import plots
+    from .results import csv_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols, rows = population_rows(pop.drawn, pop.results)
+    atomic_write(out / "population.csv", csv_text(cols, rows))
+    atomic_write(out / "population.json", to_json({**population_doc(pop), "provenance": provenance(pop.seed)}))
+    write_resolved(out, pop.scenario)
+    plots.histograms(pop.results, ["max_force_N", "max_stress_MPa", "elongation_mm", "work_of_rupture_mJ"],
+                     out / "histograms.png", title=f"{pop.scenario.name}: {pop.count} virtual fibres")
+    plots.curve_overlay(pop.sample_curves, out / "curves.png", title=f"{pop.scenario.name}: sample of curves")
+
+
+def write_partial_population(out: Path, scn: Scenario, count: int, seed: int, rows, drawn) -> None:
+    from .results import csv_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols, table = population_rows(drawn, rows)
+    atomic_write(out / "population.csv", csv_text(cols, table))
+    doc = {"count": count, "seed": seed, "partial": True, "done": {str(i): r for i, r in rows.items()},
+           "provenance": provenance(seed)}
+    atomic_write(out / "population.json", to_json(doc))
+    write_resolved(out, scn)

@@ -84,3 +84,30 @@ def group_curves(curves: dict, groups: dict[str, str], path: Path) -> None:
     ax.legend(fontsize=7)
     _save(fig, path)
     plt.close(fig)
+
+
+def histograms(rows: list[dict], keys: list[str], path: Path, title: str) -> None:
+    import numpy as np
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.0 * len(keys), 2.8))
+    for ax, k in zip(np.atleast_1d(axes), keys):
+        v = [r[k] for r in rows if r.get(k) is not None]
+        ax.hist(v, bins=min(40, max(5, len(v) // 10)), color="C0", alpha=0.8)
+        ax.set_xlabel(k)
+    np.atleast_1d(axes)[0].set_ylabel("fibres")
+    fig.suptitle(title)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def curve_overlay(curves: list, path: Path, title: str) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.0, 3.4))
+    for c in curves:
+        ax.plot(c.extension_mm, c.force_N, lw=0.7, alpha=0.8)
+    ax.set_xlabel("extension [mm]")
+    ax.set_ylabel("force [N]")
+    ax.set_title(title)
+    _save(fig, path)
+    plt.close(fig)

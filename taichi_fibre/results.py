@@ -139,12 +139,18 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
     if scn.test.kind == "tensile" and scn.test.stop == "target_stress":
         elong = ff[L.FF_EXT_TARGET]
         extra["target_stress_MPa"] = scn.test.target_stress * 1e-6
-    modulus = initial_modulus(strain, stress, force, peak) if scn.test.kind == "tensile" else None
+    rise = rec[:, L.RC_STEP] <= fi[L.FI_PEAK_STEP]  # the curve up to the maximum force
+    modulus = initial_modulus(strain[rise], stress[rise], force[rise], peak) if scn.test.kind == "tensile" else None
     n_broken = int(fi[L.FI_N_BROKEN])
+    if scn.test.kind == "tensile":
+        extra["curve_type"] = virtual_curve_type(batch, f, curve, rise) if nrec > 2 else None
     imbalance = abs(peak - ff[L.FF_FORCE_FIXED_PEAK]) / peak if peak > 0 and scn.test.kind == "tensile" else None
     status = STATUS_NAMES[int(fi[L.FI_STATUS])]
-    if scn.test.kind == "tensile":
+    plain = scn.fibre.strands == 1 and scn.fibre.crimp is None and not scn.bond.weibull_modulus
+    if scn.test.kind == "tensile" and plain:  # the closed form holds for a straight, uniform chain
         extra["theory_elongation_mm"] = theory["elongation_m"] * 1e3
+    elif scn.test.kind == "tensile":
+        pass
     elif scn.test.kind == "cantilever":
         extra["tip_deflection_mm"] = float(rec[-1, L.RC_TIP]) * 1e3 if nrec else None
         extra["theory_tip_deflection_mm"] = theory["tip_deflection_m"] * 1e3
@@ -170,6 +176,41 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
         quasi_static_imbalance=_finite_or_none(imbalance) if imbalance is not None else None,
         wall_time_s=wall_time, extra=extra, curve=curve,
     )
+
+
+def load_path_survives_first_break(batch, f: int) -> bool | None:
+    """Whether the clamps are still joined by intact bonds with only the first broken bond removed."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    first = int(batch.fi[f, L.FI_BROKEN_BOND])
+    if first < 0:
+        return None
+    bs = batch.bond_slice(f)
+    pairs = batch.bond_balls[bs] - batch.fi[f, L.FI_BALL0]
+    keep = np.ones(len(pairs), dtype=bool)
+    keep[first] = False
+    n = int(batch.fi[f, L.FI_NBALL])
+    k = int(batch.fi[f, L.FI_NGRIP])
+    g = coo_matrix((np.ones(keep.sum()), (pairs[keep, 0], pairs[keep, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    return bool(set(label[:k]) & set(label[-k:]))
+
+
+def virtual_curve_type(batch, f: int, curve: Curve, rise: np.ndarray) -> str:
+    """The paper's three curve types for a virtual fibre.
+
+    gradual when the first break leaves the clamps joined (another strand
+    still carries load), else brittle, linear or polynomial by the shape of
+    the rise (measure.rise_shape). The load path decides rather than the
+    curve after the break: there local damping acts on fragments in motion
+    and the dynamic aftermath is no quasi-static measurement.
+    """
+    from .measure import rise_shape
+
+    if load_path_survives_first_break(batch, f):
+        return "gradual"
+    return f"{rise_shape(curve.extension_mm[rise], curve.force_N[rise])}-brittle"
 
 
 # ---------------------------------------------------------------- writers

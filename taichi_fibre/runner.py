@@ -35,7 +35,7 @@ def record_capacity(p: Prepared) -> int:
     plan, scn = p.plan, p.scenario
     ceiling = plan.max_steps // plan.record_every + 2
     if plan.kind == "tensile" and scn.test.stop != "load_drop":
-        expected = (plan.expected_steps + p.control.post_break_steps) // plan.record_every
+        expected = plan.expected_steps // plan.record_every
         return int(min(ceiling, 1.25 * expected + 16))
     return int(min(ceiling, 5 * scn.solver.record_points + 16))
 

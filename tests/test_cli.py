@@ -70,6 +70,13 @@ def test_show_prints_derived_quantities():
 
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.name)
 def test_every_scenario_file_runs(path, tmp_path):
+    from taichi_fibre.scenario import load_scenario
+
+    if load_scenario(path).distributions():
+        r = invoke("population", path, "--count", "4", "--out", tmp_path / "o", "--json")
+        assert r.exit_code == 0, r.output
+        assert json.loads(r.stdout)["count"] == 4
+        return
     r = invoke("run", path, "--out", tmp_path / "o", "--json", "--no-plot")
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["status"] == "done"

@@ -148,10 +148,7 @@ def advance(
             ff[f, FF_EXT] = ext
             ff[f, FF_FORCE] = f_pull
             ff[f, FF_FORCE_FIXED] = f_fixed
-            # the peak of a first_break test is the load the fibre carried up to its first break,
-            # not the grip's overshoot while the release wave travels back
-            counts = fi[f, FI_STOP] != STOP_FIRST_BREAK or broken_before == 0
-            if counts and f_pull > ff[f, FF_PEAK_FORCE]:
+            if f_pull > ff[f, FF_PEAK_FORCE]:
                 ff[f, FF_PEAK_FORCE] = f_pull
                 ff[f, FF_EXT_PEAK] = ext
                 ff[f, FF_WORK_PEAK] = ff[f, FF_WORK]
@@ -171,9 +168,8 @@ def advance(
                 status = DONE
             elif stop == STOP_TARGET_STRESS and fi[f, FI_N_BROKEN] > 0:
                 status = DONE
-            elif stop == STOP_FIRST_BREAK and fi[f, FI_N_BROKEN] > 0 and \
-                    step >= fi[f, FI_BREAK_STEP] + fi[f, FI_POST_BREAK]:
-                status = DONE  # after a short window that records the drop
+            elif stop == STOP_FIRST_BREAK and fi[f, FI_N_BROKEN] > 0:
+                status = DONE
             elif stop == STOP_LOAD_DROP and ff[f, FF_PEAK_FORCE] > 0.0 and \
                     f_pull < (1.0 - ff[f, FF_LOAD_DROP]) * ff[f, FF_PEAK_FORCE]:
                 status = DONE
@@ -184,12 +180,23 @@ def advance(
             first_break = broken_before == 0 and fi[f, FI_N_BROKEN] > 0
             if step % fi[f, FI_REC_EVERY] == 0 or status != RUNNING or first_break:
                 kinetic = 0.0
+                kinetic_free = 0.0  # of the degrees of freedom not prescribed
                 for i in range(b0, b0 + nb):
-                    kinetic += 0.5 * ball_prop[i, BP_MASS] * vel[i].norm_sqr() \
-                        + 0.5 * ball_prop[i, BP_INERTIA] * spin[i].norm_sqr()
+                    kt = 0.5 * ball_prop[i, BP_MASS] * vel[i].norm_sqr()
+                    kr = 0.5 * ball_prop[i, BP_INERTIA] * spin[i].norm_sqr()
+                    kinetic += kt + kr
+                    if ball_bc[i] & BC_TRANSLATION == 0:
+                        kinetic_free += kt
+                    if ball_bc[i] & BC_ROTATION == 0:
+                        kinetic_free += kr
                 tip = (pos[last] - x0_last).dot(tdir)
                 twist = rot[last].dot(axis)
-                if _finite(kinetic) == 0:
+                if step == 0:
+                    ff[f, FF_KE0] = kinetic_free
+                # energy balance of a pulled fibre: free kinetic energy <= initial + the grip's work
+                runaway = stop != STOP_STATIC and \
+                    kinetic_free > 100.0 * (ff[f, FF_KE0] + ti.abs(ff[f, FF_WORK])) + 1e-30
+                if _finite(kinetic) == 0 or runaway:
                     status = DIVERGED
                 if stop == STOP_STATIC and status == RUNNING:
                     q = tip

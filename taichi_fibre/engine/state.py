@@ -30,7 +30,6 @@ class Control:
     load_drop: float = 0.1      # STOP_LOAD_DROP
     static_tol: float = 1e-7    # STOP_STATIC
     measure: int = L.MEASURE_EXTENSION
-    post_break_steps: int = 0   # STOP_FIRST_BREAK: steps run after the first break
 
 
 def _offsets(counts: Sequence[int]) -> np.ndarray:
@@ -97,7 +96,6 @@ class Batch:
             self.fi[f, L.FI_MAX_STEPS] = c.max_steps
             self.fi[f, L.FI_REC_EVERY] = max(1, int(c.record_every))
             self.fi[f, L.FI_MEASURE] = c.measure
-            self.fi[f, L.FI_POST_BREAK] = c.post_break_steps
             self.fi[f, L.FI_NGRIP] = getattr(s, "strands", 1)
             self.ff[f, L.FF_DT] = c.dt
             self.ff[f, L.FF_DAMPING] = c.damping

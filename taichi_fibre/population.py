@@ -1,0 +1,160 @@
+"""Fibre populations: draw many virtual fibres from a scenario's distributions, run them
+as batches, and describe the population as a tensile-testing lab would (Table 1).
+
+Every random draw comes from the population seed: fibre i gets its drawn
+diameter, modulus and strength, and its own specimen seed (for per-bond
+Weibull strengths) from one numpy Generator seeded with ``seed``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .scenario import Scenario, get_path
+
+# result key -> Table 1 key of the reference data
+TABLE1_KEYS = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "strain_percent": "max_strain_percent",
+               "elongation_mm": "elongation_mm", "work_of_rupture_mJ": "work_of_rupture_mJ",
+               "modulus_cN_per_tex": "modulus_cN_per_tex"}
+STAT_KEYS = list(TABLE1_KEYS) + ["modulus_GPa", "diameter_mm"]
+CURVE_TYPES = ("linear-brittle", "polynomial-brittle", "gradual")
+
+
+@dataclass
+class Population:
+    scenario: Scenario
+    count: int
+    seed: int
+    drawn: list[dict[str, float]]             # per fibre: the drawn parameters (SI) and its seed
+    results: list[dict[str, Any]]             # per fibre: result keys + curve_type
+    sample_curves: list[Any] = field(default_factory=list)   # a few curves for the overlay plot
+    stats: dict[str, dict[str, float]] = field(default_factory=dict)
+    curve_fractions: dict[str, float] = field(default_factory=dict)
+    weibull: dict[str, Any] = field(default_factory=dict)
+    reference: str | None = None
+    wall_time_s: float = 0.0
+
+
+def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dict[str, float]]]:
+    """``count`` concrete scenarios, reproducibly from ``seed``."""
+    rng = np.random.default_rng(seed)
+    out, drawn = [], []
+    for i in range(count):
+        fibre_seed = int(rng.integers(0, 2**31 - 1))
+        concrete = scn.draw(rng).with_overrides({"seed": fibre_seed, "name": f"{scn.name}-{i:06d}"})
+        out.append(concrete)
+        drawn.append({"fibre": i, "seed": fibre_seed,
+                      **{p: float(get_path(concrete, p)) for p in ("fibre.diameter", "bond.modulus", "bond.tensile_strength")}})
+    return out, drawn
+
+
+def weibull_fit(strengths: np.ndarray, seed: int, resamples: int = 200) -> dict[str, Any]:
+    """Two-parameter Weibull fit (maximum likelihood, location 0) with 95 % bootstrap intervals."""
+    from scipy import stats
+
+    x = np.asarray(strengths, float)
+    x = x[np.isfinite(x) & (x > 0)]
+    if len(x) < 5:
+        return {}
+    m, _, scale = stats.weibull_min.fit(x, floc=0)
+    rng = np.random.default_rng(seed)
+    boot = np.array([stats.weibull_min.fit(rng.choice(x, size=len(x)), floc=0)[::2] for _ in range(resamples)])
+    lo, hi = np.percentile(boot, [2.5, 97.5], axis=0)
+    return {"modulus_m": float(m), "scale_MPa": float(scale), "modulus_ci95": [float(lo[0]), float(hi[0])],
+            "scale_ci95_MPa": [float(lo[1]), float(hi[1])], "n": int(len(x)), "bootstrap_resamples": resamples}
+
+
+def describe(values: np.ndarray) -> dict[str, float]:
+    v = np.asarray([x for x in values if x is not None], float)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return {"mean": None, "sd": None, "p5": None, "p50": None, "p95": None, "n": 0}
+    p5, p50, p95 = np.percentile(v, [5, 50, 95])
+    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else None,
+            "p5": float(p5), "p50": float(p50), "p95": float(p95), "n": int(len(v))}
+
+
+def reference_for(name: str) -> str | None:
+    low = name.lower()
+    return "unretted" if "unretted" in low else ("retted" if "retted" in low else None)
+
+
+class PopulationInterrupted(Exception):
+    """Ctrl-C during a population: ``rows`` holds the finished fibres by index."""
+
+    exit_code = 130
+
+    def __init__(self, rows: dict[int, dict[str, Any]], drawn: list[dict[str, float]]):
+        super().__init__("interrupted")
+        self.rows, self.drawn = rows, drawn
+
+
+def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048, keep_curves: int = 20,
+                   progress: Callable | None = None, reference: str | None = None,
+                   done: dict[int, dict[str, Any]] | None = None) -> Population:
+    """Draw, run in batches of ``batch_size`` (skipping the fibres in ``done``), classify every
+    curve, summarise, fit Weibull."""
+    import time
+
+    from .runner import run_batch
+
+    from .errors import Interrupted
+
+    t0 = time.perf_counter()
+    scenarios, drawn = draw(scn, count, seed)
+    rows: dict[int, dict[str, Any]] = dict(done or {})
+    curves = []
+
+    def keep(i, r):
+        rows[i] = r.as_dict()  # curve_type comes with every tensile result
+        if len(curves) < keep_curves:
+            curves.append(r.curve)
+
+    todo = [i for i in range(count) if i not in rows]
+    for start in range(0, len(todo), batch_size):
+        idx = todo[start:start + batch_size]
+        try:
+            batch = run_batch([scenarios[i] for i in idx], [scn.name] * len(idx), progress=progress)
+        except Interrupted as exc:
+            for i, r in zip(idx, exc.results):
+                if r is not None:
+                    keep(i, r)
+            raise PopulationInterrupted(rows, drawn) from None
+        for i, r in zip(idx, batch):
+            keep(i, r)
+    results = [rows[i] for i in range(count)]
+    pop = Population(scn, count, seed, drawn, results, curves, reference=reference or reference_for(scn.name))
+    pop.stats = {k: describe([r.get(k) for r in results]) for k in STAT_KEYS}
+    types = [r["curve_type"] for r in results]
+    pop.curve_fractions = {t: types.count(t) / len(types) for t in CURVE_TYPES}
+    pop.weibull = weibull_fit(np.array([r["max_stress_MPa"] for r in results]), seed)
+    pop.wall_time_s = time.perf_counter() - t0
+    return pop
+
+
+def table1_comparison(pop: Population) -> list[dict[str, Any]]:
+    """Rows of ours (mean, SD) beside the paper's Table 1 for the matching fibre."""
+    from . import reference
+
+    if pop.reference is None:
+        return []
+    t1 = reference.sadek2014()["table1_measured"][pop.reference]
+    rows = []
+    for ours, theirs in TABLE1_KEYS.items():
+        s = pop.stats[ours]
+        rows.append({"property": ours, "ours_mean": s["mean"], "ours_sd": s["sd"],
+                     "paper_mean": t1[theirs]["mean"], "paper_sd": t1[theirs]["sd"]})
+    return rows
+
+
+def paper_curve_fractions(pop: Population) -> dict[str, float] | None:
+    from . import reference
+
+    if pop.reference is None:
+        return None
+    ct = reference.sadek2014()["table1_measured"][pop.reference]["curve_types"]
+    if pop.reference == "unretted":
+        return {"brittle (linear or polynomial)": ct["brittle_linear_or_polynomial"], "gradual": ct["gradual_failure"]}
+    return {"linear-brittle": ct["brittle_linear"], "gradual": ct["gradual_failure"]}

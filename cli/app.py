@@ -28,6 +28,18 @@ ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, help="CPU
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="complete an interrupted run in --out, keeping its finished points")]
 
 
+@app.callback()
+def _options(
+    plot_format: Annotated[str, typer.Option("--plot-format", help="figures as png, svg or pdf")] = "png",
+):
+    """Virtual tensile tests of natural fibres with the discrete element method."""
+    if plot_format not in ("png", "svg", "pdf"):
+        _fail(f"--plot-format: choose png, svg or pdf, not {plot_format!r}", 2)
+    from taichi_fibre import plots
+
+    plots.FORMAT = plot_format
+
+
 def _fail(message: str, code: int) -> None:
     render.err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
@@ -154,6 +166,10 @@ def calibrate(
     two_targets: Annotated[bool, typer.Option("--two-targets", help="bond.modulus and bond.tensile_strength from stress and elongation, with breakage")] = False,
     measured_file: Annotated[Optional[Path], typer.Option("--measured", help="summary.json of 'fibre measure': take the targets from it")] = None,
     group: Annotated[Optional[str], typer.Option("--group", help="the group of --measured to calibrate against")] = None,
+    population: Annotated[bool, typer.Option("--population", help="fit a population's Weibull strengths, bond modulus and diameter SD to Table 1 means and SDs")] = False,
+    count: Annotated[int, typer.Option("--count", min=10, help="--population: fibres per evaluation")] = 150,
+    max_evaluations: Annotated[int, typer.Option("--max-evaluations", min=5, help="--population: populations to try")] = 150,
+    reference: Annotated[Optional[str], typer.Option("--reference", help="--population: Table 1 column, unretted or retted")] = None,
     set_: SetOpt = None,
     out: OutOpt = None,
     as_json: JsonOpt = False,
@@ -170,6 +186,9 @@ def calibrate(
 
     scn = load_scenario(scenario, set_ or [])
     src = str(scenario)
+    if population:
+        return _calibrate_population(scn, src, count, max_evaluations, reference, measured_file, group, out, as_json,
+                                     force, quiet, arch, threads)
     raw_spec = scn.calibrate.model_dump() if scn.calibrate else {}
     for key, value in (("parameter", parameter), ("tolerance_percent", tolerance)):
         if value is not None:
@@ -221,6 +240,49 @@ def calibrate(
     values = ", ".join(f"{k} = {v:.6g}" for k, v in cal.calibrated.items())
     render.console.print(f"calibrated: {values}; RE = {cal.best.relative_error_percent:.3g} %", highlight=False)
     render.console.print(f"wrote {out_dir}/ (calibration.json, calibration.csv, calibration.png)", highlight=False)
+
+
+def _calibrate_population(scn, src, count, max_evaluations, reference, measured_file, group, out, as_json, force,
+                          quiet, arch, threads):
+    from taichi_fibre import output
+    from taichi_fibre.measure import targets_from_summary
+    from taichi_fibre.population import FIT_STATS, fit_population, reference_for, table1_targets
+
+    if measured_file is not None:
+        if group is None:
+            _fail("--measured needs --group (e.g. --group unretted)", 2)
+        summary = output.load_partial(measured_file.parent, measured_file.name)
+        if not summary:
+            _fail(f"{measured_file}: file not found", 2)
+        targets_from_summary(summary, group, str(measured_file))  # checks the group
+        g = summary["groups"][group]
+        keys = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "elongation_mm": "elongation_mm"}
+        targets = {k: {"mean": g[v]["mean"], "sd": g[v]["sd"]} for k, v in keys.items()}
+    else:
+        fibre = reference or reference_for(scn.name)
+        if fibre not in ("unretted", "retted"):
+            _fail(f"{src}: --population needs --reference unretted|retted or --measured SUMMARY --group G", 2)
+        targets = table1_targets(fibre)
+    out_dir = output.check_out_dir(out or Path("results") / f"{scn.name}-population-fit", force)
+    _init(arch, threads, quiet, as_json)
+    fit = fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations)
+    doc = {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets, "simulated": fit.simulated,
+           "errors_percent": fit.errors_percent, "worst_error_percent": fit.worst_percent,
+           "within_10_percent": fit.worst_percent <= 10.0, "evaluations": fit.evaluations, "count": fit.count,
+           "seed": fit.seed}
+    with output.staged(out_dir) as tmp:
+        from taichi_fibre.results import atomic_write, to_json
+
+        atomic_write(tmp / "calibration.json", to_json({**doc, "provenance": output.provenance(scn.seed)}))
+        output.write_resolved(tmp, scn)
+    if as_json:
+        _emit_json(doc)
+        return
+    rows = [[k, q, fit.targets[k][q], fit.simulated[k][q], fit.errors_percent[k][q]] for k in FIT_STATS for q in ("mean", "sd")]
+    render.console.print(render.rows_table(f"{scn.name}: population fit ({fit.evaluations} populations of {count})",
+                                           ["statistic", "", "target", "simulated", "error [%]"], rows))
+    render.console.print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in fit.parameters.items()), highlight=False)
+    render.console.print(f"wrote {out_dir}/calibration.json", highlight=False)
 
 
 @app.command()
@@ -427,6 +489,52 @@ def population(
                              f"[{w['scale_ci95_MPa'][0]:.4g}, {w['scale_ci95_MPa'][1]:.4g}] (95 % bootstrap)", highlight=False)
     render.console.print(f"wrote {out_dir}/ (population.csv, population.json, histograms.png, curves.png) "
                          f"in {pop.wall_time_s:.1f} s", highlight=False)
+
+
+@app.command()
+@guarded
+def init(
+    path: Annotated[Optional[Path], typer.Argument(help="scenario file to write [default: scenarios/<name>.yaml]")] = None,
+    defaults: Annotated[bool, typer.Option("--defaults", help="no prompts: the unretted fibre of the paper")] = False,
+    force: ForceOpt = False,
+):
+    """Write a scenario file, asking for the fibre and the test (Table 2 values as defaults)."""
+    import yaml
+
+    from taichi_fibre import reference
+    from taichi_fibre.results import atomic_write
+    from taichi_fibre.scenario import validate
+
+    presets = {}
+    for fibre in ("unretted", "retted"):
+        raw = reference.paper_inputs(fibre)
+        t3 = reference.sadek2014()["table3_calibration"][fibre]
+        raw["bond"]["modulus"] = f"{t3['selected_E_bar_Pa']:.4g} Pa"
+        presets[fibre] = raw
+
+    def ask(text, default, kind=str):
+        return default if defaults else typer.prompt(text, default=default, type=kind)
+
+    kind = ask("fibre type (unretted, retted, custom)", "unretted")
+    if kind not in ("unretted", "retted", "custom"):
+        _fail(f"fibre type: choose unretted, retted or custom, not {kind!r}", 2)
+    raw = presets["unretted" if kind == "custom" else kind]
+    raw["name"] = ask("scenario name", kind if kind != "custom" else "custom")
+    raw["fibre"]["length"] = ask("fibre length", raw["fibre"]["length"])
+    raw["fibre"]["diameter"] = ask("fibre diameter", raw["fibre"]["diameter"])
+    if kind == "custom":
+        for key, text in (("modulus", "bond modulus"), ("tensile_strength", "bond tensile strength"),
+                          ("shear_strength", "bond shear strength")):
+            raw["bond"][key] = ask(text, raw["bond"][key])
+    raw["test"]["pull_velocity"] = ask("pull velocity", raw["test"]["pull_velocity"])
+    raw["test"]["stop"] = ask("stop rule (first_break, load_drop)", "first_break")
+    scn = validate(raw, "fibre init")  # refuse to write anything invalid
+    target = path or Path("scenarios") / f"{scn.name}.yaml"
+    if target.exists() and not force:
+        _fail(f"{target}: exists; use --force to overwrite it", 2)
+    text = f"# written by fibre init ({kind} fibre)\n" + yaml.safe_dump(raw, sort_keys=False)
+    atomic_write(target, text)
+    render.console.print(f"wrote {target}; run it with: fibre run {target}", highlight=False)
 
 
 def main() -> None:

@@ -14,21 +14,38 @@ def _pyplot():
     return plt
 
 
+FORMAT = "png"  # png, svg or pdf: set once by the caller (the CLI's --plot-format)
+
+
 def _save(fig, path: Path) -> None:
-    """Save through a temporary name and a rename (no half-written figure)."""
+    """Save in FORMAT through a temporary name and a rename (no half-written figure)."""
     import os
 
-    path = Path(path)
+    path = Path(path).with_suffix(f".{FORMAT}")
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     fig.savefig(tmp, bbox_inches="tight")
     os.replace(tmp, path)
 
 
+def paper_band(name: str) -> tuple[float, float] | None:
+    """The measured elongation mean +- SD of Table 1 [mm] for a scenario named after a paper fibre."""
+    from .population import reference_for
+    from .reference import sadek2014
+
+    fibre = reference_for(name)
+    if fibre is None:
+        return None
+    e = sadek2014()["table1_measured"][fibre]["elongation_mm"]
+    return (e["mean"] - e["sd"], e["mean"] + e["sd"])
+
+
 def load_extension(result, path: Path, band: tuple[float, float] | None = None) -> None:
     """Load-extension curve with the failure (maximum force) marked, as the paper's Figures 4 and 7.
 
-    ``band`` optionally shades a measured elongation range [mm].
+    ``band`` shades a measured elongation range [mm] (default: Table 1's mean +- SD
+    when the scenario is named after a paper fibre).
     """
+    band = band or paper_band(result.name)
     plt = _pyplot()
     c = result.curve
     fig, ax = plt.subplots(figsize=(5.0, 3.4))
@@ -37,7 +54,7 @@ def load_extension(result, path: Path, band: tuple[float, float] | None = None) 
     ax.plot([result.elongation_mm], [result.max_force_N], marker="v", color="k", ls="none",
             label=f"maximum: {result.max_force_N:.3g} N at {result.elongation_mm:.3g} mm")
     if band is not None:
-        ax.axvspan(band[0], band[1], color="0.85", zorder=0, label="measured elongation (mean ± SD)")
+        ax.axvspan(band[0], band[1], color="0.85", zorder=0, label="measured elongation, Table 1 (mean ± SD)")
     ax.set_xlabel("extension [mm]")
     ax.set_ylabel("force [N]")
     ax.set_title(f"{result.name}: {result.kind} test ({result.failure_mode} failure)" if result.failure_mode != "none"

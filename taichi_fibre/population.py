@@ -93,7 +93,7 @@ class PopulationInterrupted(Exception):
 
 def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048, keep_curves: int = 20,
                    progress: Callable | None = None, reference: str | None = None,
-                   done: dict[int, dict[str, Any]] | None = None) -> Population:
+                   done: dict[int, dict[str, Any]] | None = None, fit_weibull: bool = True) -> Population:
     """Draw, run in batches of ``batch_size`` (skipping the fibres in ``done``), classify every
     curve, summarise, fit Weibull."""
     import time
@@ -129,7 +129,8 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
     pop.stats = {k: describe([r.get(k) for r in results]) for k in STAT_KEYS}
     types = [r["curve_type"] for r in results]
     pop.curve_fractions = {t: types.count(t) / len(types) for t in CURVE_TYPES}
-    pop.weibull = weibull_fit(np.array([r["max_stress_MPa"] for r in results]), seed)
+    if fit_weibull:
+        pop.weibull = weibull_fit(np.array([r["max_stress_MPa"] for r in results]), seed)
     pop.wall_time_s = time.perf_counter() - t0
     return pop
 
@@ -158,3 +159,83 @@ def paper_curve_fractions(pop: Population) -> dict[str, float] | None:
     if pop.reference == "unretted":
         return {"brittle (linear or polynomial)": ct["brittle_linear_or_polynomial"], "gradual": ct["gradual_failure"]}
     return {"linear-brittle": ct["brittle_linear"], "gradual": ct["gradual_failure"]}
+
+
+# ------------------------------------------------------------------ fitting a population to Table 1
+FIT_STATS = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "elongation_mm": "elongation_mm"}
+FIT_PARAMETERS = ("bond.weibull_modulus", "bond.tensile_strength", "bond.modulus")
+
+
+@dataclass
+class PopulationFit:
+    parameters: dict[str, float]
+    targets: dict[str, dict[str, float]]      # stat -> mean, sd
+    simulated: dict[str, dict[str, float]]
+    errors_percent: dict[str, dict[str, float]]
+    evaluations: int
+    count: int
+    seed: int
+
+    @property
+    def worst_percent(self) -> float:
+        return max(abs(v) for e in self.errors_percent.values() for v in e.values())
+
+
+def table1_targets(fibre: str) -> dict[str, dict[str, float]]:
+    from . import reference
+
+    t1 = reference.sadek2014()["table1_measured"][fibre]
+    return {ours: {"mean": t1[theirs]["mean"], "sd": t1[theirs]["sd"]} for ours, theirs in FIT_STATS.items()}
+
+
+def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: int = 200, seed: int = 1,
+                   max_evaluations: int = 80, progress: Callable | None = None) -> PopulationFit:
+    """Fit the Weibull modulus and scale of the bond strengths, the bond modulus and (for a
+    normal diameter distribution) the diameter SD, so that the population's means and SDs of
+    maximum load, maximum stress and elongation match ``targets``.
+
+    Nelder-Mead on the logarithms of the parameters, minimising the sum of
+    squared relative errors of the six statistics; every evaluation is a
+    population of ``count`` fibres drawn with the same ``seed`` (common random
+    numbers: a parameter change moves the same fibres).
+    """
+    from scipy.optimize import minimize
+
+    names = list(FIT_PARAMETERS)
+    x0 = [base.bond.weibull_modulus or 3.0, _typical(base.bond.tensile_strength), _typical(base.bond.modulus)]
+    diameter = base.fibre.diameter
+    if not isinstance(diameter, float) and diameter.distribution == "normal" and diameter.sd > 0:
+        names.append("fibre.diameter.sd")
+        x0.append(diameter.sd)
+    seen: dict[tuple, dict] = {}
+
+    def scenario_for(x):
+        v = dict(zip(names, np.exp(x)))
+        over = {"bond.weibull_modulus": float(v["bond.weibull_modulus"]),
+                "bond.tensile_strength": float(v["bond.tensile_strength"]),
+                "bond.shear_strength": float(v["bond.tensile_strength"]), "bond.modulus": float(v["bond.modulus"])}
+        if "fibre.diameter.sd" in v:
+            over["fibre.diameter"] = {**diameter.model_dump(), "sd": float(v["fibre.diameter.sd"])}
+        return base.with_overrides(over), {k: float(val) for k, val in v.items()}
+
+    def stats_for(x):
+        key = tuple(np.round(x, 12))
+        if key not in seen:
+            pop = run_population(scenario_for(x)[0], count, seed, progress=progress, fit_weibull=False)
+            seen[key] = {k: pop.stats[k] for k in FIT_STATS}
+        return seen[key]
+
+    def objective(x):
+        st = stats_for(x)
+        return sum(((st[k][q] - targets[k][q]) / targets[k][q]) ** 2 for k in FIT_STATS for q in ("mean", "sd"))
+
+    res = minimize(objective, np.log(x0), method="Nelder-Mead",
+                   options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6})
+    best = stats_for(res.x)
+    errors = {k: {q: (best[k][q] - targets[k][q]) / targets[k][q] * 100.0 for q in ("mean", "sd")} for k in FIT_STATS}
+    sim = {k: {"mean": best[k]["mean"], "sd": best[k]["sd"]} for k in FIT_STATS}
+    return PopulationFit(scenario_for(res.x)[1], targets, sim, errors, len(seen), count, seed)
+
+
+def _typical(v) -> float:
+    return float(v) if isinstance(v, float) else v.typical

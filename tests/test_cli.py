@@ -80,3 +80,38 @@ def test_every_scenario_file_runs(path, tmp_path):
     r = invoke("run", path, "--out", tmp_path / "o", "--json", "--no-plot")
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["status"] == "done"
+
+
+def test_init_defaults_writes_a_valid_scenario(tmp_path):
+    from taichi_fibre.scenario import load_scenario
+
+    target = tmp_path / "mine.yaml"
+    r = invoke("init", target, "--defaults")
+    assert r.exit_code == 0, r.output
+    scn = load_scenario(target)
+    assert scn.fibre.diameter == 0.34e-3 and scn.bond.modulus == 1.02e10
+    assert invoke("init", target, "--defaults").exit_code == 2  # no overwrite without --force
+
+
+def test_init_prompts(tmp_path):
+    from taichi_fibre.scenario import load_scenario
+
+    target = tmp_path / "r.yaml"
+    answers = "retted\nmy_retted\n30 mm\n\n\nload_drop\n"
+    r = runner.invoke(app, ["init", str(target)], input=answers)
+    assert r.exit_code == 0, r.output
+    scn = load_scenario(target)
+    assert scn.name == "my_retted" and scn.fibre.length == 0.03 and scn.fibre.diameter == 0.3e-3
+    assert scn.test.stop == "load_drop"
+    bad = runner.invoke(app, ["init", str(tmp_path / "x.yaml")], input="custom\nc\n-3 mm\n\n\n\n\n\n\n")
+    assert bad.exit_code == 2 and not (tmp_path / "x.yaml").exists()
+
+
+def test_plot_format_svg(tmp_path):
+    r = invoke("--plot-format", "svg", "run", SCENARIOS / "retted.yaml", "--out", tmp_path / "o")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "o" / "curve.svg").read_text().lstrip().startswith("<?xml")
+    from taichi_fibre import plots
+
+    plots.FORMAT = "png"
+    assert invoke("--plot-format", "gif", "run", SCENARIOS / "retted.yaml", "--out", tmp_path / "p").exit_code == 2

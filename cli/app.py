@@ -93,6 +93,8 @@ def run(
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="write curve.png")] = True,
+    vtk: Annotated[bool, typer.Option("--vtk", help="write balls and bonds as ParaView .pvd time series into OUT/vtk/")] = False,
+    vtk_every: Annotated[Optional[int], typer.Option("--vtk-every", min=1, help="steps between VTK snapshots [default: about 40 snapshots]")] = None,
 ):
     """Run one virtual test and write result.json, curve.csv, curve.png, scenario.resolved.yaml."""
     from taichi_fibre import output
@@ -103,16 +105,31 @@ def run(
     out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
     plan = prepare_all([scn], [str(scenario)])[0].plan  # validates time step and the like before any work
     _init(arch, threads, quiet, as_json)
-    with render.progress(not (quiet or as_json), 1, scn.name) as update:
-        result = run_batch([scn], [str(scenario)], progress=update)[0]
     with output.staged(out_dir) as tmp:
+        series, chunk = None, 20_000
+        if vtk:
+            from taichi_fibre.vtk import VtkSeries
+
+            series = VtkSeries(tmp / "vtk")
+            chunk = vtk_every or max(1, plan.expected_steps // 40)
+        with render.progress(not (quiet or as_json), 1, scn.name) as update:
+            def on_chunk(batch):
+                if series is not None:
+                    series.snapshot(batch)
+                if update is not None:
+                    update(batch)
+
+            result = run_batch([scn], [str(scenario)], progress=on_chunk, chunk_steps=chunk)[0]
+        if series is not None:
+            series.close()
         output.write_run(tmp, result, scn, plan, plot=plot)
     if as_json:
         _emit_json(result.as_dict())
     else:
         render.console.print(render.result_table(result))
         render.console.print(f"wrote {out_dir}/ (result.json, curve.csv, scenario.resolved.yaml"
-                             f"{', curve.png' if plot and result.kind == 'tensile' else ''})", highlight=False)
+                             f"{', curve.png' if plot and result.kind == 'tensile' else ''}"
+                             f"{', vtk/balls.pvd, vtk/bonds.pvd' if vtk else ''})", highlight=False)
 
 
 @app.command()
@@ -430,6 +447,7 @@ def population(
     seed: Annotated[Optional[int], typer.Option("--seed", help="population seed [default: the scenario's seed]")] = None,
     batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="fibres per batch (memory)")] = 2048,
     reference: Annotated[Optional[str], typer.Option("--reference", help="Table 1 column to compare with: unretted or retted")] = None,
+    scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Dask scheduler address (tcp://HOST:PORT): run the batches on its workers")] = None,
     set_: SetOpt = None,
     out: OutOpt = None,
     as_json: JsonOpt = False,
@@ -459,7 +477,8 @@ def population(
     _init(arch, threads, quiet, as_json)
     try:
         with render.progress(not (quiet or as_json), count - len(done), f"{scn.name} population") as update:
-            pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference, done=done)
+            pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference, done=done,
+                                 scheduler=scheduler)
     except PopulationInterrupted as exc:
         with output.staged(out_dir) as tmp:
             output.write_partial_population(tmp, scn, count, seed, exc.rows, exc.drawn)

@@ -93,7 +93,8 @@ class PopulationInterrupted(Exception):
 
 def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048, keep_curves: int = 20,
                    progress: Callable | None = None, reference: str | None = None,
-                   done: dict[int, dict[str, Any]] | None = None, fit_weibull: bool = True) -> Population:
+                   done: dict[int, dict[str, Any]] | None = None, fit_weibull: bool = True,
+                   scheduler: str | None = None) -> Population:
     """Draw, run in batches of ``batch_size`` (skipping the fibres in ``done``), classify every
     curve, summarise, fit Weibull."""
     import time
@@ -113,6 +114,12 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
             curves.append(r.curve)
 
     todo = [i for i in range(count) if i not in rows]
+    if scheduler is not None:  # batches on a Dask cluster
+        from .distributed import run_batches
+
+        for i, r in zip(todo, run_batches([scenarios[i] for i in todo], [scn.name] * len(todo), scheduler, batch_size)):
+            keep(i, r)
+        todo = []
     for start in range(0, len(todo), batch_size):
         idx = todo[start:start + batch_size]
         try:

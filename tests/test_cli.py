@@ -115,3 +115,19 @@ def test_plot_format_svg(tmp_path):
 
     plots.FORMAT = "png"
     assert invoke("--plot-format", "gif", "run", SCENARIOS / "retted.yaml", "--out", tmp_path / "p").exit_code == 2
+
+
+def test_vtk_time_series(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    r = invoke("run", SCENARIOS / "retted.yaml", "--out", tmp_path / "o", "--vtk", "--vtk-every", "500", "--no-plot")
+    assert r.exit_code == 0, r.output
+    vtk = tmp_path / "o" / "vtk"
+    for series in ("balls", "bonds"):
+        sets = ET.parse(vtk / f"{series}.pvd").getroot().iter("DataSet")
+        files = [d.get("file") for d in sets]
+        assert len(files) >= 7
+        assert all((vtk / f).is_file() for f in files)
+    text = (vtk / "bonds_00000.vtu").read_bytes()
+    for field in (b"normal_stress", b"shear_stress", b"broken"):
+        assert field in text

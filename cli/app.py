@@ -556,6 +556,38 @@ def init(
     render.console.print(f"wrote {target}; run it with: fibre run {target}", highlight=False)
 
 
+@app.command()
+@guarded
+def animate(
+    scenario: ScenarioArg,
+    out: Annotated[Path, typer.Option("--out", help="the animation, .gif (or .mp4 with ffmpeg)")] = Path("results/animation.gif"),
+    frames: Annotated[int, typer.Option("--frames", min=2, max=2000, help="about this many frames")] = 60,
+    magnify: Annotated[float, typer.Option("--magnify", min=1.0, help="displacement magnification")] = 10.0,
+    set_: SetOpt = None,
+    force: ForceOpt = False,
+    arch: ArchOpt = "cpu",
+    threads: ThreadsOpt = None,
+):
+    """Render a virtual test: the fibre stretching and breaking, bonds coloured by stress."""
+    from taichi_fibre.animate import Frames, render as render_animation
+    from taichi_fibre.runner import prepare_all, run_batch
+    from taichi_fibre.scenario import load_scenario
+
+    scn = load_scenario(scenario, set_ or [])
+    if out.exists() and not force:
+        _fail(f"{out}: exists; use --force to overwrite it", 2)
+    if out.suffix not in (".gif", ".mp4"):
+        _fail(f"{out}: the animation must be a .gif or .mp4 file", 2)
+    p = prepare_all([scn], [str(scenario)])[0]
+    _init(arch, threads, True, False)
+    shots = Frames()
+    result = run_batch([scn], [str(scenario)], progress=shots, chunk_steps=max(1, p.plan.expected_steps // frames))[0]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    render_animation(shots, p.specimen.axis, scn.bond.tensile_strength, out, magnify=magnify)
+    render.console.print(f"wrote {out} ({len(shots.positions)} frames; {result.failure_mode} failure at "
+                         f"{result.elongation_mm:.4g} mm)", highlight=False)
+
+
 def main() -> None:
     app()
 

@@ -131,3 +131,15 @@ def test_vtk_time_series(tmp_path):
     text = (vtk / "bonds_00000.vtu").read_bytes()
     for field in (b"normal_stress", b"shear_stress", b"broken"):
         assert field in text
+
+
+def test_animate_gif(tmp_path):
+    from PIL import Image
+
+    gif = tmp_path / "a.gif"
+    r = invoke("animate", SCENARIOS / "unretted.yaml", "--out", gif, "--frames", "6", "--set", "fibre.length=3 mm")
+    assert r.exit_code == 0, r.output
+    assert Image.open(gif).n_frames >= 5
+    assert invoke("animate", SCENARIOS / "unretted.yaml", "--out", gif).exit_code == 2  # exists
+    bad = invoke("animate", SCENARIOS / "unretted.yaml", "--out", tmp_path / "a.avi")
+    assert bad.exit_code == 2 and ".gif or .mp4" in bad.stderr

@@ -128,3 +128,13 @@ def test_cli_population(tmp_path):
     again = runner.invoke(app, ["population", str(SCENARIOS / "population_unretted.yaml"), "--count", "40",
                                 "--seed", "3", "--out", str(tmp_path / "q"), "--json"])
     assert json.loads(again.stdout)["stats"] == doc["stats"]
+
+
+@pytest.mark.slow
+def test_population_fit_matches_table1_within_10_percent(tmp_path):
+    """fibre calibrate --population: means and SDs of load, stress and elongation within 10 % (minutes)."""
+    r = runner.invoke(app, ["calibrate", str(SCENARIOS / "population_unretted.yaml"), "--population", "--count", "100",
+                            "--out", str(tmp_path / "fit"), "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["within_10_percent"], doc["errors_percent"]

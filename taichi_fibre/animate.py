@@ -1,0 +1,95 @@
+"""Animations of a virtual test: bonds coloured by normal stress, displacements magnified."""
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .engine import layout as L
+from .errors import FibreError
+
+
+@dataclass
+class Frames:
+    """Snapshots of fibre 0 of a batch, taken between kernel launches."""
+
+    pos0: np.ndarray | None = None
+    pairs: np.ndarray | None = None
+    positions: list[np.ndarray] = field(default_factory=list)
+    stress: list[np.ndarray] = field(default_factory=list)    # bond normal stress [Pa], NaN once broken
+    time: list[float] = field(default_factory=list)
+    force: list[float] = field(default_factory=list)
+
+    def __call__(self, batch) -> None:
+        bs, ks = batch.ball_slice(0), batch.bond_slice(0)
+        if self.pos0 is None:
+            self.pos0 = batch.pos0[bs].copy()
+            self.pairs = batch.bond_balls[ks] - batch.fi[0, L.FI_BALL0]
+        self.positions.append(batch.pos[bs].copy())
+        s = batch.bond_scal[ks, L.BS_NORMAL] / batch.bond_prop[ks, L.BD_AREA]
+        self.stress.append(np.where(batch.bond_broken[ks] != 0, np.nan, s))
+        self.time.append(float(batch.ff[0, L.FF_TIME]))
+        self.force.append(float(batch.ff[0, L.FF_FORCE]))
+
+
+def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnify: float = 10.0, fps: int = 12) -> None:
+    """Write a GIF (Pillow) or MP4 (needs ffmpeg) of the fibre in its own plane.
+
+    The colour scale runs from 0 to the largest bond stress reached; broken bonds are not drawn.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+    from matplotlib.collections import LineCollection
+
+    from .specimen import perpendicular
+
+    path = Path(path)
+    if path.suffix not in (".gif", ".mp4"):
+        raise FibreError(f"{path}: the animation must be a .gif or .mp4 file")
+    if path.suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise FibreError(f"{path}: MP4 needs ffmpeg on the PATH; write a .gif instead")
+    if not frames.positions:
+        raise FibreError("no frames were recorded")
+    t1 = perpendicular(axis)
+
+    def plane(p):
+        u = frames.pos0 @ axis + magnify * ((p - frames.pos0) @ axis)
+        v = frames.pos0 @ t1 + magnify * ((p - frames.pos0) @ t1)
+        return np.column_stack([u, v]) * 1e3
+
+    fig, ax = plt.subplots(figsize=(7.0, 2.8))
+    first = plane(frames.positions[0])
+    lines = LineCollection(first[frames.pairs], cmap="viridis", linewidths=4)
+    top = np.nanmax([np.nanmax(s) if np.isfinite(s).any() else 0.0 for s in frames.stress])
+    lines.set_clim(0.0, max(top, 1e-9 * strength) * 1e-6)
+    ax.add_collection(lines)
+    dots, = ax.plot(first[:, 0], first[:, 1], "o", ms=1.2, color="0.2")
+    span = np.concatenate([plane(p) for p in (frames.positions[0], frames.positions[-1])])
+    pad = 0.05 * np.ptp(span[:, 0]) + 1e-3
+    ax.set_xlim(span[:, 0].min() - pad, span[:, 0].max() + pad)
+    ax.set_ylim(span[:, 1].min() - 1.0, span[:, 1].max() + 1.0)
+    ax.set_xlabel(f"position along the fibre [mm] (displacements x{magnify:g})")
+    fig.colorbar(lines, ax=ax, label="bond normal stress [MPa]")
+    ax.set_ylabel("across [mm]")
+    title = ax.set_title("")
+    fig.tight_layout()
+
+    def draw(k):
+        p = plane(frames.positions[k])
+        lines.set_segments(p[frames.pairs])
+        lines.set_array(frames.stress[k] * 1e-6)
+        dots.set_data(p[:, 0], p[:, 1])
+        title.set_text(f"t = {frames.time[k] * 1e6:.2f} us (simulated), force {frames.force[k]:.3g} N")
+        return lines, dots, title
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(frames.positions), blit=False)
+    writer = animation.PillowWriter(fps=fps) if path.suffix == ".gif" else animation.FFMpegWriter(fps=fps)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    anim.save(tmp, writer=writer)
+    tmp.replace(path)
+    plt.close(fig)

@@ -68,11 +68,24 @@ def guarded(fn):
     return wrapper
 
 
-def _init(arch: str, threads: int | None, quiet: bool, as_json: bool):
+def _init(arch: str, threads: int | None):
+    """The one explicit Taichi init of a command (refuses a missing backend)."""
     from taichi_fibre.engine import runtime
 
-    rt = runtime.init(arch=arch, threads=threads)
-    return rt
+    return runtime.init(arch=arch, threads=threads)
+
+
+def _measured_group(measured_file: Path, group: str | None) -> tuple[dict, dict]:
+    """The summary.json of `fibre measure` and the named group in it."""
+    from taichi_fibre.measure import targets_from_summary
+    from taichi_fibre.output import load_partial
+
+    if group is None:
+        _fail("--measured needs --group (e.g. --group unretted)", 2)
+    summary = load_partial(measured_file.parent, measured_file.name)
+    if not summary:
+        _fail(f"{measured_file}: file not found", 2)
+    return targets_from_summary(summary, group, str(measured_file)), summary["groups"][group]
 
 
 def _emit_json(doc) -> None:
@@ -104,7 +117,7 @@ def run(
     scn = load_scenario(scenario, set_ or [])
     out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
     plan = prepare_all([scn], [str(scenario)])[0].plan  # validates time step and the like before any work
-    _init(arch, threads, quiet, as_json)
+    _init(arch, threads)
     with output.staged(out_dir) as tmp:
         series, chunk = None, 20_000
         if vtk:
@@ -199,28 +212,20 @@ def calibrate(
     """Calibrate a parameter so the simulated elongation matches the measured one (paper Eq. 4)."""
     from taichi_fibre import output
     from taichi_fibre.calibration import CalibrationInterrupted, cache_from_doc, from_spec
-    from taichi_fibre.scenario import Calibrate, load_scenario, validate
+    from taichi_fibre.scenario import load_scenario, validate
 
     scn = load_scenario(scenario, set_ or [])
     src = str(scenario)
     if population:
         return _calibrate_population(scn, src, count, max_evaluations, reference, measured_file, group, out, as_json,
-                                     force, quiet, arch, threads)
+                                     force, arch, threads)
     raw_spec = scn.calibrate.model_dump() if scn.calibrate else {}
     for key, value in (("parameter", parameter), ("tolerance_percent", tolerance)):
         if value is not None:
             raw_spec[key] = value
     measured = dict(raw_spec.get("measured") or {})
     if measured_file is not None:
-        from taichi_fibre.measure import targets_from_summary
-        from taichi_fibre.output import load_partial
-
-        if group is None:
-            _fail("--measured needs --group (e.g. --group unretted)", 2)
-        summary = load_partial(measured_file.parent, measured_file.name)
-        if not summary:
-            _fail(f"{measured_file}: file not found", 2)
-        measured.update(targets_from_summary(summary, group, str(measured_file)))
+        measured.update(_measured_group(measured_file, group)[0])
     if measured_stress is not None:
         measured["max_stress"] = measured_stress
     if measured_elongation is not None:
@@ -232,7 +237,7 @@ def calibrate(
     grid_values = [v.strip() for v in grid.split(",") if v.strip()] if grid is not None else None
     out_dir = output.check_out_dir(out or Path("results") / scn.name, force, resume)
     cache = cache_from_doc(output.load_partial(out_dir, "calibration.json")) if resume else None
-    _init(arch, threads, quiet, as_json)
+    _init(arch, threads)
     try:
         with render.progress(not (quiet or as_json), 1, f"{scn.name} calibration") as update:
             cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache)
@@ -260,28 +265,20 @@ def calibrate(
 
 
 def _calibrate_population(scn, src, count, max_evaluations, reference, measured_file, group, out, as_json, force,
-                          quiet, arch, threads):
+                          arch, threads):
     from taichi_fibre import output
-    from taichi_fibre.measure import targets_from_summary
     from taichi_fibre.population import FIT_STATS, fit_population, reference_for, table1_targets
 
     if measured_file is not None:
-        if group is None:
-            _fail("--measured needs --group (e.g. --group unretted)", 2)
-        summary = output.load_partial(measured_file.parent, measured_file.name)
-        if not summary:
-            _fail(f"{measured_file}: file not found", 2)
-        targets_from_summary(summary, group, str(measured_file))  # checks the group
-        g = summary["groups"][group]
-        keys = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "elongation_mm": "elongation_mm"}
-        targets = {k: {"mean": g[v]["mean"], "sd": g[v]["sd"]} for k, v in keys.items()}
+        g = _measured_group(measured_file, group)[1]
+        targets = {k: {"mean": g[v]["mean"], "sd": g[v]["sd"]} for k, v in FIT_STATS.items()}
     else:
         fibre = reference or reference_for(scn.name)
         if fibre not in ("unretted", "retted"):
             _fail(f"{src}: --population needs --reference unretted|retted or --measured SUMMARY --group G", 2)
         targets = table1_targets(fibre)
     out_dir = output.check_out_dir(out or Path("results") / f"{scn.name}-population-fit", force)
-    _init(arch, threads, quiet, as_json)
+    _init(arch, threads)
     fit = fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations)
     doc = {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets, "simulated": fit.simulated,
            "errors_percent": fit.errors_percent, "worst_error_percent": fit.worst_percent,
@@ -335,7 +332,7 @@ def sweep(
     if resume:
         saved = output.load_partial(out_dir, "sweep.json").get("points", [])
         done = {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"}) for p in saved}
-    _init(arch, threads, quiet, as_json)
+    _init(arch, threads)
     try:
         with render.progress(not (quiet or as_json), len(points) - len(done), f"{scn.name} sweep") as update:
             sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done)
@@ -378,7 +375,7 @@ def reproduce(
     from taichi_fibre.reproduce import reproduce as run_reproduce
 
     out_dir = output.check_out_dir(out, force)
-    _init(arch, threads, quiet, as_json)
+    _init(arch, threads)
     with render.progress(not (quiet or as_json), 20, "reproduce") as update:
         rep = run_reproduce(progress=update)
     with output.staged(out_dir) as tmp:
@@ -474,7 +471,7 @@ def population(
             _fail(f"{out_dir}: the saved population has count {saved.get('count')} and seed {saved.get('seed')}; "
                   f"resume with the same --count and --seed", 2)
         done = {int(i): r for i, r in (saved.get("done") or {}).items()}
-    _init(arch, threads, quiet, as_json)
+    _init(arch, threads)
     try:
         with render.progress(not (quiet or as_json), count - len(done), f"{scn.name} population") as update:
             pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference, done=done,
@@ -579,7 +576,7 @@ def animate(
     if out.suffix not in (".gif", ".mp4"):
         _fail(f"{out}: the animation must be a .gif or .mp4 file", 2)
     p = prepare_all([scn], [str(scenario)])[0]
-    _init(arch, threads, True, False)
+    _init(arch, threads)
     shots = Frames()
     result = run_batch([scn], [str(scenario)], progress=shots, chunk_steps=max(1, p.plan.expected_steps // frames))[0]
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -25,6 +25,7 @@ ForceOpt = Annotated[bool, typer.Option("--force", help="overwrite an existing r
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")]
 ArchOpt = Annotated[str, typer.Option("--arch", help="Taichi backend: cpu, cuda, vulkan, metal, gpu")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, help="CPU threads [default: all cores]")]
+SchedulerOpt = Annotated[Optional[str], typer.Option("--scheduler", help="Dask scheduler address (tcp://HOST:PORT): run the batches on its workers")]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="complete an interrupted run in --out, keeping its finished points")]
 
 
@@ -108,6 +109,8 @@ def run(
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="write curve.png")] = True,
     vtk: Annotated[bool, typer.Option("--vtk", help="write balls and bonds as ParaView .pvd time series into OUT/vtk/")] = False,
     vtk_every: Annotated[Optional[int], typer.Option("--vtk-every", min=1, help="steps between VTK snapshots [default: about 40 snapshots]")] = None,
+    measured: Annotated[Optional[Path], typer.Option("--measured", help="a sample table of 'fibre measure': overlay its curves on curve.png")] = None,
+    group: Annotated[Optional[str], typer.Option("--group", help="with --measured: only this group's curves")] = None,
 ):
     """Run one virtual test and write result.json, curve.csv, curve.png, scenario.resolved.yaml."""
     from taichi_fibre import output
@@ -117,6 +120,15 @@ def run(
     scn = load_scenario(scenario, set_ or [])
     out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
     plan = prepare_all([scn], [str(scenario)])[0].plan  # validates time step and the like before any work
+    overlay = None
+    if measured is not None:
+        from taichi_fibre.measure import measure as measure_samples
+
+        m = measure_samples(measured)
+        keep = {r.id for r in m.samples if group is None or r.group == group}
+        if not keep:
+            _fail(f"{measured}: no measured sample in group {group!r}", 2)
+        overlay = {sid: c for sid, c in m.curves.items() if sid in keep}
     _init(arch, threads)
     with output.staged(out_dir) as tmp:
         series, chunk = None, 20_000
@@ -135,7 +147,7 @@ def run(
             result = run_batch([scn], [str(scenario)], progress=on_chunk, chunk_steps=chunk)[0]
         if series is not None:
             series.close()
-        output.write_run(tmp, result, scn, plan, plot=plot)
+        output.write_run(tmp, result, scn, plan, plot=plot, measured=overlay)
     if as_json:
         _emit_json(result.as_dict())
     else:
@@ -200,6 +212,7 @@ def calibrate(
     count: Annotated[int, typer.Option("--count", min=10, help="--population: fibres per evaluation")] = 150,
     max_evaluations: Annotated[int, typer.Option("--max-evaluations", min=5, help="--population: populations to try")] = 150,
     reference: Annotated[Optional[str], typer.Option("--reference", help="--population: Table 1 column, unretted or retted")] = None,
+    scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
     out: OutOpt = None,
     as_json: JsonOpt = False,
@@ -240,7 +253,8 @@ def calibrate(
     _init(arch, threads)
     try:
         with render.progress(not (quiet or as_json), 1, f"{scn.name} calibration") as update:
-            cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache)
+            cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache,
+                            scheduler=scheduler)
     except CalibrationInterrupted as exc:
         with output.staged(out_dir) as tmp:
             output.write_partial_calibration(tmp, exc.rows, scn)
@@ -306,6 +320,7 @@ def sweep(
     vary: Annotated[Optional[list[str]], typer.Option("--vary", help="PATH=V1,V2,... e.g. fibre.length=20mm,25mm,30mm")] = None,
     zip_: Annotated[bool, typer.Option("--zip", help="pair the --vary lists instead of their cartesian product")] = False,
     outputs: Annotated[Optional[str], typer.Option("--outputs", help="comma-separated result keys to tabulate and fit")] = None,
+    scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
     out: OutOpt = None,
     as_json: JsonOpt = False,
@@ -335,7 +350,8 @@ def sweep(
     _init(arch, threads)
     try:
         with render.progress(not (quiet or as_json), len(points) - len(done), f"{scn.name} sweep") as update:
-            sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done)
+            sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done,
+                           scheduler=scheduler)
     except SweepInterrupted as exc:
         kept = {pt.scenario.name for pt in exc.partial.points}
         missing = [pt.scenario.name for pt in points if pt.scenario.name not in kept]
@@ -444,7 +460,7 @@ def population(
     seed: Annotated[Optional[int], typer.Option("--seed", help="population seed [default: the scenario's seed]")] = None,
     batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="fibres per batch (memory)")] = 2048,
     reference: Annotated[Optional[str], typer.Option("--reference", help="Table 1 column to compare with: unretted or retted")] = None,
-    scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Dask scheduler address (tcp://HOST:PORT): run the batches on its workers")] = None,
+    scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
     out: OutOpt = None,
     as_json: JsonOpt = False,

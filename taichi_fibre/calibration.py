@@ -76,8 +76,9 @@ class Evaluator:
     """Runs candidates as batches; remembers every row (a resumed calibration starts from saved rows)."""
 
     def __init__(self, base: Scenario, e_m: float, s_m: float, progress=None, source: str = "<calibrate>",
-                 cache: dict[tuple, "Row"] | None = None):
+                 cache: dict[tuple, "Row"] | None = None, scheduler: str | None = None):
         self.base, self.e_m, self.s_m, self.progress, self.source = base, e_m, s_m, progress, source
+        self.scheduler = scheduler  # a Dask scheduler address: candidates run on its workers
         self.cache = dict(cache or {})
         self.evaluated: list[Row] = []
 
@@ -89,7 +90,12 @@ class Evaluator:
         scns = [self.base.with_overrides({**c, "name": f"{self.base.name}-candidate-{i}"}, self.source)
                 for i, c in enumerate(todo)]
         try:
-            results = run_batch(scns, [self.source] * len(scns), progress=self.progress) if scns else []
+            if self.scheduler is not None and scns:
+                from .distributed import run_batches
+
+                results = run_batches(scns, [self.source] * len(scns), self.scheduler, batch_size=max(1, -(-len(scns) // 2)))
+            else:
+                results = run_batch(scns, [self.source] * len(scns), progress=self.progress) if scns else []
         except Interrupted as exc:
             self._keep(todo, exc.results)
             raise CalibrationInterrupted(self.evaluated) from None
@@ -115,7 +121,8 @@ def _score(row: Row) -> float:
 
 
 def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elongation: float,
-         measured_max_stress: float, progress=None, source: str = "<calibrate>", cache=None) -> Calibration:
+         measured_max_stress: float, progress=None, source: str = "<calibrate>", cache=None,
+         scheduler=None) -> Calibration:
     """Table 3 style: one row per candidate value, stopping at the measured maximum stress."""
     if not values:
         raise ScenarioError(source, "grid", "the grid is empty")
@@ -123,7 +130,7 @@ def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elong
         if not v > 0:
             raise ScenarioError(source, "grid", f"grid values must be positive, got {v:g}")
     scn = _stress_target(base, measured_max_stress)
-    ev = Evaluator(scn, measured_elongation, measured_max_stress, progress, source, cache)
+    ev = Evaluator(scn, measured_elongation, measured_max_stress, progress, source, cache, scheduler)
     rows = ev([{parameter: float(v)} for v in values])
     best = min(rows, key=_score)
     return Calibration([parameter], measured_elongation, measured_max_stress, "grid", rows, [rows], best, 0.0)
@@ -131,7 +138,8 @@ def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elong
 
 def solve(base: Scenario, parameter: str, measured_elongation: float, measured_max_stress: float,
           tolerance_percent: float = 0.1, bracket: tuple[float, float] | None = None, per_round: int = 4,
-          max_rounds: int = 30, progress=None, source: str = "<calibrate>", cache=None) -> Calibration:
+          max_rounds: int = 30, progress=None, source: str = "<calibrate>", cache=None,
+          scheduler=None) -> Calibration:
     """Find the value whose simulated elongation matches the measured one to ``tolerance_percent``.
 
     Each round evaluates ``per_round`` candidates spread over the current
@@ -144,7 +152,7 @@ def solve(base: Scenario, parameter: str, measured_elongation: float, measured_m
     rows: list[Row] = []
     rounds: list[list[Row]] = []
 
-    ev = Evaluator(scn, e_m, measured_max_stress, progress, source, cache)
+    ev = Evaluator(scn, e_m, measured_max_stress, progress, source, cache, scheduler)
 
     def run(values):
         r = ev([{parameter: float(v)} for v in values])
@@ -190,7 +198,7 @@ def solve(base: Scenario, parameter: str, measured_elongation: float, measured_m
 def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: float,
               tolerance_percent: float = 0.1, per_round: int = 3, max_rounds: int = 30, progress=None,
               source: str = "<calibrate>", parameters: tuple[str, str] = ("bond.modulus", "bond.tensile_strength"),
-              cache=None) -> Calibration:
+              cache=None, scheduler=None) -> Calibration:
     """Bond modulus and tensile strength together, with real breakage.
 
     Each round evaluates a per_round x per_round grid of (modulus, strength)
@@ -213,7 +221,7 @@ def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: f
 
     best = None
     widened = {p_mod: 0, p_str: 0}
-    ev = Evaluator(scn, e_m, s_m, progress, source, cache)
+    ev = Evaluator(scn, e_m, s_m, progress, source, cache, scheduler)
     for _ in range(max_rounds):
         mods, strs = values_for(p_mod), values_for(p_str)
         cands = [{p_mod: m, p_str: s, "bond.shear_strength": s} for m in mods for s in strs]
@@ -246,7 +254,7 @@ def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: f
 
 
 def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, force_solve: bool = False,
-              progress=None, source: str = "<calibrate>", cache=None) -> Calibration:
+              progress=None, source: str = "<calibrate>", cache=None, scheduler=None) -> Calibration:
     """Run the calibration a scenario's ``calibrate:`` block (or the CLI) asks for."""
     from . import units
     from .scenario import quantity_kind
@@ -254,7 +262,7 @@ def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, fo
     if spec.targets == "stress_and_elongation":
         return solve_two(base, spec.measured.elongation, spec.measured.max_stress, spec.tolerance_percent,
                          per_round=max(2, min(spec.candidates_per_round, 5)), progress=progress, source=source,
-                         cache=cache)
+                         cache=cache, scheduler=scheduler)
     if not isinstance(get_path_safe(base, spec.parameter, source), float):
         raise ScenarioError(source, "calibrate.parameter", f"{spec.parameter!r} is not a numeric scenario parameter")
     kind = quantity_kind(spec.parameter)
@@ -268,10 +276,11 @@ def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, fo
     values = grid_values if grid_values is not None else (None if force_solve else spec.grid)
     if values is not None and not force_solve:
         return grid(base, spec.parameter, [si(v, "calibrate.grid") for v in values], spec.measured.elongation,
-                    spec.measured.max_stress, progress, source, cache)
+                    spec.measured.max_stress, progress, source, cache, scheduler)
     bracket = tuple(si(v, "calibrate.bracket") for v in spec.bracket) if spec.bracket else None
     return solve(base, spec.parameter, spec.measured.elongation, spec.measured.max_stress, spec.tolerance_percent,
-                 bracket, spec.candidates_per_round, progress=progress, source=source, cache=cache)
+                 bracket, spec.candidates_per_round, progress=progress, source=source, cache=cache,
+                 scheduler=scheduler)
 
 
 def get_path_safe(base: Scenario, path: str, source: str):

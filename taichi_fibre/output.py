@@ -75,21 +75,18 @@ def write_resolved(out: Path, scn: Scenario, name: str = "scenario.resolved.yaml
     atomic_write(Path(out) / name, yaml.safe_dump(doc, sort_keys=False))
 
 
-def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True) -> list[Path]:
-    """result.json, curve.csv, curve.png and scenario.resolved.yaml in ``out``."""
+def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measured: dict | None = None) -> None:
+    """result.json, curve.csv, curve.png (``measured`` curves overlaid) and scenario.resolved.yaml in ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     doc = {"result": result.as_dict(), "plan": plan.as_dict(), "provenance": provenance(scn.seed)}
     atomic_write(out / "result.json", to_json(doc))
     atomic_write(out / "curve.csv", curve_csv(result.curve))
     write_resolved(out, scn)
-    files = [out / "result.json", out / "curve.csv", out / "scenario.resolved.yaml"]
     if plot and result.kind == "tensile":
         from . import plots
 
-        plots.load_extension(result, out / "curve.png")
-        files.append(out / "curve.png")
-    return files
+        plots.load_extension(result, out / "curve.png", measured=measured)
 
 
 def write_calibration(out: Path, cal, scn: Scenario) -> None:

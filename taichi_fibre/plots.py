@@ -39,16 +39,19 @@ def paper_band(name: str) -> tuple[float, float] | None:
     return (e["mean"] - e["sd"], e["mean"] + e["sd"])
 
 
-def load_extension(result, path: Path, band: tuple[float, float] | None = None) -> None:
+def load_extension(result, path: Path, band: tuple[float, float] | None = None, measured: dict | None = None) -> None:
     """Load-extension curve with the failure (maximum force) marked, as the paper's Figures 4 and 7.
 
     ``band`` shades a measured elongation range [mm] (default: Table 1's mean +- SD
     when the scenario is named after a paper fibre).
     """
     band = band or paper_band(result.name)
+    # ``measured``: sample id -> measure.Curve, drawn thin and grey beneath the simulated curve
     plt = _pyplot()
     c = result.curve
     fig, ax = plt.subplots(figsize=(5.0, 3.4))
+    for i, m in enumerate((measured or {}).values()):
+        ax.plot(m.extension_m * 1e3, m.load_N, lw=0.7, color="0.6", label="measured" if i == 0 else None)
     ax.plot(c.extension_mm, c.force_N, lw=1.4, label="force at the pulled ball")
     ax.plot(c.extension_mm, c.reaction_N, lw=0.8, ls="--", label="reaction at the fixed ball")
     ax.plot([result.elongation_mm], [result.max_force_N], marker="v", color="k", ls="none",

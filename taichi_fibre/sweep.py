@@ -126,8 +126,9 @@ class SweepInterrupted(Exception):
 
 def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = False,
               outputs: Sequence[str] | None = None, progress=None, source: str = "--vary",
-              done: dict[str, Any] | None = None) -> SweepResult:
-    """Expand, run every point not in ``done`` (results by point name) as one batch, fit when one number varies."""
+              done: dict[str, Any] | None = None, scheduler: str | None = None) -> SweepResult:
+    """Expand, run every point not in ``done`` (results by point name) as one batch (or as batches
+    on the Dask cluster at ``scheduler``), fit when one number varies."""
     from .errors import Interrupted
     from .runner import run_batch
 
@@ -137,7 +138,13 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
     outputs = list(outputs or DEFAULT_OUTPUTS)
     paths = [p for p, _ in vary]
     try:
-        fresh = run_batch([p.scenario for p in todo], [source] * len(todo), progress=progress) if todo else []
+        if scheduler is not None and todo:
+            from .distributed import run_batches
+
+            fresh = run_batches([p.scenario for p in todo], [source] * len(todo), scheduler,
+                                batch_size=max(1, -(-len(todo) // 8)))
+        else:
+            fresh = run_batch([p.scenario for p in todo], [source] * len(todo), progress=progress) if todo else []
     except Interrupted as exc:
         done.update({p.scenario.name: r for p, r in zip(todo, exc.results) if r is not None})
         kept = [p for p in points if p.scenario.name in done]

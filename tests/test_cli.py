@@ -1,5 +1,6 @@
 """Every command through typer's CliRunner; every scenario file runs."""
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -143,3 +144,19 @@ def test_animate_gif(tmp_path):
     assert invoke("animate", SCENARIOS / "unretted.yaml", "--out", gif).exit_code == 2  # exists
     bad = invoke("animate", SCENARIOS / "unretted.yaml", "--out", tmp_path / "a.avi")
     assert bad.exit_code == 2 and ".gif or .mp4" in bad.stderr
+
+
+def test_missing_backend_is_refused_not_replaced(tmp_path):
+    """--arch names a backend this machine lacks: one line, exit 2, no silent CPU fallback."""
+    import shutil
+    import subprocess
+    import sys
+
+    exe = shutil.which("fibre") or str(Path(sys.executable).with_name("fibre"))
+    out = subprocess.run([exe, "run", str(SCENARIOS / "unretted.yaml"), "--arch", "cuda", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120)
+    if out.returncode == 0:
+        pytest.skip("this machine has CUDA")
+    assert out.returncode == 2, out.stderr
+    assert "cuda" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "o").exists()

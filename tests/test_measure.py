@@ -169,3 +169,15 @@ def test_cli_measure_and_calibrate_from_summary(tmp_path):
     bad = runner.invoke(app, ["calibrate", str(SCENARIOS / "calibrate_unretted.yaml"), "--measured",
                               str(tmp_path / "m" / "summary.json"), "--group", "hemp", "--out", str(tmp_path / "c2")])
     assert bad.exit_code == 2 and "no group 'hemp'" in bad.stderr
+
+
+def test_run_overlays_measured_curves(tmp_path):
+    fibres = [("unretted", 139, 30, 0.8e-3), ("retted", 107, 24, 0.8e-3)]
+    samples = lab(tmp_path, fibres)
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--measured", str(samples), "--group", "unretted",
+                            "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "o" / "curve.png").stat().st_size > 10_000
+    bad = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--measured", str(samples), "--group", "hemp",
+                              "--out", str(tmp_path / "p")])
+    assert bad.exit_code == 2 and not (tmp_path / "p").exists()

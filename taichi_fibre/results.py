@@ -180,12 +180,14 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
 
 def load_path_survives_first_break(batch, f: int) -> bool | None:
     """Whether the clamps are still joined by intact bonds with only the first broken bond removed."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     first = int(batch.fi[f, L.FI_BROKEN_BOND])
     if first < 0:
         return None
+    if batch.fi[f, L.FI_NGRIP] == 1:
+        return False  # a single strand: every bond is on the only load path
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     bs = batch.bond_slice(f)
     pairs = batch.bond_balls[bs] - batch.fi[f, L.FI_BALL0]
     keep = np.ones(len(pairs), dtype=bool)

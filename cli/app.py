@@ -182,7 +182,7 @@ def show(scenario: ScenarioArg, set_: SetOpt = None, as_json: JsonOpt = False):
         ("bond axial stiffness kn_bar A [N/m]", p.bond_axial_stiffness_N_per_m),
         ("critical time step [s]", p.critical_timestep_s),
         ("time step used [s]", p.timestep_s),
-        ("axial wave transit time [s]", p.wave_transit_time_s),
+        ("slowest transit time (quasi-static clock) [s]", p.wave_transit_time_s),
     ]
     if p.kind == "tensile":
         rows += [

@@ -2,19 +2,21 @@
 
 A test is a controller around the solver (Yade's UniaxialStrainer,
 stopIfDamaged), never code inside it:
-- tensile: first ball fixed (velocity and spin zero), last ball's
-  translation prescribed at the pull velocity along the axis, spin free.
+- tensile: the first balls (one per strand) fixed, velocity and spin zero;
+  the last balls' translation prescribed at the pull velocity along the
+  axis, spin free.
 - cantilever: first ball clamped, a transverse force on the last ball.
 - torsion: first ball clamped, a torque about the axis on the last ball.
 
 Quasi-static scheme (tensile): the grip moves faster than the real
 2 mm/min by a speed-up factor S. With ``speedup: auto`` the test is made
-to last ``quasi_static_ratio`` axial wave transit times up to the expected
-end of the test (and at least ``min_steps`` steps, which bounds the
-resolution of the elongation to 1/min_steps); the balls start on the steady affine velocity profile
+to last ``quasi_static_ratio`` times the slowest transit time (see
+``slowest_transit``) up to the expected end of the test, and at least
+``min_steps`` steps, which bounds the resolution of the elongation to
+1/min_steps; the balls start on the steady affine velocity profile
 (v_i = v s_i / s_last), so no start-up wave has to die out. The measured
-quasi-static indicator is the imbalance |F_pulled - F_fixed| / F_pulled
-at peak force.
+quasi-static indicator is the imbalance |F_pulled - F_fixed| / F_pulled at
+peak force.
 """
 from __future__ import annotations
 
@@ -77,7 +79,7 @@ def memory_limit_bytes() -> int:
 
 def check_size(scn: Scenario, source: str) -> int:
     """Refuse, before allocating anything, a fibre that cannot fit in memory."""
-    n = ball_count(scn.fibre.length, scn.fibre.diameter)
+    n = ball_count(scn.fibre.length, scn.fibre.diameter) * scn.fibre.strands
     need = n * BYTES_PER_BALL
     limit = memory_limit_bytes()
     if n > 2**31 - 1 or need > limit:

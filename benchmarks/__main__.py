@@ -29,7 +29,8 @@ def throughput(fibres: int, threads: int, ball_steps: float, minimal: bool = Fal
 
 def fibre_run_wall(scenario: Path, cache_dir: str) -> float:
     """Wall time of `fibre run SCENARIO --json` as a whole process."""
-    exe = shutil.which("fibre") or str(Path(sys.executable).with_name("fibre"))
+    exe = Path(sys.executable).with_name("fibre")
+    exe = str(exe) if exe.exists() else shutil.which("fibre")
     env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache_dir)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

@@ -152,7 +152,8 @@ def test_missing_backend_is_refused_not_replaced(tmp_path):
     import subprocess
     import sys
 
-    exe = shutil.which("fibre") or str(Path(sys.executable).with_name("fibre"))
+    exe = Path(sys.executable).with_name("fibre")
+    exe = str(exe) if exe.exists() else shutil.which("fibre")
     out = subprocess.run([exe, "run", str(SCENARIOS / "unretted.yaml"), "--arch", "cuda", "--out", str(tmp_path / "o")],
                          capture_output=True, text=True, timeout=120)
     if out.returncode == 0:

@@ -252,7 +252,7 @@ def calibrate(
     cache = cache_from_doc(output.load_partial(out_dir, "calibration.json")) if resume else None
     _init(arch, threads)
     try:
-        with render.progress(not (quiet or as_json), 1, f"{scn.name} calibration") as update:
+        with render.progress(not (quiet or as_json), None, f"{scn.name} calibration") as update:
             cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache,
                             scheduler=scheduler)
     except CalibrationInterrupted as exc:
@@ -293,7 +293,8 @@ def _calibrate_population(scn, src, count, max_evaluations, reference, measured_
         targets = table1_targets(fibre)
     out_dir = output.check_out_dir(out or Path("results") / f"{scn.name}-population-fit", force)
     _init(arch, threads)
-    fit = fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations)
+    with render.progress(not as_json, None, f"{scn.name} population fit") as update:
+        fit = fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations, progress=update)
     doc = {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets, "simulated": fit.simulated,
            "errors_percent": fit.errors_percent, "worst_error_percent": fit.worst_percent,
            "within_10_percent": fit.worst_percent <= 10.0, "evaluations": fit.evaluations, "count": fit.count,

@@ -84,25 +84,32 @@ def rows_table(title: str, columns: list[str], rows: list[list], highlight: int 
 
 
 @contextmanager
-def progress(enabled: bool, total: int, label: str):
-    """A rich progress bar over fibres done; a no-op when not on a terminal."""
+def progress(enabled: bool, total: int | None, label: str):
+    """A rich progress display over fibres done, steps per second and time left; a no-op when
+    not on a terminal. ``total`` None: an open count (calibrations, whose rounds are not known).
+    Counts add up over the successive batches of one command."""
     if not enabled or not sys.stderr.isatty():
         yield None
         return
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    with Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed}/{task.total} fibres"),
+    with Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed} fibres done"),
                   TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=err_console, transient=True) as bar:
         task = bar.add_task(label, total=total, rate="")
         start = time.perf_counter()
+        seen = {"batch": None, "offset": 0, "done": 0, "steps": 0, "steps_offset": 0}
 
         def update(batch):
             from taichi_fibre.engine import layout as L
 
-            done = int((~batch.running).sum())
-            steps = int(batch.fi[:, L.FI_STEP].sum())
-            rate = steps / max(time.perf_counter() - start, 1e-9)
-            bar.update(task, completed=done, rate=f"{rate:,.0f} steps/s")
+            if batch is not seen["batch"]:  # a new batch: keep what the previous ones finished
+                seen["offset"] += seen["done"]
+                seen["steps_offset"] += seen["steps"]
+                seen["batch"] = batch
+            seen["done"] = int((~batch.running).sum())
+            seen["steps"] = int(batch.fi[:, L.FI_STEP].sum())
+            rate = (seen["steps_offset"] + seen["steps"]) / max(time.perf_counter() - start, 1e-9)
+            bar.update(task, completed=seen["offset"] + seen["done"], rate=f"{rate:,.0f} fibre-steps/s")
 
         yield update

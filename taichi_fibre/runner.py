@@ -49,13 +49,16 @@ def run_batch(
     scenarios: Sequence[Scenario],
     sources: Sequence[str] | None = None,
     progress: Callable[[Batch], None] | None = None,
-    chunk_steps: int = 20_000,
+    chunk_steps: int | None = None,
     raise_on_divergence: bool = True,
 ) -> list[Result]:
     """Run every scenario as one batch; results in the same order.
 
-    ``wall_time_s`` of each result is the wall time of the whole batch.
+    The kernel advances ``chunk_steps`` steps per launch (default: 2 000 when
+    ``progress`` is called between launches, else 20 000); the numbers do not
+    depend on it. ``wall_time_s`` of each result is the wall time of the whole batch.
     """
+    chunk_steps = chunk_steps or (2_000 if progress is not None else 20_000)
     from .engine import runtime
 
     if runtime.current() is None:

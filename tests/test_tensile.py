@@ -125,3 +125,12 @@ def test_load_drop_stops_after_the_break():
 def test_work_of_rupture_is_the_triangle_under_a_linear_curve():
     r = run_batch([scenario(fibre={"length": "8 mm"})])[0]
     assert close(r.work_of_rupture_mJ, 0.5 * r.max_force_N * r.elongation_mm, rtol=2e-3)
+
+
+def test_launch_size_does_not_change_the_numbers():
+    from taichi_fibre.runner import run_batch as rb
+
+    scn = scenario(fibre={"length": "8 mm"})
+    a = rb([scn], chunk_steps=7)[0]
+    b = rb([scn], chunk_steps=20_000)[0]
+    assert a.elongation_mm == b.elongation_mm and np.array_equal(a.curve.force_N, b.curve.force_N)

@@ -5,7 +5,6 @@ the answer; nothing here computes physics.
 """
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Annotated, Optional

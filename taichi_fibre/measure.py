@@ -294,7 +294,9 @@ def read_samples(path: Path, gauge_length: float) -> list[Sample]:
             raise FibreError(f"{path}: no '{key}' column in the header {header}")
     samples = []
     for n, row in enumerate(rows[1:], start=2):
-        cell = lambda k: row[cols[k]].strip() if cols[k] is not None and cols[k] < len(row) else ""  # noqa: E731
+        def cell(k, row=row):
+            return row[cols[k]].strip() if cols[k] is not None and cols[k] < len(row) else ""
+
         where = f"{path}: row {n}"
         flag = cell("discard").lower()
         if cols["discard"] is not None and header[cols["discard"]].lower().startswith("valid"):

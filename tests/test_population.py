@@ -1,6 +1,5 @@
 """Beyond the paper: distributions, Weibull weakest link, crimp, bundles, populations."""
 import json
-import math
 
 import numpy as np
 import pytest

@@ -42,14 +42,11 @@ class NumpyChains:
         self.dt = batch.ff[:, L.FF_DT][:, None]
         self.alpha = batch.ff[:, L.FF_DAMPING][:, None, None]
 
-    def step(self) -> None:
+    def _pair(self, ia, ib):
+        """Geometry and relative motion of ball pairs: centres, normal, distance, contact point,
+        spins, relative displacement at the contact point over dt, mean spin angle about the normal."""
         dt = self.dt
-        force = np.zeros_like(self.pos)
-        moment = np.zeros_like(self.pos)
         radius = self.prop[..., L.BP_RADIUS]
-
-        # parallel bonds
-        ia, ib = self.bonds[:, 0], self.bonds[:, 1]
         xa, xb = self.pos[:, ia], self.pos[:, ib]
         d = xb - xa
         dist = np.linalg.norm(d, axis=-1)
@@ -58,8 +55,17 @@ class NumpyChains:
         xc = xa + n * (ra + 0.5 * (dist - ra - rb))[..., None]
         wa, wb = self.spin[:, ia], self.spin[:, ib]
         vrel = (self.vel[:, ib] + np.cross(wb, xc - xb)) - (self.vel[:, ia] + np.cross(wa, xc - xa))
-        du = vrel * dt[..., None]
-        angle = 0.5 * _rows_dot(wa + wb, n) * dt
+        return xa, xb, n, dist, xc, wa, wb, vrel * dt[..., None], 0.5 * _rows_dot(wa + wb, n) * dt
+
+    def step(self) -> None:
+        dt = self.dt
+        force = np.zeros_like(self.pos)
+        moment = np.zeros_like(self.pos)
+        radius = self.prop[..., L.BP_RADIUS]
+
+        # parallel bonds
+        ia, ib = self.bonds[:, 0], self.bonds[:, 1]
+        xa, xb, n, dist, xc, wa, wb, du, angle = self._pair(ia, ib)
         p = self.bprop
         fs = _carry(self.bvec[:, :, L.BV_SHEAR], self.bvec[:, :, L.BV_NORMAL], n, angle)
         mb = _carry(self.bvec[:, :, L.BV_BENDING], self.bvec[:, :, L.BV_NORMAL], n, angle)
@@ -90,18 +96,9 @@ class NumpyChains:
 
         # ball contacts, compression only, Coulomb friction
         ca, cb = self.cons[:, 0], self.cons[:, 1]
-        xa, xb = self.pos[:, ca], self.pos[:, cb]
-        d = xb - xa
-        dist = np.linalg.norm(d, axis=-1)
-        n = d / dist[..., None]
-        ra, rb = radius[:, ca], radius[:, cb]
-        overlap = ra + rb - dist
+        xa, xb, n, dist, xc, wa, wb, du, angle = self._pair(ca, cb)
+        overlap = radius[:, ca] + radius[:, cb] - dist
         touch = overlap > 0.0
-        xc = xa + n * (ra + 0.5 * (dist - ra - rb))[..., None]
-        wa, wb = self.spin[:, ca], self.spin[:, cb]
-        vrel = (self.vel[:, cb] + np.cross(wb, xc - xb)) - (self.vel[:, ca] + np.cross(wa, xc - xa))
-        du = vrel * dt[..., None]
-        angle = 0.5 * _rows_dot(wa + wb, n) * dt
         fs = self.cvec[:, :, L.CV_SHEAR]
         fs = np.where((_rows_dot(fs, fs) > 0)[..., None], _carry(fs, self.cvec[:, :, L.CV_NORMAL], n, angle), fs)
         fnc = self.cprop[..., L.CP_KN] * overlap

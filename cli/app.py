@@ -78,11 +78,11 @@ def _init(arch: str, threads: int | None):
 def _measured_group(measured_file: Path, group: str | None) -> tuple[dict, dict]:
     """The summary.json of `fibre measure` and the named group in it."""
     from taichi_fibre.measure import targets_from_summary
-    from taichi_fibre.output import load_partial
+    from taichi_fibre.output import load_json
 
     if group is None:
         _fail("--measured needs --group (e.g. --group unretted)", 2)
-    summary = load_partial(measured_file.parent, measured_file.name)
+    summary = load_json(measured_file.parent, measured_file.name)
     if not summary:
         _fail(f"{measured_file}: file not found", 2)
     return targets_from_summary(summary, group, str(measured_file)), summary["groups"][group]
@@ -130,7 +130,7 @@ def run(
         overlay = {sid: c for sid, c in m.curves.items() if sid in keep}
     _init(arch, threads)
     with output.staged(out_dir) as tmp:
-        series, chunk = None, 20_000
+        series, chunk = None, None  # None: the runner's default launch size
         if vtk:
             from taichi_fibre.vtk import VtkSeries
 
@@ -248,7 +248,7 @@ def calibrate(
     spec = validate({**scn.model_dump(), "calibrate": raw_spec}, src).calibrate
     grid_values = [v.strip() for v in grid.split(",") if v.strip()] if grid is not None else None
     out_dir = output.check_out_dir(out or Path("results") / scn.name, force, resume)
-    cache = cache_from_doc(output.load_partial(out_dir, "calibration.json")) if resume else None
+    cache = cache_from_doc(output.load_json(out_dir, "calibration.json")) if resume else None
     _init(arch, threads)
     try:
         with render.progress(not (quiet or as_json), None, f"{scn.name} calibration") as update:
@@ -345,7 +345,7 @@ def sweep(
     points = expand(scn, pairs, zip_ or block_zip, src)  # validates every point before any work
     done = {}
     if resume:
-        saved = output.load_partial(out_dir, "sweep.json").get("points", [])
+        saved = output.load_json(out_dir, "sweep.json").get("points", [])
         done = {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"}) for p in saved}
     _init(arch, threads)
     try:
@@ -482,7 +482,7 @@ def population(
     out_dir = output.check_out_dir(out or Path("results") / f"{scn.name}-population", force, resume)
     done = {}
     if resume:
-        saved = output.load_partial(out_dir, "population.json")
+        saved = output.load_json(out_dir, "population.json")
         if saved and (saved.get("count"), saved.get("seed")) != (count, seed):
             _fail(f"{out_dir}: the saved population has count {saved.get('count')} and seed {saved.get('seed')}; "
                   f"resume with the same --count and --seed", 2)

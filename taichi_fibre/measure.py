@@ -141,7 +141,6 @@ def read_curve(path: Path) -> Curve:
 
     # which column is which, and in which unit
     ext_col, load_col = 0, 1
-    ext_unit, load_unit = "mm", "n"
     names = header[-2] if len(header) >= 2 else (header[-1] if header else [])
     unit_row = header[-1] if len(header) >= 2 else []
     for i, name in enumerate(names[:width]):
@@ -150,20 +149,22 @@ def read_curve(path: Path) -> Curve:
             ext_col = i
         elif any(k in low for k in ("load", "force")):
             load_col = i
-    for row in (names, unit_row):
-        for i, cell in enumerate(row[:width]):
-            if i == ext_col and cell:
-                u = _unit_in(cell, EXTENSION_UNITS)
-                if u:
-                    ext_unit = u
-                elif row is unit_row:
-                    raise CurveError(f"{path}: unknown extension unit {cell!r} (use mm, m, cm or um)")
-            if i == load_col and cell:
-                u = _unit_in(cell, LOAD_UNITS)
-                if u:
-                    load_unit = u
-                elif row is unit_row:
-                    raise CurveError(f"{path}: unknown load unit {cell!r} (use N, cN, mN or kN)")
+    def unit_of(col: int, table: dict[str, float], default: str, what: str, known: str) -> str:
+        """From the column name ('Load (cN)') or the units row; an unreadable units-row entry is an error."""
+        unit = default
+        for row in (names, unit_row):
+            cell = row[col] if col < len(row) else ""
+            if not cell:
+                continue
+            found = _unit_in(cell, table)
+            if found:
+                unit = found
+            elif row is unit_row:
+                raise CurveError(f"{path}: unknown {what} unit {cell!r} (use {known})")
+        return unit
+
+    ext_unit = unit_of(ext_col, EXTENSION_UNITS, "mm", "extension", "mm, m, cm or um")
+    load_unit = unit_of(load_col, LOAD_UNITS, "n", "load", "N, cN, mN or kN")
     ext = data[:, ext_col] * EXTENSION_UNITS[ext_unit]
     load = data[:, load_col] * LOAD_UNITS[load_unit]
     if len(ext) < 5:
@@ -192,6 +193,17 @@ def modulus_window(load: np.ndarray, i_max: int) -> np.ndarray:
     if sel.sum() < 3:
         sel[: i_max + 1] = True
     return sel
+
+
+def initial_slope(strain: np.ndarray, y: np.ndarray, load: np.ndarray) -> float | None:
+    """Least-squares slope of ``y`` on ``strain`` over ``modulus_window`` (the linear part
+    before the maximum load); None when there is nothing to fit."""
+    if len(load) < 2 or not load.max() > 0:
+        return None
+    sel = modulus_window(load, int(np.argmax(load)))
+    if sel.sum() < 2 or np.ptp(strain[sel]) == 0:
+        return None
+    return float(np.polyfit(strain[sel], y[sel], 1)[0])
 
 
 def rise_shape(extension: np.ndarray, load: np.ndarray) -> str:
@@ -234,8 +246,7 @@ def properties(sample: Sample, curve: Curve, density: float = DENSITY) -> Measur
     i_y = yield_index(load)
     work = float(np.trapezoid(load[: i_y + 1], ext[: i_y + 1]))
     strain = ext / sample.gauge_length_m
-    sel = modulus_window(load, i_max)
-    slope = float(np.polyfit(strain[sel], load[sel], 1)[0]) if np.ptp(strain[sel]) > 0 else None  # N per unit strain
+    slope = initial_slope(strain, load, load)  # N per unit strain
     return Measured(
         id=sample.id, group=sample.group, fineness_tex=tex, diameter_mm=d * 1e3, max_load_N=f_max,
         max_stress_MPa=f_max / area * 1e-6, specific_stress_cN_per_tex=f_max * 100.0 / tex,

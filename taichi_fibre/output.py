@@ -28,11 +28,11 @@ def check_out_dir(out: Path, force: bool, resume: bool = False) -> Path:
     return out
 
 
-def load_partial(out: Path, name: str) -> dict[str, Any]:
-    """The saved document ``name`` of an earlier run in ``out`` for --resume ({} if there is none)."""
+def load_json(folder: Path, name: str) -> dict[str, Any]:
+    """A JSON document this tool wrote into ``folder`` (for --resume, or a measured summary); {} if absent."""
     import json
 
-    path = Path(out) / name
+    path = Path(folder) / name
     if not path.is_file():
         return {}
     try:
@@ -268,13 +268,14 @@ def population_doc(pop) -> dict[str, Any]:
             "wall_time_s": pop.wall_time_s, "partial": False}
 
 
-def population_rows(drawn, rows) -> tuple[list[str], list[list[Any]]]:
+def population_rows(drawn, rows: dict[int, dict]) -> tuple[list[str], list[list[Any]]]:
+    """One row per finished fibre (``rows`` by fibre index), its drawn values first."""
     keys = ["max_force_N", "max_stress_MPa", "strain_percent", "elongation_mm", "work_of_rupture_mJ",
             "modulus_GPa", "modulus_cN_per_tex", "failure_mode", "broken_bonds", "curve_type", "status"]
     cols = ["fibre", "seed", "diameter_m", "bond_modulus_Pa", "bond_tensile_strength_Pa"] + keys
     out = []
     for d in drawn:
-        r = rows.get(d["fibre"]) if isinstance(rows, dict) else rows[d["fibre"]]
+        r = rows.get(d["fibre"])
         if r is None:
             continue
         out.append([d["fibre"], d["seed"], d["fibre.diameter"], d["bond.modulus"], d["bond.tensile_strength"]]
@@ -289,7 +290,7 @@ def write_population(out: Path, pop) -> None:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cols, rows = population_rows(pop.drawn, pop.results)
+    cols, rows = population_rows(pop.drawn, dict(enumerate(pop.results)))
     atomic_write(out / "population.csv", csv_text(cols, rows))
     atomic_write(out / "population.json", to_json({**population_doc(pop), "provenance": provenance(pop.seed)}))
     write_resolved(out, pop.scenario)

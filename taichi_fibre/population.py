@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .scenario import Scenario, get_path
+from .scenario import Scenario, get_path, typical
 
 # result key -> Table 1 key of the reference data
 TABLE1_KEYS = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "strain_percent": "max_strain_percent",
@@ -209,7 +209,7 @@ def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: 
     from scipy.optimize import minimize
 
     names = list(FIT_PARAMETERS)
-    x0 = [base.bond.weibull_modulus or 3.0, _typical(base.bond.tensile_strength), _typical(base.bond.modulus)]
+    x0 = [base.bond.weibull_modulus or 3.0, typical(base.bond.tensile_strength), typical(base.bond.modulus)]
     diameter = base.fibre.diameter
     if not isinstance(diameter, float) and diameter.distribution == "normal" and diameter.sd > 0:
         names.append("fibre.diameter.sd")
@@ -242,7 +242,3 @@ def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: 
     errors = {k: {q: (best[k][q] - targets[k][q]) / targets[k][q] * 100.0 for q in ("mean", "sd")} for k in FIT_STATS}
     sim = {k: {"mean": best[k]["mean"], "sd": best[k]["sd"]} for k in FIT_STATS}
     return PopulationFit(scenario_for(res.x)[1], targets, sim, errors, len(seen), count, seed)
-
-
-def _typical(v) -> float:
-    return float(v) if isinstance(v, float) else v.typical

@@ -98,27 +98,14 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def initial_modulus(strain: np.ndarray, stress: np.ndarray, force: np.ndarray, peak: float) -> float | None:
-    """Least-squares slope of stress on strain [Pa] over the rise from 10 % to 50 % of the peak force.
-
-    Falls back to every point before the peak when that window holds fewer
-    than three records.
-    """
-    if not peak > 0:
-        return None
-    ipeak = int(np.argmax(force))
-    rise = slice(0, ipeak + 1)
-    s, t, fo = strain[rise], stress[rise], force[rise]
-    window = (fo >= 0.1 * peak) & (fo <= 0.5 * peak)
-    if window.sum() < 3:
-        window = np.ones_like(fo, dtype=bool)
-    if window.sum() < 2 or np.ptp(s[window]) == 0:
-        return None
-    return float(np.polyfit(s[window], t[window], 1)[0])
-
-
 def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_time: float) -> Result:
-    """Read fibre ``f`` of a finished batch into a Result."""
+    """Read fibre ``f`` of a finished batch into a Result.
+
+    The initial modulus follows the rule of ``fibre measure`` (measure.initial_slope)
+    on the recorded curve up to the maximum force.
+    """
+    from .measure import initial_slope
+
     fi, ff = batch.fi[f], batch.ff[f]
     nrec = int(min(fi[L.FI_REC_COUNT], batch.records.shape[1]))
     rec = batch.records[f, :nrec]
@@ -140,8 +127,11 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
         elong = ff[L.FF_EXT_TARGET]
         extra["target_stress_MPa"] = scn.test.target_stress * 1e-6
     rise = rec[:, L.RC_STEP] <= fi[L.FI_PEAK_STEP]  # the curve up to the maximum force
-    modulus = initial_modulus(strain[rise], stress[rise], force[rise], peak) if scn.test.kind == "tensile" else None
+    modulus = initial_slope(strain[rise], stress[rise], force[rise]) if scn.test.kind == "tensile" else None
     n_broken = int(fi[L.FI_N_BROKEN])
+    if n_broken:
+        extra["break_step"] = int(fi[L.FI_BREAK_STEP])
+        extra["break_time_s"] = int(fi[L.FI_BREAK_STEP]) * plan.timestep_s
     if scn.test.kind == "tensile":
         extra["curve_type"] = virtual_curve_type(batch, f, curve, rise) if nrec > 2 else None
     imbalance = abs(peak - ff[L.FF_FORCE_FIXED_PEAK]) / peak if peak > 0 and scn.test.kind == "tensile" else None

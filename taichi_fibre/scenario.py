@@ -124,7 +124,7 @@ class Fibre(_Strict):
     @classmethod
     def _thinner_than_long(cls, diameter, info: ValidationInfo):
         length = info.data.get("length")
-        d = diameter if isinstance(diameter, float) else diameter.typical
+        d = typical(diameter)
         if not d > 0:
             raise ValueError(f"must be positive, got {d}")
         if length is not None and d >= length:
@@ -324,7 +324,7 @@ def _clean_loc(err) -> list[str]:
     return [p for p in loc if p not in ("float", "str", "constrained-float")]
 
 
-def _format_error(exc: ValidationError, raw: dict) -> tuple[str, str]:
+def _format_error(exc: ValidationError) -> tuple[str, str]:
     errors = exc.errors()
     err = errors[0]
     loc = _clean_loc(err)
@@ -351,7 +351,7 @@ def validate(raw: Any, source: str) -> Scenario:
     try:
         return Scenario.model_validate(raw)
     except ValidationError as exc:
-        field, msg = _format_error(exc, raw)
+        field, msg = _format_error(exc)
         raise ScenarioError(source, field, msg) from None
 
 
@@ -402,6 +402,11 @@ def resolved(scn: Scenario) -> dict[str, Any]:
         return out
 
     return walk(scn)
+
+
+def typical(value) -> float:
+    """A plain value, or a distribution's typical value (its mean, or the mean of its values)."""
+    return float(value) if isinstance(value, (int, float)) else value.typical
 
 
 def get_path(scn: Scenario, dotted: str) -> Any:

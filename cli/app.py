@@ -601,9 +601,7 @@ def animate(
                          f"{result.elongation_mm:.4g} mm)", highlight=False)
 
 
-def main() -> None:
-    app()
-
-
 if __name__ == "__main__":
+    from . import main
+
     main()

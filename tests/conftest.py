@@ -27,6 +27,15 @@ def taichi_runtime():
     return runtime.init(arch="cpu", precision="f64")
 
 
+@pytest.fixture
+def jit_runtime():
+    """Taichi's Python front end (for kernels written in a test, or to compare backends); the session's after."""
+    from taichi_fibre.engine import runtime
+
+    yield runtime.init(arch="cpu", precision="f64", backend="jit")
+    runtime.init(arch="cpu", precision="f64")
+
+
 def scenario(**sections):
     """The unretted scenario with sections updated, e.g. scenario(fibre={"length": "10 mm"})."""
     raw = copy.deepcopy(UNRETTED)

@@ -161,7 +161,7 @@ def _rigid_rotation(fs0: ti.math.vec3, mb0: ti.math.vec3, omega: ti.math.vec3, s
 
 
 @pytest.mark.parametrize("omega", [[0.0, 0.0, 1.0], [0.3, -0.5, 0.8], [1.0, 0.0, 0.0]])
-def test_rigidly_rotated_bond_keeps_its_forces(omega):
+def test_rigidly_rotated_bond_keeps_its_forces(omega, jit_runtime):
     omega = np.array(omega) / np.linalg.norm(omega) * 100.0  # rad/s
     steps, dt = 20000, math.pi / 2 / 100.0 / 20000  # a quarter turn
     fs0, mb0 = np.array([0.0, 2.0, 1.0]), np.array([0.0, -1.0, 3.0])

@@ -134,3 +134,16 @@ def test_launch_size_does_not_change_the_numbers():
     a = rb([scn], chunk_steps=7)[0]
     b = rb([scn], chunk_steps=20_000)[0]
     assert a.elongation_mm == b.elongation_mm and np.array_equal(a.curve.force_N, b.curve.force_N)
+
+
+def test_aot_and_jit_backends_give_the_same_numbers(jit_runtime):
+    """The saved module (C API) and Taichi's Python front end run the same kernel source, bit for bit."""
+    from taichi_fibre.engine import runtime
+
+    scns = [scenario(fibre={"length": "8 mm"}), scenario(fibre={"length": "5.1 mm"}, test={"kind": "cantilever", "tip_force": "1e-4 N"})]
+    jit = run_batch(scns)
+    assert runtime.init(arch="cpu", precision="f64").backend == "aot"
+    aot = run_batch(scns)
+    for a, b in zip(aot, jit):
+        assert a.as_dict() | {"wall_time_s": 0} == b.as_dict() | {"wall_time_s": 0}
+        assert np.array_equal(a.curve.force_N, b.curve.force_N)

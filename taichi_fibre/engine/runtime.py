@@ -21,20 +21,43 @@ class Runtime:
     arch: str
     precision: str
     threads: int | None
+    backend: str = "jit"  # "aot": kernels from the saved module via the C API; "jit": Taichi's Python front end
 
 
-def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) -> Runtime:
+BACKENDS = ("auto", "aot", "jit")
+
+
+def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, backend: str = "auto") -> Runtime:
     """Initialise Taichi once per process and return what was obtained.
 
     A second call with the same settings is a no-op; a call with other
     settings re-initialises Taichi (kernels then recompile or come from the
     offline cache). ``threads`` caps the CPU thread pool (None: all cores).
+
+    ``backend`` "auto" takes the ahead-of-time module (``engine.aot``) on a
+    CPU with all cores, since it starts in a fraction of the time, and
+    Taichi's Python front end otherwise (GPU archs, a thread cap, which the C
+    API cannot set). Both run the same kernel source.
     """
-    wanted = (arch, precision, threads)
+    wanted = (arch, precision, threads, backend)
     if _STATE.get("wanted") == wanted:
         return _STATE["runtime"]  # type: ignore[return-value]
     if precision != "f64":
         raise BackendError(f"precision {precision!r} is not supported; the engine is f64 only")
+    if backend not in BACKENDS:
+        raise BackendError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if backend == "aot" and (arch != "cpu" or threads is not None):
+        raise BackendError("the AOT backend runs on the CPU with all cores only (no arch other than cpu, no thread cap)")
+    if _uses_aot(arch, threads, backend):
+        from . import aot
+
+        try:
+            aot.load()
+            return _remember(wanted, Runtime(arch="x64", precision=precision, threads=None, backend="aot"))
+        except aot.AotError as exc:
+            if backend == "aot":
+                raise BackendError(str(exc)) from None
+            print(f"taichi-fibre: {exc}; using Taichi's Python front end", file=sys.stderr)
     import taichi as ti
 
     archs = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal, "gpu": ti.gpu}
@@ -59,7 +82,25 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
     got = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     if arch != "gpu" and got != ("x64" if arch == "cpu" else arch) and not (arch == "cpu" and got == "arm64"):
         raise BackendError(f"asked for Taichi backend {arch!r} but got {got!r}")
-    runtime = Runtime(arch=got, precision=precision, threads=threads)
+    return _remember(wanted, Runtime(arch=got, precision=precision, threads=threads, backend="jit"))
+
+
+def _uses_aot(arch: str, threads: int | None, backend: str) -> bool:
+    import platform
+
+    x64 = platform.machine().lower() in ("x86_64", "amd64")
+    return backend == "aot" or (backend == "auto" and arch == "cpu" and threads is None and x64)
+
+
+def preload(arch: str = "cpu", threads: int | None = None, backend: str = "auto") -> None:
+    """Start loading what ``init`` with these settings will need, in the background (AOT only)."""
+    if _STATE.get("runtime") is None and _uses_aot(arch, threads, backend):
+        from . import aot
+
+        aot.preload()
+
+
+def _remember(wanted: tuple, runtime: Runtime) -> Runtime:
     _STATE["wanted"] = wanted
     _STATE["runtime"] = runtime
     return runtime

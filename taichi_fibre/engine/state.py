@@ -108,6 +108,8 @@ class Batch:
             self.ff[f, L.FF_X0_X:L.FF_X0_Z + 1] = s.pos[-1]
         self.ff[:, L.FF_PEAK_FORCE] = -np.inf
         self.records = np.zeros((nf, record_capacity, L.N_REC))
+        self._energy_out = np.zeros((nf, 2))
+        self._bound: dict = {}  # kernel launches with this batch's arrays bound (AOT backend)
 
     @property
     def n_fibres(self) -> int:
@@ -119,15 +121,29 @@ class Batch:
 
     def advance(self, n_steps: int) -> None:
         """Advance every running fibre by up to ``n_steps`` steps (one kernel launch)."""
-        from . import solver
+        self._launch("advance", int(n_steps))
 
-        solver.advance(
-            self.pos, self.vel, self.spin, self.rot, self.force, self.moment,
-            self.ball_prop, self.ball_bc, self.ball_ext,
-            self.bond_balls, self.bond_prop, self.bond_vec, self.bond_scal, self.bond_broken,
-            self.con_balls, self.con_prop, self.con_vec,
-            self.fi, self.ff, self.records, int(n_steps),
-        )
+    def _launch(self, name: str, *scalars: int) -> None:
+        """Run kernel ``name`` of ``solver`` on this batch's arrays, by the backend ``runtime`` set up."""
+        from . import runtime
+
+        rt = runtime.current() or runtime.init()
+        arrays = {**vars(self), "rec": self.records, "out": self._energy_out}
+        if rt.backend == "aot":
+            if name not in self._bound:  # arrays are handed over once per batch, in place
+                from . import aot
+
+                self._bound[name] = aot.load().bind(name, arrays)
+            self._bound[name](*scalars)
+        else:
+            import inspect
+
+            from . import solver
+
+            kernel = getattr(solver, name)
+            params = list(inspect.signature(kernel).parameters)
+            names = params[:len(params) - len(scalars)]
+            kernel(*[arrays[a] for a in names], *scalars)
 
     def run(self, chunk_steps: int = 20_000, progress: Callable[["Batch"], None] | None = None) -> None:
         """Advance until every fibre has stopped, ``chunk_steps`` per launch."""
@@ -138,12 +154,8 @@ class Batch:
 
     def energies(self) -> np.ndarray:
         """(F, 2): kinetic and bond strain energy per fibre [J]."""
-        from . import solver
-
-        out = np.zeros((self.n_fibres, 2))
-        solver.energies(self.pos, self.vel, self.spin, self.ball_prop, self.bond_prop, self.bond_vec,
-                        self.bond_scal, self.bond_broken, self.con_balls, self.con_prop, self.con_vec, self.fi, out)
-        return out
+        self._launch("energies")
+        return self._energy_out.copy()
 
     def ball_slice(self, f: int) -> slice:
         b0, nb = self.fi[f, L.FI_BALL0], self.fi[f, L.FI_NBALL]

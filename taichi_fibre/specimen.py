@@ -101,6 +101,7 @@ def contact_properties(scn: Scenario, radius: np.ndarray, pairs: np.ndarray) -> 
     prop[:, L.CP_KN] = ka * kb / (ka + kb)
     prop[:, L.CP_KS] = prop[:, L.CP_KN] / scn.ball.stiffness_ratio
     prop[:, L.CP_MU] = scn.ball.friction
+    prop[:, L.CP_REACH2] = (radius[pairs[:, 0]] + radius[pairs[:, 1]]) ** 2
     return prop
 
 

@@ -29,30 +29,32 @@ def cos_sin(angle: ti.f64):
 def carry_into_plane(u: vec3, v: vec3, n_old: vec3, n_new: vec3, spin_angle: ti.f64):
     """Rotate two vectors stored in the old bond plane into the new one.
 
-    First the smallest rotation taking ``n_old`` to ``n_new`` (Rodrigues:
-    w + k x w + k x (k x w) / (1 + c), k = n_old x n_new, c = n_old . n_new),
+    First the smallest rotation taking ``n_old`` to ``n_new`` (Rodrigues with
+    k = n_old x n_new, c = n_old . n_new: w -> c w + k x w + (k . w) k / (1 + c)),
     then the rotation by ``spin_angle`` about ``n_new`` (the pair's mean spin
     about the bond axis times dt). A rigid rotation of the bonded pair thus
     carries the stored shear force and bending moment with it.
     """
     k = n_old.cross(n_new)
-    inv = 1.0 / (1.0 + n_old.dot(n_new))
+    c = n_old.dot(n_new)
+    inv = 1.0 / (1.0 + c)
     cs, sn = cos_sin(spin_angle)
-    u1 = u + k.cross(u) + k.cross(k.cross(u)) * inv
-    v1 = v + k.cross(v) + k.cross(k.cross(v)) * inv
-    u1 = u1 - u1.dot(n_new) * n_new  # keep them exactly in the plane
-    v1 = v1 - v1.dot(n_new) * n_new
-    return u1 * cs + n_new.cross(u1) * sn, v1 * cs + n_new.cross(v1) * sn
+    return _in_plane(u, k, c, inv, n_new, cs, sn), _in_plane(v, k, c, inv, n_new, cs, sn)
+
+
+@ti.func
+def _in_plane(w: vec3, k: vec3, c: ti.f64, inv: ti.f64, n: vec3, cs: ti.f64, sn: ti.f64) -> vec3:
+    w1 = c * w + k.cross(w) + (k.dot(w) * inv) * k
+    w1 = w1 - w1.dot(n) * n  # keep it exactly in the plane
+    return w1 * cs + n.cross(w1) * sn
 
 
 @ti.func
 def carry_one_into_plane(u: vec3, n_old: vec3, n_new: vec3, spin_angle: ti.f64) -> vec3:
     """``carry_into_plane`` for a single vector (contact shear force)."""
-    k = n_old.cross(n_new)
-    u1 = u + k.cross(u) + k.cross(k.cross(u)) / (1.0 + n_old.dot(n_new))
-    u1 = u1 - u1.dot(n_new) * n_new
+    c = n_old.dot(n_new)
     cs, sn = cos_sin(spin_angle)
-    return u1 * cs + n_new.cross(u1) * sn
+    return _in_plane(u, n_old.cross(n_new), c, 1.0 / (1.0 + c), n_new, cs, sn)
 
 
 @ti.func

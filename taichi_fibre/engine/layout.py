@@ -30,9 +30,10 @@ N_BOND_SCAL = 2
 MODE_NONE, MODE_TENSION, MODE_SHEAR = 0, 1, 2
 
 # --- ball-ball contacts (candidate pairs) --------------------------------
-# prop (C, 3): series normal stiffness [N/m], shear stiffness [N/m], friction
-CP_KN, CP_KS, CP_MU = 0, 1, 2
-N_CONTACT_PROP = 3
+# prop (C, 4): series normal stiffness [N/m], shear stiffness [N/m], friction,
+# (ra + rb)^2 [m^2] (the pair touches below it)
+CP_KN, CP_KS, CP_MU, CP_REACH2 = 0, 1, 2, 3
+N_CONTACT_PROP = 4
 # history vectors (C, 2) of vec3: shear force, last normal
 CV_SHEAR, CV_NORMAL = 0, 1
 N_CONTACT_VEC = 2

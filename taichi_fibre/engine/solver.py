@@ -57,16 +57,21 @@ def advance(
                 moment[i] = vec3(0.0)
 
             # ---- parallel bonds: force-displacement law ------------------
+            # Along a strand ball B of one bond is ball A of the next: its state
+            # is kept from the last bond and its force and moment summed here,
+            # written once when the next bond moves on (``held``).
+            held = -1
+            x_h, v_h, w_h, f_h, m_h = vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0)
             for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
                 if bond_broken[b] == MODE_NONE:
                     ia = bond_balls[b, 0]
                     ib = bond_balls[b, 1]
-                    xa = pos[ia]
-                    xb = pos[ib]
+                    xa, va, wa = x_h, v_h, w_h
+                    if ia != held:
+                        xa, va, wa = pos[ia], vel[ia], spin[ia]
+                    xb, vb, wb = pos[ib], vel[ib], spin[ib]
                     n, dist, xc = laws.contact_point(xa, xb, ball_prop[ia, BP_RADIUS], ball_prop[ib, BP_RADIUS])
-                    wa = spin[ia]
-                    wb = spin[ib]
-                    dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
+                    dU = laws.relative_velocity(xc, xa, va, wa, xb, vb, wb) * dt
                     twist_angle = 0.5 * (wa + wb).dot(n) * dt
                     n_old = bond_vec[b, BV_NORMAL]
                     fs, mb = laws.carry_into_plane(bond_vec[b, BV_SHEAR], bond_vec[b, BV_BENDING], n_old, n,
@@ -100,10 +105,21 @@ def advance(
                     bond_vec[b, BV_NORMAL] = n
                     f_b = -fn * n + fs
                     m_b = mt * n + mb
-                    force[ib] = force[ib] + f_b
-                    force[ia] = force[ia] - f_b
-                    moment[ib] = moment[ib] + m_b + (xc - xb).cross(f_b)
-                    moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
+                    if ia == held:
+                        force[ia] = force[ia] + (f_h - f_b)
+                        moment[ia] = moment[ia] + (m_h - m_b - (xc - xa).cross(f_b))
+                    else:
+                        if held >= 0:
+                            force[held] = force[held] + f_h
+                            moment[held] = moment[held] + m_h
+                        force[ia] = force[ia] - f_b
+                        moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
+                    held, x_h, v_h, w_h = ib, xb, vb, wb
+                    f_h = f_b
+                    m_h = m_b + (xc - xb).cross(f_b)
+            if held >= 0:
+                force[held] = force[held] + f_h
+                moment[held] = moment[held] + m_h
 
             # ---- ball-ball contacts (compression and friction only) -------
             for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
@@ -111,9 +127,9 @@ def advance(
                 ib = con_balls[c, 1]
                 xa = pos[ia]
                 xb = pos[ib]
-                ra = ball_prop[ia, BP_RADIUS]
-                rb = ball_prop[ib, BP_RADIUS]
-                if (xb - xa).norm_sqr() < (ra + rb) ** 2:  # touching: the law applies
+                if (xb - xa).norm_sqr() < con_prop[c, CP_REACH2]:  # touching: the law applies
+                    ra = ball_prop[ia, BP_RADIUS]
+                    rb = ball_prop[ib, BP_RADIUS]
                     n, dist, xc = laws.contact_point(xa, xb, ra, rb)
                     overlap = ra + rb - dist
                     wa = spin[ia]

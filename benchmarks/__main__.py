@@ -31,7 +31,7 @@ def fibre_run_wall(scenario: Path, cache_dir: str) -> float:
     """Wall time of `fibre run SCENARIO --json` as a whole process."""
     exe = Path(sys.executable).with_name("fibre")
     exe = str(exe) if exe.exists() else shutil.which("fibre")
-    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache_dir)
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=f"{cache_dir}/taichi", TAICHI_FIBRE_CACHE=f"{cache_dir}/fibre")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run([exe, "run", str(scenario), "--json", "--out", f"{tmp}/o", "--no-plot"], env=env,
@@ -123,7 +123,7 @@ def main() -> None:
         t0 = time.perf_counter()
         g = run_batch([s])[0]
         growth.append({"length": length, "n_balls": g.n_balls, "steps": g.steps, "wall_s": time.perf_counter() - t0,
-                       "ball_steps": g.steps * g.n_balls})
+                       "ball_steps": g.steps * g.n_balls, "ball_steps_per_n2": g.steps / g.n_balls})
     report["growth"] = growth
 
     # memory of the batch arrays per fibre (engine state, not the Python process)
@@ -188,7 +188,8 @@ def print_table(report: dict) -> None:
     for col in ("code", "fibres", "threads/ranks", "M ball-steps/s"):
         t.add_column(col, justify="right")
     for e in report["engine"]:
-        t.add_row("taichi-fibre full model", str(e["fibres"]), str(e["threads"]), f"{e['ball_steps_per_s'] / 1e6:.2f}")
+        t.add_row(f"taichi-fibre full model ({e.get('backend', 'jit')})", str(e["fibres"]), str(e["threads"]),
+                  f"{e['ball_steps_per_s'] / 1e6:.2f}")
     for e in report["minimal"]:
         t.add_row("minimal axial-spring kernel", str(e["fibres"]), str(e["threads"]), f"{e['ball_steps_per_s'] / 1e6:.2f}")
     for e in report.get("numpy", []):

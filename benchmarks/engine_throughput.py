@@ -63,9 +63,17 @@ def main() -> None:
     ap.add_argument("--minimal", action="store_true")
     args = ap.parse_args()
 
+    import os
+
     from taichi_fibre.engine import runtime
 
-    runtime.init(threads=args.threads)
+    # All cores: what a user gets (the AOT module through the C API); a thread cap
+    # or the minimal kernel (written here, so compiled here): Taichi's front end.
+    all_cores = args.threads is None or args.threads == os.cpu_count()
+    if args.minimal or not all_cores:
+        rt = runtime.init(threads=args.threads, backend="jit")
+    else:
+        rt = runtime.init()
     b, n_balls = full_model_batch(args.fibres)
     steps = max(50, int(args.ball_steps / (args.fibres * n_balls)))
     if args.minimal:
@@ -85,7 +93,7 @@ def main() -> None:
         wall = time.perf_counter() - t0
     print(json.dumps({"fibres": args.fibres, "threads": args.threads, "steps": steps, "balls": n_balls,
                       "wall_s": wall, "ball_steps_per_s": args.fibres * n_balls * steps / wall,
-                      "model": "minimal" if args.minimal else "full"}))
+                      "model": "minimal" if args.minimal else "full", "backend": rt.backend}))
 
 
 if __name__ == "__main__":

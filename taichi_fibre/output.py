@@ -67,7 +67,8 @@ def provenance(seed: int | None = None) -> dict[str, Any]:
 
     rt = runtime.current()
     return {"package": "taichi-fibre", "version": __version__, "seed": seed,
-            "backend": rt.arch if rt else None, "precision": rt.precision if rt else None}
+            "backend": rt.arch if rt else None, "precision": rt.precision if rt else None,
+            "kernels": rt.backend if rt else None}  # "aot": the saved module via the C API, "jit": Taichi's front end
 
 
 def write_resolved(out: Path, scn: Scenario, name: str = "scenario.resolved.yaml") -> None:

@@ -161,3 +161,28 @@ def test_missing_backend_is_refused_not_replaced(tmp_path):
     assert out.returncode == 2, out.stderr
     assert "cuda" in out.stderr and "Traceback" not in out.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("argv,expected", [
+    (["run", "s.yaml", "--json"], True),
+    (["sweep", "s.yaml", "--arch", "cpu"], True),
+    (["run", "s.yaml", "--threads", "1"], False),   # a thread cap: Taichi's front end, nothing to preload
+    (["run", "s.yaml", "--arch=cuda"], False),
+    (["show", "s.yaml"], False),                    # runs no engine
+    (["run", "--help"], False),
+    ([], False),
+])
+def test_entry_point_preloads_kernels_only_for_engine_commands_on_all_cpu_cores(argv, expected, monkeypatch):
+    import inspect
+
+    import cli
+    from taichi_fibre.engine import runtime
+
+    calls = []
+    monkeypatch.setattr(runtime, "preload", lambda *a, **k: calls.append(a))
+    cli._preload(argv)
+    assert bool(calls) == expected
+    # the preloaded list is the commands that take --arch and --threads
+    engine = {c.name or c.callback.__name__ for c in app.registered_commands
+              if "arch" in inspect.signature(c.callback).parameters}
+    assert engine == set(cli.ENGINE_COMMANDS)

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 KERNELS = ("advance", "energies")
-_SOURCES = ("solver.py", "laws.py", "layout.py")
+_SOURCES = ("solver.py", "laws.py", "layout.py", "runtime.py", "aot.py")  # kernels and compile settings
 _ARCH_X64 = 4
 _ARG_I32, _ARG_NDARRAY = 0, 2
 _DTYPES = {"f64": (2, np.float64), "i32": (5, np.int32)}
@@ -70,13 +70,13 @@ def _taichi_dir() -> Path:
 
 
 def module_key() -> str:
-    """Hash of the kernel sources, the Taichi version and the machine."""
+    """Hash of the kernel sources and settings, the Taichi version and the machine."""
     h = hashlib.sha256()
     here = Path(__file__).parent
     for name in _SOURCES:
         h.update((here / name).read_bytes())
     h.update(importlib.metadata.version("taichi").encode())
-    h.update(os.uname().machine.encode())
+    h.update(f"{os.uname().machine} {os.cpu_count()}".encode())  # the thread count is compiled in
     return h.hexdigest()[:16]
 
 

@@ -75,6 +75,10 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
                 enable_fallback=False,
                 offline_cache=True,
                 log_level=ti.WARN,
+                # Taichi would cut the loop over fibres into one chunk per thread of at least
+                # 512 fibres, so a batch of up to 1024 fibres ran on one core: off, the loop
+                # is scheduled in blocks of the kernel's block_dim over all threads.
+                make_cpu_multithreading_loop=False,
                 **kwargs,
             )
     except Exception as exc:  # Taichi raises a plain RuntimeError when the arch is missing

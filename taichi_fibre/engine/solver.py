@@ -35,7 +35,10 @@ def advance(
     n_steps: ti.i32,
 ):
     """Advance every running fibre by up to ``n_steps`` steps."""
-    ti.loop_config(block_dim=1)
+    # Fibres are handed to threads four at a time: measured on 2 cores, one at a
+    # time ran neighbouring fibres side by side and scaled 1.1-1.4x, four at a
+    # time 1.9-2x from 8 fibres up (batches below 5 fibres run on one thread).
+    ti.loop_config(block_dim=4)
     for f in range(fi.shape[0]):
         b0 = fi[f, FI_BALL0]
         nb = fi[f, FI_NBALL]

@@ -32,16 +32,6 @@ class Control:
     measure: int = L.MEASURE_EXTENSION
 
 
-def cache_aligned(shape: tuple[int, int], dtype) -> np.ndarray:
-    """Zeros starting on a 64-byte cache line. With rows of whole lines, the per-fibre
-    rows two threads write every step never share a line (no false sharing)."""
-    itemsize = np.dtype(dtype).itemsize
-    n = shape[0] * shape[1]
-    raw = np.zeros(n + 64 // itemsize, dtype=dtype)
-    start = (-raw.ctypes.data % 64) // itemsize
-    return raw[start:start + n].reshape(shape)
-
-
 def _offsets(counts: Sequence[int]) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
 
@@ -95,8 +85,8 @@ class Batch:
 
         # per-fibre control and running measurements
         nf = len(specimens)
-        self.fi = cache_aligned((nf, L.N_FI), np.int32)
-        self.ff = cache_aligned((nf, L.N_FF), np.float64)
+        self.fi = np.zeros((nf, L.N_FI), dtype=np.int32)
+        self.ff = np.zeros((nf, L.N_FF))
         self.fi[:, L.FI_BALL0], self.fi[:, L.FI_NBALL] = ball0, nb
         self.fi[:, L.FI_BOND0], self.fi[:, L.FI_NBOND] = bond0, nbond
         self.fi[:, L.FI_CON0], self.fi[:, L.FI_NCON] = con0, ncon

@@ -25,8 +25,7 @@ def full_model_batch(n_fibres: int):
     b = build_batch([p] * n_fibres)
     b.fi[:, L.FI_MAX_STEPS] = 2**31 - 1
     b.fi[:, L.FI_REC_EVERY] = 2**31 - 1
-    b.bond_prop[:, L.BD_SIGMA_C] = np.inf
-    b.bond_prop[:, L.BD_TAU_C] = np.inf
+    b.bond_strength[:] = np.inf
     return b, p.plan.n_balls
 
 

@@ -33,12 +33,21 @@ class NumpyChains:
         self.shape = (nf, nb)
         r = lambda a: a.reshape(nf, -1, *a.shape[1:]).copy()  # noqa: E731
         self.pos, self.vel, self.spin = r(batch.pos), r(batch.vel), r(batch.spin)
-        self.prop, self.bc, self.ext = r(batch.ball_prop), r(batch.ball_bc), r(batch.ball_ext)
-        self.bonds = batch.bond_balls[: int(batch.fi[0, L.FI_NBOND])] - batch.fi[0, L.FI_BALL0]
-        self.bprop = r(batch.bond_prop)
+        bc, ext = batch.loads()
+        self.prop, self.bc, self.ext = r(batch.ball_props()), r(bc), r(ext)
+        ball0 = batch.fi[0, L.FI_BALL0]
+        self.bonds = batch.bond_balls[: int(batch.fi[0, L.FI_NBOND])] - ball0
+        self.bprop = r(batch.bond_props())
         self.bvec, self.bscal, self.broken = r(batch.bond_vec), r(batch.bond_scal), r(batch.bond_broken)
-        self.cons = batch.con_balls[: int(batch.fi[0, L.FI_NCON])] - batch.fi[0, L.FI_BALL0]
-        self.cprop, self.cvec = r(batch.con_prop), r(batch.con_vec)
+        # every contact candidate in one list: the bonded pairs the engine keeps with their bonds, then the rest
+        on_bond = batch.bond_contact[: int(batch.fi[0, L.FI_NBOND])] >= 0
+        self.cons = np.concatenate([self.bonds[on_bond], batch.con_balls[: int(batch.fi[0, L.FI_NCON])] - ball0])
+        bonded = batch.bond_contact >= 0
+        cvec = np.zeros((len(batch.bond_balls), L.N_CONTACT_VEC, 3))
+        cvec[:, L.CV_SHEAR], cvec[:, L.CV_NORMAL] = batch.bond_cshear, batch.bond_vec[:, L.BV_NORMAL]
+        self.cprop = np.concatenate([r(batch.con_table[batch.bond_contact[bonded]]),
+                                     r(batch.con_table[batch.con_type])], axis=1)
+        self.cvec = np.concatenate([r(cvec[bonded]), r(batch.con_vec)], axis=1)
         self.dt = batch.ff[:, L.FF_DT][:, None]
         self.alpha = batch.ff[:, L.FF_DAMPING][:, None, None]
 

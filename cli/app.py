@@ -593,7 +593,7 @@ def animate(
         _fail(f"{out}: the animation must be a .gif or .mp4 file", 2)
     p = prepare_all([scn], [str(scenario)])[0]
     _init(arch, threads)
-    shots = Frames()
+    shots = Frames(pos0=p.specimen.pos.copy())
     result = run_batch([scn], [str(scenario)], progress=shots, chunk_steps=max(1, p.plan.expected_steps // frames))[0]
     out.parent.mkdir(parents=True, exist_ok=True)
     render_animation(shots, p.specimen.axis, scn.bond.tensile_strength, out, magnify=magnify)

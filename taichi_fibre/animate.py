@@ -15,7 +15,7 @@ from .errors import FibreError
 class Frames:
     """Snapshots of fibre 0 of a batch, taken between kernel launches."""
 
-    pos0: np.ndarray | None = None
+    pos0: np.ndarray                          # fibre 0's ball positions at the start [m]
     pairs: np.ndarray | None = None
     positions: list[np.ndarray] = field(default_factory=list)
     stress: list[np.ndarray] = field(default_factory=list)    # bond normal stress [Pa], NaN once broken
@@ -24,11 +24,10 @@ class Frames:
 
     def __call__(self, batch) -> None:
         bs, ks = batch.ball_slice(0), batch.bond_slice(0)
-        if self.pos0 is None:
-            self.pos0 = batch.pos0[bs].copy()
+        if self.pairs is None:
             self.pairs = batch.bond_balls[ks] - batch.fi[0, L.FI_BALL0]
         self.positions.append(batch.pos[bs].copy())
-        s = batch.bond_scal[ks, L.BS_NORMAL] / batch.bond_prop[ks, L.BD_AREA]
+        s = batch.bond_scal[ks, L.BS_NORMAL] / batch.bond_table[batch.bond_type[ks], L.BD_AREA]
         self.stress.append(np.where(batch.bond_broken[ks] != 0, np.nan, s))
         self.time.append(float(batch.ff[0, L.FF_TIME]))
         self.force.append(float(batch.ff[0, L.FF_FORCE]))

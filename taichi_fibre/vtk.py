@@ -37,11 +37,11 @@ class VtkSeries:
         unstructuredGridToVTK(str(self.folder / name), x, y, z, connectivity=np.arange(n), offsets=np.arange(1, n + 1),
                               cell_types=np.full(n, VtkVertex.tid),
                               pointData={"velocity": vec(batch.vel), "spin": vec(batch.spin), "force": vec(batch.force),
-                                         "radius": np.ascontiguousarray(batch.ball_prop[bs, L.BP_RADIUS])})
+                                         "radius": np.ascontiguousarray(batch.ball_table[batch.ball_type[bs], L.BP_RADIUS])})
         t = float(batch.ff[f, L.FF_TIME])
         self.balls.addFile(filepath=str(self.folder / f"{name}.vtu"), sim_time=t)
         pairs = batch.bond_balls[ks] - batch.fi[f, L.FI_BALL0]
-        area = batch.bond_prop[ks, L.BD_AREA]
+        area = batch.bond_table[batch.bond_type[ks], L.BD_AREA]
         m = len(pairs)
         bname = f"bonds_{self.count:05d}"
         unstructuredGridToVTK(str(self.folder / bname), x, y, z, connectivity=pairs.reshape(-1).astype(np.int64),

@@ -72,10 +72,11 @@ def test_undamped_motion_conserves_energy():
 
 def test_free_chain_momentum_is_conserved():
     b = random_motion(3)
-    p0 = (b.ball_prop[:, L.BP_MASS, None] * b.vel).sum(axis=0)
+    mass = b.ball_props()[:, L.BP_MASS, None]
+    p0 = (mass * b.vel).sum(axis=0)
     b.advance(10**6)
-    p1 = (b.ball_prop[:, L.BP_MASS, None] * b.vel).sum(axis=0)
-    np.testing.assert_allclose(p1, p0, atol=1e-12 * np.abs(b.vel).max() * b.ball_prop[:, L.BP_MASS].sum())
+    p1 = (mass * b.vel).sum(axis=0)
+    np.testing.assert_allclose(p1, p0, atol=1e-12 * np.abs(b.vel).max() * mass.sum())
 
 
 def two_balls(velocity, strength="358 MPa", shear="358 MPa", steps=100000):
@@ -88,19 +89,21 @@ def two_balls(velocity, strength="358 MPa", shear="358 MPa", steps=100000):
 
 def test_bond_breaks_in_shear_when_sheared():
     scn, b = two_balls(np.array([0.0, 0.5, 0.0]))
+    x0 = b.pos.copy()
     b.run()
     assert b.fi[0, L.FI_STATUS] == L.DONE
     assert b.fi[0, L.FI_BREAK_MODE] == L.MODE_SHEAR
     # pure shear with spins held: tau = ks_bar * delta reaches tau_c
-    delta = b.pos[1, 1] - b.pos0[1, 1]
+    delta = b.pos[1, 1] - x0[1, 1]
     ks_bar = scn.bond.modulus / scn.fibre.diameter
     assert close(ks_bar * delta, scn.bond.shear_strength, rtol=0.01)
 
 
 def test_nothing_breaks_in_compression():
     scn, b = two_balls(np.array([-0.5, 0.0, 0.0]), strength="1 MPa", steps=3000)
+    x0 = b.pos.copy()
     b.run()
-    squeeze = b.pos0[1, 0] - b.pos[1, 0]
+    squeeze = x0[1, 0] - b.pos[1, 0]
     assert squeeze > 0.05 * scn.fibre.diameter
     assert b.fi[0, L.FI_N_BROKEN] == 0
     assert b.bond_scal[0, L.BS_NORMAL] < 0  # the bond is in compression

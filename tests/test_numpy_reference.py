@@ -27,12 +27,13 @@ def test_numpy_model_matches_the_kernels_in_a_bent_stretched_chain():
     """Undamped, so no sign(v) switch can amplify rounding differences over many steps."""
     batch = perturbed_batch(damping=0.0)
     ref = NumpyChains(batch)
+    x0 = batch.pos.copy()
     steps = 400
     for _ in range(steps):
         ref.step()
     batch.advance(steps)
     pos = batch.pos.reshape(ref.pos.shape)
-    scale = np.abs(ref.pos - batch.pos0.reshape(ref.pos.shape)).max()
+    scale = np.abs(ref.pos - x0.reshape(ref.pos.shape)).max()
     np.testing.assert_allclose(pos, ref.pos, rtol=0, atol=1e-9 * scale + 1e-15)
     np.testing.assert_allclose(batch.bond_vec.reshape(ref.bvec.shape), ref.bvec,
                                rtol=0, atol=1e-7 * np.abs(ref.bvec).max())

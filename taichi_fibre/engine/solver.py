@@ -27,10 +27,11 @@ def _finite(x: ti.f64) -> ti.i32:
 
 @ti.kernel
 def advance(
-    pos: V3_1, vel: V3_1, spin: V3_1, rot: V3_1, force: V3_1, moment: V3_1,
-    ball_prop: F64_2, ball_bc: I32_1, ball_ext: V3_2,
-    bond_balls: I32_2, bond_prop: F64_2, bond_vec: V3_2, bond_scal: F64_2, bond_broken: I32_1,
-    con_balls: I32_2, con_prop: F64_2, con_vec: V3_2,
+    pos: V3_1, vel: V3_1, spin: V3_1, force: V3_1, moment: V3_1,
+    ball_table: F64_2, ball_type: I32_1, ball_load: I32_1, load_bc: I32_1, load_ext: V3_2,
+    bond_balls: I32_2, bond_table: F64_2, bond_type: I32_1, bond_strength: F64_2,
+    bond_vec: V3_2, bond_scal: F64_2, bond_broken: I32_1, bond_contact: I32_1, bond_cshear: V3_1,
+    con_balls: I32_2, con_table: F64_2, con_type: I32_1, con_vec: V3_2,
     fi: I32_2, ff: F64_2, rec: F64_3,
     n_steps: ti.i32,
 ):
@@ -59,82 +60,107 @@ def advance(
                 force[i] = vec3(0.0)
                 moment[i] = vec3(0.0)
 
-            # ---- parallel bonds: force-displacement law ------------------
+            # ---- parallel bonds, and the contact of each bonded pair ------
             # Along a strand ball B of one bond is ball A of the next: its state
             # is kept from the last bond and its force and moment summed here,
             # written once when the next bond moves on (``held``).
             held = -1
             x_h, v_h, w_h, f_h, m_h = vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0)
             for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
-                if bond_broken[b] == MODE_NONE:
+                intact = bond_broken[b] == MODE_NONE
+                ct = bond_contact[b]
+                if intact or ct >= 0:
                     ia = bond_balls[b, 0]
                     ib = bond_balls[b, 1]
                     xa, va, wa = x_h, v_h, w_h
                     if ia != held:
                         xa, va, wa = pos[ia], vel[ia], spin[ia]
-                    xb, vb, wb = pos[ib], vel[ib], spin[ib]
-                    n, dist, xc = laws.contact_point(xa, xb, ball_prop[ia, BP_RADIUS], ball_prop[ib, BP_RADIUS])
-                    dU = laws.relative_velocity(xc, xa, va, wa, xb, vb, wb) * dt
-                    twist_angle = 0.5 * (wa + wb).dot(n) * dt
-                    n_old = bond_vec[b, BV_NORMAL]
-                    fs, mb = laws.carry_into_plane(bond_vec[b, BV_SHEAR], bond_vec[b, BV_BENDING], n_old, n,
-                                                   twist_angle)
-                    fn, fs, mt, mb = laws.parallel_bond_forces(
-                        n, dist, dU, (wb - wa) * dt, fs, mb, bond_scal[b, BS_TWIST],
-                        bond_prop[b, BD_KNA], bond_prop[b, BD_KSA], bond_prop[b, BD_KSJ],
-                        bond_prop[b, BD_KNI], bond_prop[b, BD_LENGTH0])
-                    mode = laws.bond_failure(
-                        fn, fs, mt, mb, bond_prop[b, BD_INV_AREA], bond_prop[b, BD_R_OVER_I],
-                        bond_prop[b, BD_R_OVER_J], bond_prop[b, BD_SIGMA_C], bond_prop[b, BD_TAU_C])
-                    if mode != MODE_NONE:
-                        # A bond that reaches its strength carries this step's
-                        # force and nothing from the next step on.
-                        bond_broken[b] = mode
-                        if fi[f, FI_N_BROKEN] == 0:
-                            fi[f, FI_BROKEN_BOND] = b - fi[f, FI_BOND0]
-                            fi[f, FI_BREAK_MODE] = mode
-                            fi[f, FI_BREAK_STEP] = step
-                            ff[f, FF_EXT_BREAK] = ext
-                        fi[f, FI_N_BROKEN] += 1
-                        bond_vec[b, BV_SHEAR] = vec3(0.0)
-                        bond_vec[b, BV_BENDING] = vec3(0.0)
-                        bond_scal[b, BS_NORMAL] = 0.0
-                        bond_scal[b, BS_TWIST] = 0.0
-                    else:
-                        bond_vec[b, BV_SHEAR] = fs
-                        bond_vec[b, BV_BENDING] = mb
-                        bond_scal[b, BS_NORMAL] = fn
-                        bond_scal[b, BS_TWIST] = mt
-                    bond_vec[b, BV_NORMAL] = n
-                    f_b = -fn * n + fs
-                    m_b = mt * n + mb
-                    if ia == held:
-                        force[ia] = force[ia] + (f_h - f_b)
-                        moment[ia] = moment[ia] + (m_h - m_b - (xc - xa).cross(f_b))
-                    else:
-                        if held >= 0:
-                            force[held] = force[held] + f_h
-                            moment[held] = moment[held] + m_h
-                        force[ia] = force[ia] - f_b
-                        moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
-                    held, x_h, v_h, w_h = ib, xb, vb, wb
-                    f_h = f_b
-                    m_h = m_b + (xc - xb).cross(f_b)
+                    xb = pos[ib]
+                    touching = 0
+                    if ct >= 0:
+                        if (xb - xa).norm_sqr() < con_table[ct, CP_REACH2]:
+                            touching = 1
+                        elif bond_cshear[b].norm_sqr() > 0.0:
+                            bond_cshear[b] = vec3(0.0)  # apart: the next touch starts without history
+                    if intact or touching == 1:
+                        vb, wb = vel[ib], spin[ib]
+                        ra = ball_table[ball_type[ia], BP_RADIUS]
+                        rb = ball_table[ball_type[ib], BP_RADIUS]
+                        n, dist, xc = laws.contact_point(xa, xb, ra, rb)
+                        dU = laws.relative_velocity(xc, xa, va, wa, xb, vb, wb) * dt
+                        twist_angle = 0.5 * (wa + wb).dot(n) * dt
+                        n_old = bond_vec[b, BV_NORMAL]
+                        f_b = vec3(0.0)  # the pair's force and couple on B
+                        m_b = vec3(0.0)
+                        if intact:
+                            t = bond_type[b]
+                            fs, mb = laws.carry_into_plane(bond_vec[b, BV_SHEAR], bond_vec[b, BV_BENDING], n_old, n,
+                                                           twist_angle)
+                            fn, fs, mt, mb = laws.parallel_bond_forces(
+                                n, dist, dU, (wb - wa) * dt, fs, mb, bond_scal[b, BS_TWIST],
+                                bond_table[t, BD_KNA], bond_table[t, BD_KSA], bond_table[t, BD_KSJ],
+                                bond_table[t, BD_KNI], bond_table[t, BD_LENGTH0])
+                            mode = laws.bond_failure(
+                                fn, fs, mt, mb, bond_table[t, BD_INV_AREA], bond_table[t, BD_R_OVER_I],
+                                bond_table[t, BD_R_OVER_J], bond_strength[b, SG_TENSION], bond_strength[b, SG_SHEAR])
+                            if mode != MODE_NONE:
+                                # A bond that reaches its strength carries this step's
+                                # force and nothing from the next step on.
+                                bond_broken[b] = mode
+                                if fi[f, FI_N_BROKEN] == 0:
+                                    fi[f, FI_BROKEN_BOND] = b - fi[f, FI_BOND0]
+                                    fi[f, FI_BREAK_MODE] = mode
+                                    fi[f, FI_BREAK_STEP] = step
+                                    ff[f, FF_EXT_BREAK] = ext
+                                fi[f, FI_N_BROKEN] += 1
+                                bond_vec[b, BV_SHEAR] = vec3(0.0)
+                                bond_vec[b, BV_BENDING] = vec3(0.0)
+                                bond_scal[b, BS_NORMAL] = 0.0
+                                bond_scal[b, BS_TWIST] = 0.0
+                            else:
+                                bond_vec[b, BV_SHEAR] = fs
+                                bond_vec[b, BV_BENDING] = mb
+                                bond_scal[b, BS_NORMAL] = fn
+                                bond_scal[b, BS_TWIST] = mt
+                            f_b = -fn * n + fs
+                            m_b = mt * n + mb
+                        if touching == 1:  # compression and friction of the balls themselves
+                            fs_c = bond_cshear[b]
+                            if fs_c.norm_sqr() > 0.0:
+                                fs_c = laws.carry_one_into_plane(fs_c, n_old, n, twist_angle)
+                            fn_c, fs_c = laws.linear_contact_forces(
+                                n, ra + rb - dist, dU, fs_c, con_table[ct, CP_KN], con_table[ct, CP_KS],
+                                con_table[ct, CP_MU])
+                            bond_cshear[b] = fs_c
+                            f_b += fn_c * n + fs_c
+                        bond_vec[b, BV_NORMAL] = n
+                        if ia == held:
+                            force[ia] = force[ia] + (f_h - f_b)
+                            moment[ia] = moment[ia] + (m_h - m_b - (xc - xa).cross(f_b))
+                        else:
+                            if held >= 0:
+                                force[held] = force[held] + f_h
+                                moment[held] = moment[held] + m_h
+                            force[ia] = force[ia] - f_b
+                            moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
+                        held, x_h, v_h, w_h = ib, xb, vb, wb
+                        f_h = f_b
+                        m_h = m_b + (xc - xb).cross(f_b)
             if held >= 0:
                 force[held] = force[held] + f_h
                 moment[held] = moment[held] + m_h
 
-            # ---- ball-ball contacts (compression and friction only) -------
+            # ---- the other ball-ball contacts (compression and friction only)
             for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
                 ia = con_balls[c, 0]
                 ib = con_balls[c, 1]
                 xa = pos[ia]
                 xb = pos[ib]
-                if (xb - xa).norm_sqr() < con_prop[c, CP_REACH2]:  # touching: the law applies
-                    ra = ball_prop[ia, BP_RADIUS]
-                    rb = ball_prop[ib, BP_RADIUS]
+                ct = con_type[c]
+                if (xb - xa).norm_sqr() < con_table[ct, CP_REACH2]:  # touching: the law applies
+                    ra = ball_table[ball_type[ia], BP_RADIUS]
+                    rb = ball_table[ball_type[ib], BP_RADIUS]
                     n, dist, xc = laws.contact_point(xa, xb, ra, rb)
-                    overlap = ra + rb - dist
                     wa = spin[ia]
                     wb = spin[ib]
                     dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
@@ -143,7 +169,7 @@ def advance(
                     if fs.norm_sqr() > 0.0:  # a contact just made has no history to carry
                         fs = laws.carry_one_into_plane(fs, con_vec[c, CV_NORMAL], n, twist_angle)
                     fn, fs = laws.linear_contact_forces(
-                        n, overlap, dU, fs, con_prop[c, CP_KN], con_prop[c, CP_KS], con_prop[c, CP_MU])
+                        n, ra + rb - dist, dU, fs, con_table[ct, CP_KN], con_table[ct, CP_KS], con_table[ct, CP_MU])
                     con_vec[c, CV_SHEAR] = fs
                     f_b = fn * n + fs
                     force[ib] = force[ib] + f_b
@@ -151,7 +177,7 @@ def advance(
                     moment[ib] = moment[ib] + (xc - xb).cross(f_b)
                     moment[ia] = moment[ia] - (xc - xa).cross(f_b)
                     con_vec[c, CV_NORMAL] = n
-                else:
+                elif con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
                     con_vec[c, CV_SHEAR] = vec3(0.0)
 
             # ---- what the test machine sees at time t ---------------------
@@ -201,15 +227,19 @@ def advance(
                 kinetic = 0.0
                 kinetic_free = 0.0  # of the degrees of freedom not prescribed
                 for i in range(b0, b0 + nb):
-                    kt = 0.5 * ball_prop[i, BP_MASS] * vel[i].norm_sqr()
-                    kr = 0.5 * ball_prop[i, BP_INERTIA] * spin[i].norm_sqr()
+                    t = ball_type[i]
+                    kt = 0.5 * ball_table[t, BP_MASS] * vel[i].norm_sqr()
+                    kr = 0.5 * ball_table[t, BP_INERTIA] * spin[i].norm_sqr()
                     kinetic += kt + kr
-                    if ball_bc[i] & BC_TRANSLATION == 0:
+                    bc = 0
+                    if ball_load[i] >= 0:
+                        bc = load_bc[ball_load[i]]
+                    if bc & BC_TRANSLATION == 0:
                         kinetic_free += kt
-                    if ball_bc[i] & BC_ROTATION == 0:
+                    if bc & BC_ROTATION == 0:
                         kinetic_free += kr
                 tip = (pos[last] - x0_last).dot(tdir)
-                twist = rot[last].dot(axis)
+                twist = ff[f, FF_TWIST]
                 if step == 0:
                     ff[f, FF_KE0] = kinetic_free
                 # energy balance of a pulled fibre: free kinetic energy <= initial + the grip's work
@@ -249,28 +279,47 @@ def advance(
 
             # ---- law of motion: central differences with local damping ----
             for i in range(b0, b0 + nb):
-                bc = ball_bc[i]
+                t = ball_type[i]
+                j = ball_load[i]
+                bc = 0
+                if j >= 0:
+                    bc = load_bc[j]
                 if bc & BC_TRANSLATION:
-                    vel[i] = ball_ext[i, EXT_VEL]
+                    vel[i] = load_ext[j, EXT_VEL]
                 else:
-                    ftot = laws.local_damping(force[i] + ball_ext[i, EXT_FORCE], vel[i], alpha)
-                    vel[i] = vel[i] + ftot * (dt * ball_prop[i, BP_INV_MASS])
+                    f_i = force[i]
+                    if j >= 0:
+                        f_i += load_ext[j, EXT_FORCE]
+                    vel[i] = vel[i] + laws.local_damping(f_i, vel[i], alpha) * (dt * ball_table[t, BP_INV_MASS])
                 pos[i] = pos[i] + vel[i] * dt
                 if bc & BC_ROTATION:
-                    spin[i] = ball_ext[i, EXT_SPIN]
+                    spin[i] = load_ext[j, EXT_SPIN]
                 else:
-                    mtot = laws.local_damping(moment[i] + ball_ext[i, EXT_MOMENT], spin[i], alpha)
-                    spin[i] = spin[i] + mtot * (dt * ball_prop[i, BP_INV_INERTIA])
-                rot[i] = rot[i] + spin[i] * dt
+                    m_i = moment[i]
+                    if j >= 0:
+                        m_i += load_ext[j, EXT_MOMENT]
+                    spin[i] = spin[i] + laws.local_damping(m_i, spin[i], alpha) * (dt * ball_table[t, BP_INV_INERTIA])
+            ff[f, FF_TWIST] += spin[last].dot(axis) * dt
             fi[f, FI_STEP] = step + 1
             ff[f, FF_TIME] += dt
 
 
+@ti.func
+def _contact_energy(pos: ti.template(), ball_table: ti.template(), ball_type: ti.template(), con_table: ti.template(),
+                    ct: ti.i32, ia: ti.i32, ib: ti.i32, shear: vec3) -> ti.f64:
+    overlap = ball_table[ball_type[ia], BP_RADIUS] + ball_table[ball_type[ib], BP_RADIUS] - (pos[ib] - pos[ia]).norm()
+    e = 0.0
+    if overlap > 0.0:
+        e = 0.5 * con_table[ct, CP_KN] * overlap**2 + shear.norm_sqr() / (2.0 * con_table[ct, CP_KS])
+    return e
+
+
 @ti.kernel
 def energies(
-    pos: V3_1, vel: V3_1, spin: V3_1, ball_prop: F64_2,
-    bond_prop: F64_2, bond_vec: V3_2, bond_scal: F64_2, bond_broken: I32_1,
-    con_balls: I32_2, con_prop: F64_2, con_vec: V3_2,
+    pos: V3_1, vel: V3_1, spin: V3_1, ball_table: F64_2, ball_type: I32_1,
+    bond_balls: I32_2, bond_table: F64_2, bond_type: I32_1, bond_vec: V3_2, bond_scal: F64_2, bond_broken: I32_1,
+    bond_contact: I32_1, bond_cshear: V3_1,
+    con_balls: I32_2, con_table: F64_2, con_type: I32_1, con_vec: V3_2,
     fi: I32_2, out: F64_2,
 ):
     """Kinetic and elastic energy per fibre [J] into ``out`` (F, 2).
@@ -281,21 +330,22 @@ def energies(
     for f in range(fi.shape[0]):
         kinetic = 0.0
         for i in range(fi[f, FI_BALL0], fi[f, FI_BALL0] + fi[f, FI_NBALL]):
-            kinetic += 0.5 * ball_prop[i, BP_MASS] * vel[i].norm_sqr() \
-                + 0.5 * ball_prop[i, BP_INERTIA] * spin[i].norm_sqr()
+            t = ball_type[i]
+            kinetic += 0.5 * ball_table[t, BP_MASS] * vel[i].norm_sqr() \
+                + 0.5 * ball_table[t, BP_INERTIA] * spin[i].norm_sqr()
         strain = 0.0
         for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
+            t = bond_type[b]
             if bond_broken[b] == MODE_NONE:
-                strain += bond_scal[b, BS_NORMAL] ** 2 / (2.0 * bond_prop[b, BD_KNA]) \
-                    + bond_vec[b, BV_SHEAR].norm_sqr() / (2.0 * bond_prop[b, BD_KSA]) \
-                    + bond_scal[b, BS_TWIST] ** 2 / (2.0 * bond_prop[b, BD_KSJ]) \
-                    + bond_vec[b, BV_BENDING].norm_sqr() / (2.0 * bond_prop[b, BD_KNI])
+                strain += bond_scal[b, BS_NORMAL] ** 2 / (2.0 * bond_table[t, BD_KNA]) \
+                    + bond_vec[b, BV_SHEAR].norm_sqr() / (2.0 * bond_table[t, BD_KSA]) \
+                    + bond_scal[b, BS_TWIST] ** 2 / (2.0 * bond_table[t, BD_KSJ]) \
+                    + bond_vec[b, BV_BENDING].norm_sqr() / (2.0 * bond_table[t, BD_KNI])
+            if bond_contact[b] >= 0:
+                strain += _contact_energy(pos, ball_table, ball_type, con_table, bond_contact[b],
+                                          bond_balls[b, 0], bond_balls[b, 1], bond_cshear[b])
         for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
-            ia = con_balls[c, 0]
-            ib = con_balls[c, 1]
-            overlap = ball_prop[ia, BP_RADIUS] + ball_prop[ib, BP_RADIUS] - (pos[ib] - pos[ia]).norm()
-            if overlap > 0.0:
-                strain += 0.5 * con_prop[c, CP_KN] * overlap**2 \
-                    + con_vec[c, CV_SHEAR].norm_sqr() / (2.0 * con_prop[c, CP_KS])
+            strain += _contact_energy(pos, ball_table, ball_type, con_table, con_type[c],
+                                      con_balls[c, 0], con_balls[c, 1], con_vec[c, CV_SHEAR])
         out[f, 0] = kinetic
         out[f, 1] = strain

@@ -36,6 +36,23 @@ def _offsets(counts: Sequence[int]) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
 
 
+def _table(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of ``rows`` and, for each row, its index among them (int32)."""
+    if len(rows) == 0:
+        return np.zeros((1, rows.shape[1])), np.zeros(0, dtype=np.int32)
+    table, index = np.unique(rows, axis=0, return_inverse=True)
+    return np.ascontiguousarray(table), index.reshape(-1).astype(np.int32)
+
+
+def _find(keys: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """For each query, the index of the key equal to it, or -1 (keys distinct)."""
+    if len(keys) == 0:
+        return np.full(len(queries), -1)
+    order = np.argsort(keys, kind="stable")
+    at = order[np.minimum(np.searchsorted(keys, queries, sorter=order), len(keys) - 1)]
+    return np.where(keys[at] == queries, at, -1)
+
+
 class Batch:
     """Many independent specimens advanced together by one compiled kernel."""
 
@@ -48,26 +65,38 @@ class Batch:
         ball0, bond0, con0 = _offsets(nb), _offsets(nbond), _offsets(ncon)
         cat = np.concatenate
 
-        # static topology and material
-        self.ball_prop = np.zeros((sum(nb), L.N_BALL_PROP))
-        self.ball_prop[:, L.BP_MASS] = cat([s.mass for s in specimens])
-        self.ball_prop[:, L.BP_INERTIA] = cat([s.inertia for s in specimens])
-        self.ball_prop[:, L.BP_RADIUS] = cat([s.radius for s in specimens])
-        self.ball_prop[:, L.BP_INV_MASS] = 1.0 / self.ball_prop[:, L.BP_MASS]
-        self.ball_prop[:, L.BP_INV_INERTIA] = 1.0 / self.ball_prop[:, L.BP_INERTIA]
-        self.ball_bc = cat([s.bc for s in specimens]).astype(np.int32)
-        self.ball_ext = cat([s.ext for s in specimens]).astype(np.float64)
+        # static topology and material: shared rows in tables, per-item rows only where items differ
+        self.ball_table, self.ball_type = _table(cat([
+            np.stack([s.mass, s.inertia, s.radius, 1.0 / s.mass, 1.0 / s.inertia], axis=1) for s in specimens]))
+        bc = cat([s.bc for s in specimens]).astype(np.int32)
+        ext = cat([s.ext for s in specimens]).astype(np.float64)
+        loaded = np.flatnonzero((bc != 0) | (ext != 0.0).any(axis=(1, 2)))
+        self.ball_load = np.full(len(bc), -1, dtype=np.int32)
+        self.ball_load[loaded] = np.arange(len(loaded), dtype=np.int32)
+        self.load_bc = bc[loaded]
+        self.load_ext = ext[loaded].reshape(-1, L.N_EXT, 3)
         self.bond_balls = cat([s.bonds + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
-        self.bond_prop = cat([s.bond_prop for s in specimens]).reshape(-1, L.N_BOND_PROP)
-        self.con_balls = cat([s.contacts + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
-        self.con_prop = cat([s.contact_prop for s in specimens]).reshape(-1, L.N_CONTACT_PROP)
+        bond_prop = cat([s.bond_prop for s in specimens]).reshape(-1, L.N_BOND_PROP)
+        self.bond_table, self.bond_type = _table(bond_prop[:, :L.N_BOND_SHARED])
+        self.bond_strength = np.ascontiguousarray(bond_prop[:, L.N_BOND_SHARED:])
+        con_balls = cat([s.contacts + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
+        self.con_table, con_type = _table(cat([s.contact_prop for s in specimens]).reshape(-1, L.N_CONTACT_PROP))
+        # a candidate pair that is also a bond goes with the bond
+        nball = np.int64(sum(nb))
+        which = _find(self.bond_balls[:, 0].astype(np.int64) * nball + self.bond_balls[:, 1],
+                      con_balls[:, 0].astype(np.int64) * nball + con_balls[:, 1])
+        on_bond = which >= 0
+        self.bond_contact = np.full(len(self.bond_balls), -1, dtype=np.int32)
+        self.bond_contact[which[on_bond]] = con_type[on_bond]
+        self.con_balls = np.ascontiguousarray(con_balls[~on_bond])
+        self.con_type = np.ascontiguousarray(con_type[~on_bond])
+        free_counts = [int((~on_bond[o:o + c]).sum()) for o, c in zip(con0, ncon)]
+        ncon, con0 = free_counts, _offsets(free_counts)
 
         # dynamic state
         self.pos = cat([s.pos for s in specimens]).astype(np.float64)
-        self.pos0 = self.pos.copy()
         self.vel = cat([s.vel0 for s in specimens]).astype(np.float64)
         self.spin = np.zeros_like(self.pos)
-        self.rot = np.zeros_like(self.pos)
         self.force = np.zeros_like(self.pos)
         self.moment = np.zeros_like(self.pos)
 
@@ -80,6 +109,7 @@ class Batch:
         self.bond_vec[:, L.BV_NORMAL] = normals(self.bond_balls) if len(self.bond_balls) else 0.0
         self.bond_scal = np.zeros((len(self.bond_balls), L.N_BOND_SCAL))
         self.bond_broken = np.zeros(len(self.bond_balls), dtype=np.int32)
+        self.bond_cshear = np.zeros((len(self.bond_balls), 3))
         self.con_vec = np.zeros((len(self.con_balls), L.N_CONTACT_VEC, 3))
         self.con_vec[:, L.CV_NORMAL] = normals(self.con_balls) if len(self.con_balls) else 0.0
 
@@ -118,6 +148,22 @@ class Batch:
     @property
     def running(self) -> np.ndarray:
         return self.fi[:, L.FI_STATUS] == L.RUNNING
+
+    def ball_props(self) -> np.ndarray:
+        """(N, N_BALL_PROP): each ball's row of the ball table."""
+        return self.ball_table[self.ball_type]
+
+    def bond_props(self) -> np.ndarray:
+        """(M, N_BOND_PROP): each bond's properties as a specimen lays them out."""
+        return np.concatenate([self.bond_table[self.bond_type], self.bond_strength], axis=1)
+
+    def loads(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per ball: the mask of prescribed degrees of freedom (N,) and the loads (N, N_EXT, 3)."""
+        bc = np.zeros(len(self.ball_load), dtype=np.int32)
+        ext = np.zeros((len(self.ball_load), L.N_EXT, 3))
+        has = self.ball_load >= 0
+        bc[has], ext[has] = self.load_bc[self.ball_load[has]], self.load_ext[self.ball_load[has]]
+        return bc, ext
 
     def advance(self, n_steps: int) -> None:
         """Advance every running fibre by up to ``n_steps`` steps (one kernel launch)."""

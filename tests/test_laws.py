@@ -79,6 +79,29 @@ def test_free_chain_momentum_is_conserved():
     np.testing.assert_allclose(p1, p0, atol=1e-12 * np.abs(b.vel).max() * mass.sum())
 
 
+def test_unbonded_balls_that_meet_bounce_elastically():
+    """Balls 0 and 2 of a three-ball chain, bonds broken, meet head-on at v/2 each.
+
+    Ball 1 is out of the way, so the pair (0, 2) is the only contact that can
+    touch; it is checked only when the balls may have closed the last gap seen,
+    so a late check would let them pass through each other. Equal masses on a
+    linear frictionless spring swap velocities.
+    """
+    scn = scenario(fibre={"length": "0.7 mm"}, ball={"friction": 0.0})
+    spec, ctrl = free_batch(scn, max_steps=10**6)
+    assert spec.n_balls == 3 and [0, 2] in spec.contacts.tolist()
+    d = scn.fibre.diameter
+    spec.pos[:] = [[0.0, 0.0, 0.0], [0.0, 5.0 * d, 0.0], [1.5 * d, 0.0, 0.0]]
+    v = 0.5
+    spec.vel0[:] = [[v / 2, 0.0, 0.0], [0.0, 0.0, 0.0], [-v / 2, 0.0, 0.0]]
+    b = make(spec, ctrl)
+    b.bond_broken[:] = L.MODE_TENSION
+    b.advance(int(1.5 * d / (v * ctrl.dt)))  # they meet after 0.5 d / v; the bounce is much shorter
+    assert b.pos[2, 0] - b.pos[0, 0] > d  # apart again, on their own sides
+    np.testing.assert_allclose(b.vel[0], [-v / 2, 0, 0], atol=1e-3 * v)
+    np.testing.assert_allclose(b.vel[2], [v / 2, 0, 0], atol=1e-3 * v)
+
+
 def two_balls(velocity, strength="358 MPa", shear="358 MPa", steps=100000):
     scn = scenario(fibre={"length": "0.5 mm"}, bond={"tensile_strength": strength, "shear_strength": shear})
     spec, ctrl = free_batch(scn, max_steps=steps, stop=L.STOP_FIRST_BREAK)

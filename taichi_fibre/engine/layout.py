@@ -58,13 +58,16 @@ N_CONTACT_VEC = 2
  FI_BREAK_STEP, FI_PEAK_STEP, FI_STATIC_HITS, FI_MAX_STEPS, FI_N_BROKEN,
  FI_MEASURE, FI_NGRIP) = range(20)
 N_FI = 20
-# float columns (FF_TWIST: the last ball's rotation about the axis [rad], summed step by step)
+# float columns. FF_TWIST: the last ball's rotation about the axis [rad], summed
+# step by step. FF_TRAVEL: an upper bound of how far any ball moved since the
+# contacts were last checked [m]; FF_CON_GAP: the smallest gap between the balls
+# of a contact candidate then, less a margin [m] (0: check at the next step).
 (FF_DT, FF_DAMPING, FF_TARGET_STRESS, FF_AREA, FF_LOAD_DROP, FF_STATIC_TOL,
  FF_EXT, FF_FORCE, FF_FORCE_FIXED, FF_PEAK_FORCE, FF_EXT_PEAK, FF_EXT_BREAK,
  FF_WORK, FF_WORK_PEAK, FF_EXT_TARGET, FF_PREV_MEASURE, FF_TIME,
  FF_FORCE_FIXED_PEAK, FF_DIR_X, FF_DIR_Y, FF_DIR_Z, FF_TDIR_X, FF_TDIR_Y,
- FF_TDIR_Z, FF_X0_X, FF_X0_Y, FF_X0_Z, FF_KE0, FF_TWIST) = range(29)
-N_FF = 29
+ FF_TDIR_Z, FF_X0_X, FF_X0_Y, FF_X0_Z, FF_KE0, FF_TWIST, FF_TRAVEL, FF_CON_GAP) = range(31)
+N_FF = 31
 
 # stop rules (FI_STOP)
 STOP_NONE, STOP_FIRST_BREAK, STOP_TARGET_STRESS, STOP_LOAD_DROP, STOP_STATIC = range(5)

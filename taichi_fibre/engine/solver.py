@@ -151,34 +151,47 @@ def advance(
                 moment[held] = moment[held] + m_h
 
             # ---- the other ball-ball contacts (compression and friction only)
-            for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
-                ia = con_balls[c, 0]
-                ib = con_balls[c, 1]
-                xa = pos[ia]
-                xb = pos[ib]
-                ct = con_type[c]
-                if (xb - xa).norm_sqr() < con_table[ct, CP_REACH2]:  # touching: the law applies
-                    ra = ball_table[ball_type[ia], BP_RADIUS]
-                    rb = ball_table[ball_type[ib], BP_RADIUS]
-                    n, dist, xc = laws.contact_point(xa, xb, ra, rb)
-                    wa = spin[ia]
-                    wb = spin[ib]
-                    dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
-                    twist_angle = 0.5 * (wa + wb).dot(n) * dt
-                    fs = con_vec[c, CV_SHEAR]
-                    if fs.norm_sqr() > 0.0:  # a contact just made has no history to carry
-                        fs = laws.carry_one_into_plane(fs, con_vec[c, CV_NORMAL], n, twist_angle)
-                    fn, fs = laws.linear_contact_forces(
-                        n, ra + rb - dist, dU, fs, con_table[ct, CP_KN], con_table[ct, CP_KS], con_table[ct, CP_MU])
-                    con_vec[c, CV_SHEAR] = fs
-                    f_b = fn * n + fs
-                    force[ib] = force[ib] + f_b
-                    force[ia] = force[ia] - f_b
-                    moment[ib] = moment[ib] + (xc - xb).cross(f_b)
-                    moment[ia] = moment[ia] - (xc - xa).cross(f_b)
-                    con_vec[c, CV_NORMAL] = n
-                elif con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
-                    con_vec[c, CV_SHEAR] = vec3(0.0)
+            # Checked only when balls may have closed the smallest gap seen at
+            # the last check: two balls approach by at most twice the travel
+            # bound, so a skipped step is one where no candidate touches.
+            if fi[f, FI_NCON] > 0 and 2.0 * ff[f, FF_TRAVEL] >= ff[f, FF_CON_GAP]:
+                gap = 1e300
+                for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
+                    ia = con_balls[c, 0]
+                    ib = con_balls[c, 1]
+                    xa = pos[ia]
+                    xb = pos[ib]
+                    ct = con_type[c]
+                    d2 = (xb - xa).norm_sqr()
+                    reach2 = con_table[ct, CP_REACH2]
+                    if d2 < reach2:  # touching: the law applies
+                        gap = 0.0
+                        ra = ball_table[ball_type[ia], BP_RADIUS]
+                        rb = ball_table[ball_type[ib], BP_RADIUS]
+                        n, dist, xc = laws.contact_point(xa, xb, ra, rb)
+                        wa = spin[ia]
+                        wb = spin[ib]
+                        dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
+                        twist_angle = 0.5 * (wa + wb).dot(n) * dt
+                        fs = con_vec[c, CV_SHEAR]
+                        if fs.norm_sqr() > 0.0:  # a contact just made has no history to carry
+                            fs = laws.carry_one_into_plane(fs, con_vec[c, CV_NORMAL], n, twist_angle)
+                        fn, fs = laws.linear_contact_forces(
+                            n, ra + rb - dist, dU, fs, con_table[ct, CP_KN], con_table[ct, CP_KS],
+                            con_table[ct, CP_MU])
+                        con_vec[c, CV_SHEAR] = fs
+                        f_b = fn * n + fs
+                        force[ib] = force[ib] + f_b
+                        force[ia] = force[ia] - f_b
+                        moment[ib] = moment[ib] + (xc - xb).cross(f_b)
+                        moment[ia] = moment[ia] - (xc - xa).cross(f_b)
+                        con_vec[c, CV_NORMAL] = n
+                    else:
+                        gap = ti.min(gap, ti.sqrt(d2) - ti.sqrt(reach2))
+                        if con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
+                            con_vec[c, CV_SHEAR] = vec3(0.0)
+                ff[f, FF_CON_GAP] = 0.999 * gap  # the margin covers rounding in the distances
+                ff[f, FF_TRAVEL] = 0.0
 
             # ---- what the test machine sees at time t ---------------------
             f_pull = 0.0  # the grip's pull on the last balls (one per strand), tension +
@@ -278,6 +291,7 @@ def advance(
                 break
 
             # ---- law of motion: central differences with local damping ----
+            speed2 = 0.0
             for i in range(b0, b0 + nb):
                 t = ball_type[i]
                 j = ball_load[i]
@@ -292,6 +306,7 @@ def advance(
                         f_i += load_ext[j, EXT_FORCE]
                     vel[i] = vel[i] + laws.local_damping(f_i, vel[i], alpha) * (dt * ball_table[t, BP_INV_MASS])
                 pos[i] = pos[i] + vel[i] * dt
+                speed2 = ti.max(speed2, vel[i].norm_sqr())
                 if bc & BC_ROTATION:
                     spin[i] = load_ext[j, EXT_SPIN]
                 else:
@@ -300,6 +315,7 @@ def advance(
                         m_i += load_ext[j, EXT_MOMENT]
                     spin[i] = spin[i] + laws.local_damping(m_i, spin[i], alpha) * (dt * ball_table[t, BP_INV_INERTIA])
             ff[f, FF_TWIST] += spin[last].dot(axis) * dt
+            ff[f, FF_TRAVEL] += ti.sqrt(speed2) * dt
             fi[f, FI_STEP] = step + 1
             ff[f, FF_TIME] += dt
 

@@ -29,7 +29,7 @@ class Frames:
         self.positions.append(batch.pos[bs].copy())
         s = batch.bond_scal[ks, L.BS_NORMAL] / batch.bond_table[batch.bond_type[ks], L.BD_AREA]
         self.stress.append(np.where(batch.bond_broken[ks] != 0, np.nan, s))
-        self.time.append(float(batch.ff[0, L.FF_TIME]))
+        self.time.append(float(batch.fi[0, L.FI_STEP] * batch.ff[0, L.FF_DT]))
         self.force.append(float(batch.ff[0, L.FF_FORCE]))
 
 

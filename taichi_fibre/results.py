@@ -115,7 +115,7 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
     stress = force / area
     strain = ext / plan.length_m
     curve = Curve(
-        step=rec[:, L.RC_STEP].astype(np.int64), time_s=rec[:, L.RC_TIME], extension_mm=ext * 1e3,
+        step=rec[:, L.RC_STEP].astype(np.int64), time_s=rec[:, L.RC_STEP] * ff[L.FF_DT], extension_mm=ext * 1e3,
         force_N=force, reaction_N=rec[:, L.RC_FORCE_FIXED], stress_MPa=stress * 1e-6,
         strain_percent=strain * 100.0, tip_deflection_mm=rec[:, L.RC_TIP] * 1e3,
         twist_rad=rec[:, L.RC_TWIST], kinetic_energy_J=rec[:, L.RC_KINETIC],
@@ -159,7 +159,7 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
         modulus_cN_per_tex=modulus / scn.fibre.density / 1e4 if modulus is not None else None,
         failure_mode=MODE_NAMES[int(fi[L.FI_BREAK_MODE])],
         failed_bond=int(fi[L.FI_BROKEN_BOND]) if n_broken else None,
-        broken_bonds=n_broken, steps=int(fi[L.FI_STEP]), simulated_time_s=float(ff[L.FF_TIME]),
+        broken_bonds=n_broken, steps=int(fi[L.FI_STEP]), simulated_time_s=float(fi[L.FI_STEP] * ff[L.FF_DT]),
         timestep_s=plan.timestep_s, speedup=plan.speedup,
         pull_velocity_mm_per_min=plan.pull_velocity_m_per_s * 6e4,
         simulated_pull_velocity_m_per_s=plan.simulated_pull_velocity_m_per_s,

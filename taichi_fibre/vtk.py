@@ -38,7 +38,7 @@ class VtkSeries:
                               cell_types=np.full(n, VtkVertex.tid),
                               pointData={"velocity": vec(batch.vel), "spin": vec(batch.spin), "force": vec(batch.force),
                                          "radius": np.ascontiguousarray(batch.ball_table[batch.ball_type[bs], L.BP_RADIUS])})
-        t = float(batch.ff[f, L.FF_TIME])
+        t = float(batch.fi[f, L.FI_STEP] * batch.ff[f, L.FF_DT])
         self.balls.addFile(filepath=str(self.folder / f"{name}.vtu"), sim_time=t)
         pairs = batch.bond_balls[ks] - batch.fi[f, L.FI_BALL0]
         area = batch.bond_table[batch.bond_type[ks], L.BD_AREA]

@@ -278,7 +278,6 @@ def advance(
                     r = rec.shape[1] - 1
                 if r >= 0:
                     rec[f, r, RC_STEP] = step
-                    rec[f, r, RC_TIME] = ff[f, FF_TIME]
                     rec[f, r, RC_EXT] = ext
                     rec[f, r, RC_FORCE] = f_pull
                     rec[f, r, RC_FORCE_FIXED] = f_fixed
@@ -317,7 +316,6 @@ def advance(
             ff[f, FF_TWIST] += spin[last].dot(axis) * dt
             ff[f, FF_TRAVEL] += ti.sqrt(speed2) * dt
             fi[f, FI_STEP] = step + 1
-            ff[f, FF_TIME] += dt
 
 
 @ti.func

@@ -63,7 +63,8 @@ class Plan:
         return asdict(self)
 
 
-# Engine memory per ball, all arrays of a batch included (measured by the benchmarks: about 0.6 KiB).
+# Memory per ball while a run is set up: the specimen's arrays (about 370 B) and the
+# batch's engine arrays (about 340 B; measured on a 250 mm fibre), curve records aside.
 BYTES_PER_BALL = 700
 
 

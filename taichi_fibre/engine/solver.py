@@ -25,6 +25,18 @@ def _finite(x: ti.f64) -> ti.i32:
     return ti.i32(ti.abs(x) < 1e300)  # False for NaN and infinities
 
 
+@ti.func
+def _contact(con_table: ti.template(), ct: ti.i32, shear: vec3, n_old: vec3, n: vec3, overlap: ti.f64, dU: vec3,
+             twist_angle: ti.f64):
+    """The linear contact of type ``ct`` on B: normal force and shear force, the stored shear
+    carried from the last normal ``n_old`` into the current plane first."""
+    fs = shear
+    if fs.norm_sqr() > 0.0:  # a contact just made has no history to carry
+        fs = laws.carry_one_into_plane(shear, n_old, n, twist_angle)
+    return laws.linear_contact_forces(n, overlap, dU, fs, con_table[ct, CP_KN], con_table[ct, CP_KS],
+                                      con_table[ct, CP_MU])
+
+
 @ti.kernel
 def advance(
     pos: V3_1, vel: V3_1, spin: V3_1, force: V3_1, moment: V3_1,
@@ -125,12 +137,8 @@ def advance(
                             f_b = -fn * n + fs
                             m_b = mt * n + mb
                         if touching == 1:  # compression and friction of the balls themselves
-                            fs_c = bond_cshear[b]
-                            if fs_c.norm_sqr() > 0.0:
-                                fs_c = laws.carry_one_into_plane(fs_c, n_old, n, twist_angle)
-                            fn_c, fs_c = laws.linear_contact_forces(
-                                n, ra + rb - dist, dU, fs_c, con_table[ct, CP_KN], con_table[ct, CP_KS],
-                                con_table[ct, CP_MU])
+                            fn_c, fs_c = _contact(con_table, ct, bond_cshear[b], n_old, n, ra + rb - dist, dU,
+                                                  twist_angle)
                             bond_cshear[b] = fs_c
                             f_b += fn_c * n + fs_c
                         bond_vec[b, BV_NORMAL] = n
@@ -173,12 +181,8 @@ def advance(
                         wb = spin[ib]
                         dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
                         twist_angle = 0.5 * (wa + wb).dot(n) * dt
-                        fs = con_vec[c, CV_SHEAR]
-                        if fs.norm_sqr() > 0.0:  # a contact just made has no history to carry
-                            fs = laws.carry_one_into_plane(fs, con_vec[c, CV_NORMAL], n, twist_angle)
-                        fn, fs = laws.linear_contact_forces(
-                            n, ra + rb - dist, dU, fs, con_table[ct, CP_KN], con_table[ct, CP_KS],
-                            con_table[ct, CP_MU])
+                        fn, fs = _contact(con_table, ct, con_vec[c, CV_SHEAR], con_vec[c, CV_NORMAL], n,
+                                          ra + rb - dist, dU, twist_angle)
                         con_vec[c, CV_SHEAR] = fs
                         f_b = fn * n + fs
                         force[ib] = force[ib] + f_b

@@ -78,15 +78,17 @@ def advance(
             # written once when the next bond moves on (``held``).
             held = -1
             x_h, v_h, w_h, f_h, m_h = vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0)
+            r_h = 0.0
             for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
                 intact = bond_broken[b] == MODE_NONE
                 ct = bond_contact[b]
                 if intact or ct >= 0:
                     ia = bond_balls[b, 0]
                     ib = bond_balls[b, 1]
-                    xa, va, wa = x_h, v_h, w_h
+                    xa, va, wa, ra = x_h, v_h, w_h, r_h
                     if ia != held:
                         xa, va, wa = pos[ia], vel[ia], spin[ia]
+                        ra = ball_table[ball_type[ia], BP_RADIUS]
                     xb = pos[ib]
                     touching = 0
                     if ct >= 0:
@@ -96,7 +98,6 @@ def advance(
                             bond_cshear[b] = vec3(0.0)  # apart: the next touch starts without history
                     if intact or touching == 1:
                         vb, wb = vel[ib], spin[ib]
-                        ra = ball_table[ball_type[ia], BP_RADIUS]
                         rb = ball_table[ball_type[ib], BP_RADIUS]
                         n, dist, xc = laws.contact_point(xa, xb, ra, rb)
                         dU = laws.relative_velocity(xc, xa, va, wa, xb, vb, wb) * dt
@@ -151,7 +152,7 @@ def advance(
                                 moment[held] = moment[held] + m_h
                             force[ia] = force[ia] - f_b
                             moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
-                        held, x_h, v_h, w_h = ib, xb, vb, wb
+                        held, x_h, v_h, w_h, r_h = ib, xb, vb, wb, rb
                         f_h = f_b
                         m_h = m_b + (xc - xb).cross(f_b)
             if held >= 0:

@@ -15,7 +15,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import FibreError, ScenarioError
+from .errors import FibreError, ScenarioError, Unfinished
 from .scenario import Scenario, get_path
 
 
@@ -87,9 +87,9 @@ class Evaluator:
         from .runner import run_batch
 
         todo = [c for c in candidates if _key(c) not in self.cache]
-        scns = [self.base.with_overrides({**c, "name": f"{self.base.name}-candidate-{i}"}, self.source)
-                for i, c in enumerate(todo)]
         try:
+            scns = [self.base.with_overrides({**c, "name": f"{self.base.name}-candidate-{i}"}, self.source)
+                    for i, c in enumerate(todo)]
             if self.scheduler is not None and scns:
                 from .distributed import run_batches
 
@@ -98,6 +98,8 @@ class Evaluator:
                 results = run_batch(scns, [self.source] * len(scns), progress=self.progress) if scns else []
         except Interrupted as exc:
             self._keep(todo, exc.results)
+            raise CalibrationInterrupted(self.evaluated) from None
+        except KeyboardInterrupt:
             raise CalibrationInterrupted(self.evaluated) from None
         self._keep(todo, results)
         rows = [self.cache[_key(c)] for c in candidates]
@@ -108,6 +110,9 @@ class Evaluator:
         for values, r in zip(candidates, results):
             if r is None:
                 continue
+            if r.status != "done":
+                raise Unfinished(f"{self.source}: the candidate {values} ended at the step cap before its stop rule "
+                                 f"(status {r.status}); raise solver.max_steps")
             e_s = r.elongation_mm * 1e-3
             s_s = r.max_stress_MPa * 1e6
             stress_err = relative_error(self.s_m, s_s) if len(values) > 1 else None

@@ -29,7 +29,8 @@ from .engine import layout as L
 from .engine.state import Control
 from .errors import ScenarioError
 from .scenario import Scenario
-from .specimen import Specimen, ball_count, bond_properties, build_chain, critical_timestep, perpendicular
+from .specimen import (Specimen, ball_count, bond_properties, build_chain, critical_timestep, perpendicular,
+                       strand_extent)
 
 STOP_CODES = {"first_break": L.STOP_FIRST_BREAK, "target_stress": L.STOP_TARGET_STRESS, "load_drop": L.STOP_LOAD_DROP}
 
@@ -58,6 +59,9 @@ class Plan:
     expected_steps: int
     record_every: int
     max_steps: int
+    ball_steps: int                 # balls x expected steps: the work of the test
+    estimated_wall_time_s: float    # at BALL_STEPS_PER_SECOND on one thread
+    derived_from_section: bool = False  # time step from a short section (fibre show of a long fibre)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -110,17 +114,62 @@ def slowest_transit(scn: Scenario, spec: Specimen, n: int, k_axial: float) -> fl
     return max(times)
 
 
-def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Control, Plan]:
-    """Build the specimen, its loading control and the plan for one scenario."""
+# Balls above which a plan is derived from a short section of the fibre before the
+# full arrays are built (so a test that cannot finish is refused at once).
+SECTION_ABOVE_BALLS = 100_000
+# Throughput assumed for the wall-time estimate: one fibre on one thread (the
+# unretted fibre measured 10.1 M ball-steps/s on this project's 2-core machine).
+BALL_STEPS_PER_SECOND = 1.0e7
+
+
+def section(scn: Scenario) -> Scenario:
+    """A short piece of the fibre with the same balls, bonds and crimp (for a derived time step)."""
+    d = scn.fibre.diameter
+    keep = 6.0 * d if scn.fibre.crimp is None else max(6.0 * d, 2.0 * scn.fibre.crimp.wavelength)
+    return scn.with_overrides({"fibre.length": min(scn.fibre.length, keep)}) if keep < scn.fibre.length else scn
+
+
+def refuse_unfinishable(plan: "Plan", scn: Scenario, source: str) -> None:
+    """A test whose plan cannot reach its stop rule, or is too fast to be quasi-static, is no test."""
+    solver = scn.solver
+    if plan.expected_steps > solver.max_steps:
+        raise ScenarioError(source, "solver.max_steps",
+                            f"the test needs about {plan.expected_steps:,} steps to reach its stop rule, more than "
+                            f"solver.max_steps ({solver.max_steps:,}); raise solver.max_steps or shorten the test")
+    if plan.kind == "tensile" and solver.speedup != "auto" and plan.expected_steps < solver.min_steps \
+            and not solver.force_speedup:
+        raise ScenarioError(source, "solver.speedup",
+                            f"{solver.speedup:g} leaves {plan.expected_steps:,} steps to the expected end of the "
+                            f"test, fewer than solver.min_steps ({solver.min_steps:,}): too fast to be "
+                            f"quasi-static; lower it, or pass --force-speedup to run it anyway")
+
+
+def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
+            refuse: bool = True) -> tuple[Specimen, Control, Plan]:
+    """Build the specimen, its loading control and the plan for one scenario.
+
+    Refuses (ScenarioError) a plan that cannot reach its stop rule within
+    ``solver.max_steps`` or an explicit speed-up below ``solver.min_steps``
+    (unless ``refuse`` is False: ``fibre show`` shows such a plan, then refuses).
+    ``build=False`` derives the plan without laying out the fibre: the time
+    step then comes from a short section of it (the same for a straight
+    uniform strand, whose interior balls all look alike), and the specimen
+    returned is that section.
+    """
     drawn = scn.distributions()
     if drawn:
         raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
-    check_size(scn, source)
-    spec = build_chain(scn)
-    k = spec.strands
-    n = spec.n_balls // k  # balls per strand
+    n_total = check_size(scn, source)
     d = scn.fibre.diameter
-    gauge = float((spec.pos[-1] - spec.pos[k - 1]) @ spec.axis)  # clamp to clamp, along the axis
+    if build and n_total > SECTION_ABOVE_BALLS:
+        prepare(scn, source, build=False)  # refuses before the full arrays exist
+    spec = build_chain(scn if build else section(scn))
+    k = spec.strands
+    if build:
+        n = spec.n_balls // k  # balls per strand
+        gauge = float((spec.pos[-1] - spec.pos[k - 1]) @ spec.axis)  # clamp to clamp, along the axis
+    else:
+        n, gauge = strand_extent(scn, d)
     area = k * math.pi * d**2 / 4.0
     bp = spec.bond_prop[0]
     k_axial = bp[L.BD_KNA]
@@ -135,7 +184,7 @@ def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Contro
                                 f"{dt:.4g} s is above the critical time step {dt_crit:.4g} s")
     transit = slowest_transit(scn, spec, n, k_axial)
     tdir = perpendicular(spec.axis)
-    last = spec.n_balls - 1
+    last = spec.n_balls - 1  # of the specimen laid out (the section with build=False)
 
     # clamp the first balls (one per strand) in translation and rotation (all test kinds)
     spec.bc[:k] = L.BC_TRANSLATION | L.BC_ROTATION
@@ -187,7 +236,7 @@ def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Contro
                           static_tol=solver.static_tolerance, measure=measure)
 
     plan = Plan(
-        kind=kind, n_balls=spec.n_balls, strands=k, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
+        kind=kind, n_balls=n * k, strands=k, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
         ball_mass_kg=float(spec.mass[0]),
         bond_kn_bar_Pa_per_m=scn.bond.modulus / d,
         bond_ks_bar_Pa_per_m=scn.bond.modulus / d / scn.bond.stiffness_ratio,
@@ -196,7 +245,12 @@ def prepare(scn: Scenario, source: str = "<scenario>") -> tuple[Specimen, Contro
         pull_velocity_m_per_s=v_real, simulated_pull_velocity_m_per_s=v_sim, speedup=speedup,
         expected_extension_m=expected_ext, expected_steps=int(expected_steps),
         record_every=int(record_every), max_steps=int(max_steps),
+        ball_steps=int(n * k) * int(expected_steps),
+        estimated_wall_time_s=int(n * k) * int(expected_steps) / BALL_STEPS_PER_SECOND,
+        derived_from_section=not build and spec.n_balls != n * k,
     )
+    if refuse:
+        refuse_unfinishable(plan, scn, source)
     return spec, control, plan
 
 

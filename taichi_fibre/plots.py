@@ -54,14 +54,16 @@ def load_extension(result, path: Path, band: tuple[float, float] | None = None, 
         ax.plot(m.extension_m * 1e3, m.load_N, lw=0.7, color="0.6", label="measured" if i == 0 else None)
     ax.plot(c.extension_mm, c.force_N, lw=1.4, label="force at the pulled ball")
     ax.plot(c.extension_mm, c.reaction_N, lw=0.8, ls="--", label="reaction at the fixed ball")
-    ax.plot([result.elongation_mm], [result.max_force_N], marker="v", color="k", ls="none",
-            label=f"maximum: {result.max_force_N:.3g} N at {result.elongation_mm:.3g} mm")
+    if result.max_force_N is not None:  # an unfinished test (status max_steps) claims no maximum
+        ax.plot([result.elongation_mm], [result.max_force_N], marker="v", color="k", ls="none",
+                label=f"maximum: {result.max_force_N:.3g} N at {result.elongation_mm:.3g} mm")
     if band is not None:
         ax.axvspan(band[0], band[1], color="0.85", zorder=0, label="measured elongation, Table 1 (mean ± SD)")
     ax.set_xlabel("extension [mm]")
     ax.set_ylabel("force [N]")
     ax.set_title(f"{result.name}: {result.kind} test ({result.failure_mode} failure)" if result.failure_mode != "none"
-                 else f"{result.name}: {result.kind} test")
+                 else f"{result.name}: {result.kind} test" + ("" if result.status == "done" else
+                                                              f" (unfinished: {result.status})"))
     ax.legend(loc="upper left", fontsize=7)
     _save(fig, path)
     plt.close(fig)

@@ -9,8 +9,6 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -147,7 +145,7 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
     else:
         extra["twist_rad"] = float(rec[-1, L.RC_TWIST]) if nrec else None
         extra["theory_twist_rad"] = theory["twist_rad"]
-    return Result(
+    result = Result(
         name=name, kind=scn.test.kind, status=status, n_balls=plan.n_balls,
         length_mm=plan.length_m * 1e3, gauge_length_mm=plan.gauge_length_m * 1e3, diameter_mm=plan.diameter_m * 1e3,
         max_force_N=peak, max_stress_MPa=peak / area * 1e-6, elongation_mm=float(elong) * 1e3,
@@ -166,6 +164,24 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
         quasi_static_imbalance=_finite_or_none(imbalance) if imbalance is not None else None,
         wall_time_s=wall_time, extra=extra, curve=curve,
     )
+    return result if status == "done" else unfinished(result)
+
+
+# What a test that did not reach its stop rule cannot claim: the properties derived from its curve.
+DERIVED = ("max_force_N", "max_stress_MPa", "elongation_mm", "extension_at_break_mm", "strain_percent",
+           "gauge_strain_percent", "work_of_rupture_mJ", "modulus_GPa", "modulus_cN_per_tex")
+DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_MPa")
+
+
+def unfinished(result: Result) -> Result:
+    """The result of a test that ended before its stop rule (``status`` max_steps): its curve and
+    counts, no derived properties."""
+    for key in DERIVED:
+        setattr(result, key, None)
+    for key in DERIVED_EXTRA:
+        if key in result.extra:
+            result.extra[key] = None
+    return result
 
 
 def load_path_survives_first_break(batch, f: int) -> bool | None:
@@ -207,17 +223,10 @@ def virtual_curve_type(batch, f: int, curve: Curve, rise: np.ndarray) -> str:
 
 # ---------------------------------------------------------------- writers
 def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``text`` to ``path`` through a temporary file and a rename (mode per the umask)."""
+    from .folders import write_text
+
+    write_text(path, text)
 
 
 def to_json(data: Any) -> str:

@@ -8,7 +8,7 @@ from typing import Callable, Sequence
 from .engine import layout as L
 from .engine.state import Batch
 from .errors import DivergedError, Interrupted
-from .loading import Plan, prepare, theory
+from .loading import SECTION_ABOVE_BALLS, Plan, check_size, prepare, theory
 from .results import Result, extract
 from .scenario import Scenario
 
@@ -28,6 +28,44 @@ def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = N
         spec, control, plan = prepare(scn, src)
         out.append(Prepared(scn, plan, spec, control))
     return out
+
+
+def plan_of(scn: Scenario, source: str, refuse: bool = True) -> Plan:
+    """One scenario's plan: exact (its fibre laid out) up to ``SECTION_ABOVE_BALLS`` balls, derived beyond."""
+    return prepare(scn, source, build=check_size(scn, source) <= SECTION_ABOVE_BALLS, refuse=refuse)[2]
+
+
+def derive_plans(scenarios: Sequence[Scenario], source: str) -> list[Plan]:
+    """The plans of these scenarios without laying out their fibres (refusing any that cannot finish)."""
+    return [prepare(scn, source, build=False)[2] for scn in scenarios]
+
+
+def estimated_wall_time_s(plans: Sequence[Plan], threads: int | None = None) -> float:
+    """The wall time a batch of these plans should take: fibres run in parallel, one thread each."""
+    import os
+
+    cores = threads or os.cpu_count() or 1
+    times = [p.estimated_wall_time_s for p in plans]
+    return max(max(times, default=0.0), sum(times) / cores)
+
+
+def check_wall_time(plans: Sequence[Plan], max_time_s: float, source: str, threads: int | None = None) -> float:
+    """Refuse, before any work, a batch estimated to run longer than ``max_time_s``."""
+    from .errors import FibreError
+
+    estimate = estimated_wall_time_s(plans, threads)
+    if estimate > max_time_s:
+        work = sum(p.ball_steps for p in plans)
+        raise FibreError(f"{source}: the run would take about {_duration(estimate)} ({work:.3g} ball-steps), "
+                         f"more than --max-time {_duration(max_time_s)}; raise --max-time to run it anyway")
+    return estimate
+
+
+def _duration(seconds: float) -> str:
+    for unit, size in (("years", 365.25 * 86400), ("d", 86400), ("h", 3600), ("min", 60)):
+        if seconds >= size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.3g} s"
 
 
 def record_capacity(p: Prepared) -> int:
@@ -51,12 +89,14 @@ def run_batch(
     progress: Callable[[Batch], None] | None = None,
     chunk_steps: int | None = None,
     raise_on_divergence: bool = True,
+    restore: dict | None = None,
 ) -> list[Result]:
     """Run every scenario as one batch; results in the same order.
 
     The kernel advances ``chunk_steps`` steps per launch (default: 2 000 when
     ``progress`` is called between launches, else 20 000); the numbers do not
     depend on it. ``wall_time_s`` of each result is the wall time of the whole batch.
+    ``restore`` continues from a checkpoint (``Batch.state()`` of the same scenarios).
     """
     chunk_steps = chunk_steps or (2_000 if progress is not None else 20_000)
     from .engine import runtime
@@ -65,6 +105,8 @@ def run_batch(
         runtime.init()
     prepared = prepare_all(scenarios, sources)
     batch = build_batch(prepared)
+    if restore is not None:
+        batch.restore(restore)
     t0 = time.perf_counter()
 
     def results_of(done):

@@ -196,6 +196,7 @@ class Solver(_Strict):
     quasi_static_ratio: float = Field(15.0, gt=0, description="auto speed-up: test time in axial wave transit times")
     min_steps: int = Field(2000, ge=1, description="auto speed-up: at least this many steps to the expected end")
     affine_start: bool = Field(True, description="start with the steady affine velocity profile")
+    force_speedup: bool = Field(False, description="run an explicit speed-up that leaves fewer than min_steps steps")
     record_points: int = Field(400, ge=10, le=100_000, description="curve points recorded per test")
     max_steps: int = Field(200_000_000, gt=0, description="hard cap on steps per test")
     static_tolerance: float = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")

@@ -116,17 +116,31 @@ def strand_offsets(k: int, spacing: float) -> np.ndarray:
 
 def axial_positions(scn: Scenario, d: float) -> np.ndarray:
     """(n, 2) ball centres along the axis and across it (in the crimp plane), spaced d along the line."""
-    length = scn.fibre.length
-    crimp = scn.fibre.crimp
-    if crimp is None:
-        n = ball_count(length, d)
+    if scn.fibre.crimp is None:
+        n = ball_count(scn.fibre.length, d)
         return np.column_stack([np.arange(n) * d, np.zeros(n)])
-    x = np.linspace(0.0, length, 20_001)
-    y = crimp.amplitude * np.sin(2.0 * math.pi * x / crimp.wavelength)
-    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    x, y, arc = _crimp_curve(scn)
     n = ball_count(arc[-1], d)
     a = np.arange(n) * d
     return np.column_stack([np.interp(a, arc, x), np.interp(a, arc, y)])
+
+
+def _crimp_curve(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The crimp sine sampled along the axis: x, y and the arc length at each sample."""
+    crimp = scn.fibre.crimp
+    x = np.linspace(0.0, scn.fibre.length, 20_001)
+    y = crimp.amplitude * np.sin(2.0 * math.pi * x / crimp.wavelength)
+    return x, y, np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+
+
+def strand_extent(scn: Scenario, d: float) -> tuple[int, float]:
+    """Balls per strand and the last centre's distance along the axis, without laying the balls."""
+    if scn.fibre.crimp is None:
+        n = ball_count(scn.fibre.length, d)
+        return n, (n - 1) * d
+    x, _, arc = _crimp_curve(scn)
+    n = ball_count(arc[-1], d)
+    return n, float(np.interp((n - 1) * d, arc, x))
 
 
 def build_chain(scn: Scenario) -> Specimen:

@@ -198,6 +198,19 @@ class Batch:
             if progress is not None:
                 progress(self)
 
+    def state(self) -> dict[str, np.ndarray]:
+        """Every array of the batch (inputs, state, history, records): a checkpoint."""
+        return {k: v for k, v in vars(self).items() if isinstance(v, np.ndarray)}
+
+    def restore(self, saved: dict[str, np.ndarray]) -> None:
+        """Continue from ``state()`` of a batch built from the same specimens (arrays copied in place)."""
+        mine = self.state()
+        if set(saved) != set(mine) or any(saved[k].shape != v.shape or saved[k].dtype != v.dtype
+                                          for k, v in mine.items()):
+            raise ValueError("the checkpoint was written by another batch layout")
+        for k, v in mine.items():
+            v[...] = saved[k]
+
     def energies(self) -> np.ndarray:
         """(F, 2): kinetic and bond strain energy per fibre [J]."""
         self._launch("energies")

@@ -6,6 +6,7 @@ the answer; nothing here computes physics.
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -62,8 +63,12 @@ def guarded(fn):
             _fail(str(exc), 2)
         except DivergedError as exc:
             _fail(str(exc), 3)
-        except (KeyboardInterrupt, Interrupted):
-            _fail("interrupted; nothing was written", 130)
+        except (KeyboardInterrupt, Interrupted) as exc:
+            from taichi_fibre import signals
+
+            message = str(exc) if isinstance(exc, Interrupted) and str(exc) != "interrupted" else \
+                "interrupted; nothing new was written"
+            _fail(message, signals.exit_code())
 
     return wrapper
 
@@ -73,6 +78,51 @@ def _init(arch: str, threads: int | None):
     from taichi_fibre.engine import runtime
 
     return runtime.init(arch=arch, threads=threads)
+
+
+MaxTimeOpt = Annotated[str, typer.Option("--max-time", help="refuse a run estimated to take longer, e.g. '2 h'")]
+ForceSpeedupOpt = Annotated[bool, typer.Option("--force-speedup", help="run an explicit solver.speedup that leaves fewer than solver.min_steps steps")]
+
+
+def _max_time(text: str) -> float:
+    from taichi_fibre import units
+
+    try:
+        value = units.to_si(text, "time")
+    except units.UnitError as exc:
+        _fail(f"--max-time: {exc}", 2)
+    if not value > 0:
+        _fail(f"--max-time: must be positive, got {text!r}", 2)
+    return value
+
+
+@contextmanager
+def _locked(folder):
+    """Hold the results folder for this command; say what was found there."""
+    with folder.locked():
+        for note in folder.notices:
+            render.err_console.print(f"note: {folder.path}: {note}", highlight=False, soft_wrap=True)
+        yield folder
+
+
+def _interrupted(message: str) -> None:
+    from taichi_fibre import signals
+
+    _fail(message, signals.exit_code())
+
+
+def _unfinished(results, what: str) -> None:
+    """Exit 4 when a test ended before its stop rule (status max_steps): its numbers are no result."""
+    status = [r["status"] if isinstance(r, dict) else r.status for r in results]
+    bad = [x for x in status if x != "done"]
+    if bad:
+        _fail(f"{len(bad)} of {len(results)} {what} ended at the step cap before the stop rule "
+              f"(status {bad[0]}): no derived properties for them; raise solver.max_steps", 4)
+
+
+def _plain(value):
+    """A scenario value as plain data (a distribution as its fields)."""
+    return value.model_dump(mode="json") if hasattr(value, "model_dump") else value
 
 
 def _measured_group(measured_file: Path, group: str | None) -> tuple[dict, dict]:
@@ -102,6 +152,10 @@ def run(
     out: OutOpt = None,
     as_json: JsonOpt = False,
     force: ForceOpt = False,
+    resume: Annotated[bool, typer.Option("--resume", help="continue from the checkpoint in --out (see --checkpoint-every)")] = False,
+    checkpoint_every: Annotated[Optional[int], typer.Option("--checkpoint-every", min=1, help="save the whole state every N steps into OUT/checkpoint.npz")] = None,
+    max_time: MaxTimeOpt = "24 h",
+    force_speedup: ForceSpeedupOpt = False,
     quiet: QuietOpt = False,
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
@@ -112,13 +166,20 @@ def run(
     group: Annotated[Optional[str], typer.Option("--group", help="with --measured: only this group's curves")] = None,
 ):
     """Run one virtual test and write result.json, curve.csv, curve.png, scenario.resolved.yaml."""
-    from taichi_fibre import output
-    from taichi_fibre.runner import prepare_all, run_batch
-    from taichi_fibre.scenario import load_scenario
+    from taichi_fibre import folders, output
+    from taichi_fibre.errors import Interrupted
+    from taichi_fibre.runner import check_wall_time, prepare_all, run_batch
+    from taichi_fibre.scenario import load_scenario, resolved
 
     scn = load_scenario(scenario, set_ or [])
-    out_dir = output.check_out_dir(out or Path("results") / scn.name, force)
+    if force_speedup:
+        scn = scn.with_overrides({"solver.force_speedup": True}, str(scenario))
+    if vtk and checkpoint_every:
+        _fail("--vtk and --checkpoint-every: choose one (a resumed run cannot continue a VTK series)", 2)
     plan = prepare_all([scn], [str(scenario)])[0].plan  # validates time step and the like before any work
+    check_wall_time([plan], _max_time(max_time), str(scenario), threads)
+    folder = folders.check(out or Path("results") / scn.name, "run", {"scenario": resolved(scn)}, force=force,
+                           resume=resume, input_files=[scenario, measured])
     overlay = None
     if measured is not None:
         from taichi_fibre.measure import measure as measure_samples
@@ -129,8 +190,10 @@ def run(
             _fail(f"{measured}: no measured sample in group {group!r}", 2)
         overlay = {sid: c for sid, c in m.curves.items() if sid in keep}
     _init(arch, threads)
-    with output.staged(out_dir) as tmp:
-        series, chunk = None, None  # None: the runner's default launch size
+    with _locked(folder), folder.staging(protect=False) as tmp:
+        saved = folder.saved(output.CHECKPOINT)
+        restore = output.read_checkpoint(saved) if saved else None
+        series, chunk = None, checkpoint_every  # None: the runner's default launch size
         if vtk:
             from taichi_fibre.vtk import VtkSeries
 
@@ -140,10 +203,19 @@ def run(
             def on_chunk(batch):
                 if series is not None:
                     series.snapshot(batch)
+                if checkpoint_every and batch.running.any():
+                    folder.keep(output.CHECKPOINT, output.checkpoint_bytes(batch))
                 if update is not None:
                     update(batch)
 
-            result = run_batch([scn], [str(scenario)], progress=on_chunk, chunk_steps=chunk)[0]
+            try:
+                result = run_batch([scn], [str(scenario)], progress=on_chunk, chunk_steps=chunk, restore=restore)[0]
+            except (KeyboardInterrupt, Interrupted):
+                if folder.previous and output.CHECKPOINT in folder.previous["files"]:
+                    _interrupted(f"interrupted: the checkpoint in {folder.path}/{output.CHECKPOINT} is kept; "
+                                 f"rerun with --resume to continue")
+                raise
+        folder.finishing()
         if series is not None:
             series.close()
         output.write_run(tmp, result, scn, plan, plot=plot, measured=overlay)
@@ -151,9 +223,10 @@ def run(
         _emit_json(result.as_dict())
     else:
         render.console.print(render.result_table(result))
-        render.console.print(f"wrote {out_dir}/ (result.json, curve.csv, scenario.resolved.yaml"
+        render.console.print(f"wrote {folder.path}/ (result.json, curve.csv, scenario.resolved.yaml"
                              f"{', curve.png' if plot and result.kind == 'tensile' else ''}"
                              f"{', vtk/balls.pvd, vtk/bonds.pvd' if vtk else ''})", highlight=False)
+    _unfinished([result], "test")
 
 
 @app.command()
@@ -162,13 +235,15 @@ def show(scenario: ScenarioArg, set_: SetOpt = None, as_json: JsonOpt = False):
     """Print the resolved scenario and the quantities derived from it (no run)."""
     import yaml
 
-    from taichi_fibre.runner import prepare_all
+    from taichi_fibre.loading import refuse_unfinishable
+    from taichi_fibre.runner import plan_of
     from taichi_fibre.scenario import load_scenario, resolved
 
     scn = load_scenario(scenario, set_ or [])
-    plan = prepare_all([scn], [str(scenario)])[0].plan
+    plan = plan_of(scn, str(scenario), refuse=False)
     if as_json:
         _emit_json({"scenario": resolved(scn), "derived": plan.as_dict()})
+        refuse_unfinishable(plan, scn, str(scenario))
         return
     render.console.print(yaml.safe_dump(resolved(scn), sort_keys=False), highlight=False)
     p = plan
@@ -190,8 +265,13 @@ def show(scenario: ScenarioArg, set_: SetOpt = None, as_json: JsonOpt = False):
             ("simulated pull velocity [m/s]", p.simulated_pull_velocity_m_per_s),
             ("expected extension at the end [mm]", p.expected_extension_m * 1e3),
         ]
-    rows += [("expected steps", p.expected_steps), ("record every [steps]", p.record_every)]
+    rows += [("expected steps", p.expected_steps), ("record every [steps]", p.record_every),
+             ("work: balls x expected steps", p.ball_steps),
+             ("estimated wall time, one thread [s]", p.estimated_wall_time_s)]
+    if p.derived_from_section:
+        rows.append(("time step derived from", "a short section of the fibre (not laid out)"))
     render.console.print(render.key_value_table(f"{scn.name}: derived quantities", rows))
+    refuse_unfinishable(plan, scn, str(scenario))  # says, as 'fibre run' would, when the test cannot finish
 
 
 @app.command()
@@ -222,15 +302,15 @@ def calibrate(
     threads: ThreadsOpt = None,
 ):
     """Calibrate a parameter so the simulated elongation matches the measured one (paper Eq. 4)."""
-    from taichi_fibre import output
+    from taichi_fibre import folders, output
     from taichi_fibre.calibration import CalibrationInterrupted, cache_from_doc, from_spec
-    from taichi_fibre.scenario import load_scenario, validate
+    from taichi_fibre.scenario import load_scenario, resolved, validate
 
     scn = load_scenario(scenario, set_ or [])
     src = str(scenario)
     if population:
-        return _calibrate_population(scn, src, count, max_evaluations, reference, measured_file, group, out, as_json,
-                                     force, arch, threads)
+        return _calibrate_population(scn, scenario, count, max_evaluations, reference, measured_file, group, out,
+                                     as_json, force, arch, threads)
     raw_spec = scn.calibrate.model_dump() if scn.calibrate else {}
     for key, value in (("parameter", parameter), ("tolerance_percent", tolerance)):
         if value is not None:
@@ -247,20 +327,25 @@ def calibrate(
         raw_spec["targets"] = "stress_and_elongation"
     spec = validate({**scn.model_dump(), "calibrate": raw_spec}, src).calibrate
     grid_values = [v.strip() for v in grid.split(",") if v.strip()] if grid is not None else None
-    out_dir = output.check_out_dir(out or Path("results") / scn.name, force, resume)
-    cache = cache_from_doc(output.load_json(out_dir, "calibration.json")) if resume else None
+    inputs = {"scenario": resolved(scn), "calibrate": spec.model_dump(mode="json"), "grid": grid_values,
+              "solve": solve}
+    folder = folders.check(out or Path("results") / scn.name, "calibrate", inputs, force=force, resume=resume,
+                           input_files=[scenario, measured_file])
     _init(arch, threads)
-    try:
-        with render.progress(not (quiet or as_json), None, f"{scn.name} calibration") as update:
-            cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache,
-                            scheduler=scheduler)
-    except CalibrationInterrupted as exc:
-        with output.staged(out_dir) as tmp:
-            output.write_partial_calibration(tmp, exc.rows, scn)
-        _fail(f"interrupted: kept {len(exc.rows)} evaluated candidates in {out_dir}/calibration.json "
-              f"(partial); rerun with --resume to continue", 130)
-    with output.staged(out_dir) as tmp:
-        output.write_calibration(tmp, cal, scn)
+    with _locked(folder):
+        saved = folder.saved("calibration.json")
+        cache = cache_from_doc(output.read_saved(saved, "calibration")) if saved else None
+        try:
+            with render.progress(not (quiet or as_json), None, f"{scn.name} calibration") as update:
+                cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache,
+                                scheduler=scheduler)
+        except CalibrationInterrupted as exc:
+            with folder.staging("partial") as tmp:
+                output.write_partial_calibration(tmp, exc.rows, scn)
+            _interrupted(f"interrupted: kept {len(exc.rows)} evaluated candidates in {folder.path}/calibration.json "
+                         f"(partial); rerun with --resume to continue")
+        with folder.staging() as tmp:
+            output.write_calibration(tmp, cal, scn)
     if as_json:
         _emit_json(output.calibration_doc(cal))
         return
@@ -274,13 +359,15 @@ def calibrate(
     render.console.print(render.rows_table(title, cols, rows, highlight=cal.rows.index(cal.best)))
     values = ", ".join(f"{k} = {v:.6g}" for k, v in cal.calibrated.items())
     render.console.print(f"calibrated: {values}; RE = {cal.best.relative_error_percent:.3g} %", highlight=False)
-    render.console.print(f"wrote {out_dir}/ (calibration.json, calibration.csv, calibration.png)", highlight=False)
+    render.console.print(f"wrote {folder.path}/ (calibration.json, calibration.csv, calibration.png)", highlight=False)
 
 
-def _calibrate_population(scn, src, count, max_evaluations, reference, measured_file, group, out, as_json, force,
-                          arch, threads):
-    from taichi_fibre import output
+def _calibrate_population(scn, scenario, count, max_evaluations, reference, measured_file, group, out, as_json,
+                          force, arch, threads):
+    from taichi_fibre import folders, output
     from taichi_fibre.population import FIT_STATS, fit_population, reference_for, table1_targets
+    from taichi_fibre.results import atomic_write, to_json
+    from taichi_fibre.scenario import resolved
 
     if measured_file is not None:
         g = _measured_group(measured_file, group)[1]
@@ -288,21 +375,24 @@ def _calibrate_population(scn, src, count, max_evaluations, reference, measured_
     else:
         fibre = reference or reference_for(scn.name)
         if fibre not in ("unretted", "retted"):
-            _fail(f"{src}: --population needs --reference unretted|retted or --measured SUMMARY --group G", 2)
+            _fail(f"{scenario}: --population needs --reference unretted|retted or --measured SUMMARY --group G", 2)
         targets = table1_targets(fibre)
-    out_dir = output.check_out_dir(out or Path("results") / f"{scn.name}-population-fit", force)
+    inputs = {"scenario": resolved(scn), "population": {"count": count, "max_evaluations": max_evaluations,
+                                                         "targets": targets}}
+    folder = folders.check(out or Path("results") / f"{scn.name}-population-fit", "calibrate", inputs, force=force,
+                           input_files=[scenario, measured_file])
     _init(arch, threads)
-    with render.progress(not as_json, None, f"{scn.name} population fit") as update:
-        fit = fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations, progress=update)
-    doc = {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets, "simulated": fit.simulated,
-           "errors_percent": fit.errors_percent, "worst_error_percent": fit.worst_percent,
-           "within_10_percent": fit.worst_percent <= 10.0, "evaluations": fit.evaluations, "count": fit.count,
-           "seed": fit.seed}
-    with output.staged(out_dir) as tmp:
-        from taichi_fibre.results import atomic_write, to_json
-
-        atomic_write(tmp / "calibration.json", to_json({**doc, "provenance": output.provenance(scn.seed)}))
-        output.write_resolved(tmp, scn)
+    with _locked(folder):
+        with render.progress(not as_json, None, f"{scn.name} population fit") as update:
+            fit = fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations,
+                                 progress=update)
+        doc = {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets,
+               "simulated": fit.simulated, "errors_percent": fit.errors_percent,
+               "worst_error_percent": fit.worst_percent, "within_10_percent": fit.worst_percent <= 10.0,
+               "evaluations": fit.evaluations, "count": fit.count, "seed": fit.seed}
+        with folder.staging() as tmp:
+            atomic_write(tmp / "calibration.json", to_json({**doc, "provenance": output.provenance(scn.seed)}))
+            output.write_resolved(tmp, scn)
     if as_json:
         _emit_json(doc)
         return
@@ -310,7 +400,7 @@ def _calibrate_population(scn, src, count, max_evaluations, reference, measured_
     render.console.print(render.rows_table(f"{scn.name}: population fit ({fit.evaluations} populations of {count})",
                                            ["statistic", "", "target", "simulated", "error [%]"], rows))
     render.console.print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in fit.parameters.items()), highlight=False)
-    render.console.print(f"wrote {out_dir}/calibration.json", highlight=False)
+    render.console.print(f"wrote {folder.path}/calibration.json", highlight=False)
 
 
 @app.command()
@@ -329,11 +419,13 @@ def sweep(
     quiet: QuietOpt = False,
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
+    max_time: MaxTimeOpt = "24 h",
 ):
     """Run a parameter sweep as one batch; fit a line when one number varies."""
-    from taichi_fibre import output
-    from taichi_fibre.scenario import load_scenario
+    from taichi_fibre import folders, output
     from taichi_fibre.results import Result
+    from taichi_fibre.runner import check_wall_time, derive_plans
+    from taichi_fibre.scenario import get_path, load_scenario, resolved
     from taichi_fibre.sweep import SweepInterrupted, display, expand, parse_vary, run_sweep, spec_from_scenario
 
     scn = load_scenario(scenario, set_ or [])
@@ -341,26 +433,31 @@ def sweep(
     block_vary, block_zip, block_outputs = spec_from_scenario(scn, src)
     pairs = [parse_vary(v) for v in vary] if vary else block_vary
     chosen = [o.strip() for o in outputs.split(",")] if outputs else block_outputs
-    out_dir = output.check_out_dir(out or Path("results") / scn.name, force, resume)
     points = expand(scn, pairs, zip_ or block_zip, src)  # validates every point before any work
-    done = {}
-    if resume:
-        saved = output.load_json(out_dir, "sweep.json").get("points", [])
-        done = {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"}) for p in saved}
+    check_wall_time(derive_plans([pt.scenario for pt in points], src), _max_time(max_time), src, threads)
+    paths = [p for p, _ in pairs]
+    inputs = {"scenario": resolved(scn), "zip": zip_ or block_zip, "outputs": chosen,
+              "points": [{p: _plain(get_path(pt.scenario, p)) for p in paths} for pt in points]}
+    folder = folders.check(out or Path("results") / scn.name, "sweep", inputs, force=force, resume=resume,
+                           input_files=[scenario])
     _init(arch, threads)
-    try:
-        with render.progress(not (quiet or as_json), len(points) - len(done), f"{scn.name} sweep") as update:
-            sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done,
-                           scheduler=scheduler)
-    except SweepInterrupted as exc:
-        kept = {pt.scenario.name for pt in exc.partial.points}
-        missing = [pt.scenario.name for pt in points if pt.scenario.name not in kept]
-        with output.staged(out_dir) as tmp:
-            output.write_sweep(tmp, exc.partial, scn, missing=missing)
-        _fail(f"interrupted: kept {len(kept)} of {len(points)} points in {out_dir}/sweep.json (partial); "
-              f"rerun with --resume to complete it", 130)
-    with output.staged(out_dir) as tmp:
-        output.write_sweep(tmp, sw, scn)
+    with _locked(folder):
+        saved = folder.saved("sweep.json")
+        done = {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"})
+                for p in output.read_saved(saved, "sweep")["points"]} if saved else {}
+        try:
+            with render.progress(not (quiet or as_json), len(points) - len(done), f"{scn.name} sweep") as update:
+                sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done,
+                               scheduler=scheduler)
+        except SweepInterrupted as exc:
+            kept = {pt.scenario.name for pt in exc.partial.points}
+            missing = [pt.scenario.name for pt in points if pt.scenario.name not in kept]
+            with folder.staging("partial") as tmp:
+                output.write_sweep(tmp, exc.partial, scn, missing=missing)
+            _interrupted(f"interrupted: kept {len(kept)} of {len(points)} points in {folder.path}/sweep.json "
+                         f"(partial); rerun with --resume to complete it")
+        with folder.staging() as tmp:
+            output.write_sweep(tmp, sw, scn)
     if as_json:
         _emit_json(output.sweep_doc(sw))
         return
@@ -373,7 +470,8 @@ def sweep(
         unit = display(sw.paths[0], 0.0)[1]
         render.console.print(render.rows_table(f"least-squares lines against {sw.paths[0]} [{unit}]",
                                                ["output", "slope", "intercept", "R^2"], fit_rows))
-    render.console.print(f"wrote {out_dir}/ (sweep.csv, sweep.json, plots)", highlight=False)
+    render.console.print(f"wrote {folder.path}/ (sweep.csv, sweep.json, plots)", highlight=False)
+    _unfinished(sw.results, "points")
 
 
 @app.command()
@@ -387,15 +485,16 @@ def reproduce(
     threads: ThreadsOpt = None,
 ):
     """Reproduce the paper's Table 3 and Figure 8 in one batch; paper, ours and difference side by side."""
-    from taichi_fibre import output
+    from taichi_fibre import folders, output
     from taichi_fibre.reproduce import reproduce as run_reproduce
 
-    out_dir = output.check_out_dir(out, force)
+    folder = folders.check(out, "reproduce", {}, force=force)
     _init(arch, threads)
-    with render.progress(not (quiet or as_json), 20, "reproduce") as update:
-        rep = run_reproduce(progress=update)
-    with output.staged(out_dir) as tmp:
-        output.write_reproduction(tmp, rep)
+    with _locked(folder):
+        with render.progress(not (quiet or as_json), 20, "reproduce") as update:
+            rep = run_reproduce(progress=update)
+        with folder.staging() as tmp:
+            output.write_reproduction(tmp, rep)
     if as_json:
         _emit_json(rep.as_dict())
         return
@@ -406,7 +505,7 @@ def reproduce(
             render.console.print(f"  {note}", style="dim", highlight=False)
     checks = [[k, "pass" if v else "FAIL"] for k, v in rep.checks.items()]
     render.console.print(render.rows_table("checks", ["check", "result"], checks))
-    render.console.print(f"wrote {out_dir}/report.md", highlight=False)
+    render.console.print(f"wrote {folder.path}/report.md", highlight=False)
 
 
 @app.command()
@@ -421,17 +520,20 @@ def measure(
     force: ForceOpt = False,
 ):
     """Table 1 from lab files: per-sample properties, group means and SDs, Student's t-tests."""
+    from taichi_fibre import folders, output, units
     from taichi_fibre import measure as M
-    from taichi_fibre import output, units
 
     try:
         gl = units.to_si(gauge_length, "length")
         rho = units.to_si(density, "density")
     except units.UnitError as exc:
         _fail(f"--gauge-length/--density: {exc}", 2)
-    out_dir = output.check_out_dir(out or Path("results") / "measure", force)
+    inputs = {"samples": str(samples), "curves": [str(c) for c in curves or []], "gauge_length_m": gl,
+              "density_kg_per_m3": rho}
+    folder = folders.check(out or Path("results") / "measure", "measure", inputs, force=force,
+                           input_files=[samples, *(curves or [])])
     m = M.measure(samples, curves or [], gauge_length=gl, density=rho)
-    with output.staged(out_dir) as tmp:
+    with _locked(folder), folder.staging() as tmp:
         output.write_measurement(tmp, m)
     if as_json:
         cols, rows = M.samples_rows(m)
@@ -449,7 +551,7 @@ def measure(
     render.console.print(render.rows_table("curve types", ["group", "linear-brittle", "polynomial-brittle", "gradual"], types))
     for e in m.errors:
         render.err_console.print(f"[yellow]not measured:[/] {e}", highlight=False, soft_wrap=True)
-    render.console.print(f"wrote {out_dir}/ (samples.csv, summary.json, summary.csv, curves.png)", highlight=False)
+    render.console.print(f"wrote {folder.path}/ (samples.csv, summary.json, summary.csv, curves.png)", highlight=False)
 
 
 @app.command()
@@ -469,36 +571,39 @@ def population(
     quiet: QuietOpt = False,
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
+    max_time: MaxTimeOpt = "24 h",
 ):
     """Draw a population of fibres from the scenario's distributions and describe it like Table 1."""
-    from taichi_fibre import output
-    from taichi_fibre.population import PopulationInterrupted, paper_curve_fractions, run_population, table1_comparison
-    from taichi_fibre.scenario import load_scenario
+    from taichi_fibre import folders, output
+    from taichi_fibre.population import (PopulationInterrupted, draw, paper_curve_fractions, run_population,
+                                         table1_comparison)
+    from taichi_fibre.runner import check_wall_time, derive_plans
+    from taichi_fibre.scenario import load_scenario, resolved
 
     scn = load_scenario(scenario, set_ or [])
     if reference not in (None, "unretted", "retted"):
         _fail(f"--reference: must be unretted or retted, got {reference!r}", 2)
     seed = scn.seed if seed is None else seed
-    out_dir = output.check_out_dir(out or Path("results") / f"{scn.name}-population", force, resume)
-    done = {}
-    if resume:
-        saved = output.load_json(out_dir, "population.json")
-        if saved and (saved.get("count"), saved.get("seed")) != (count, seed):
-            _fail(f"{out_dir}: the saved population has count {saved.get('count')} and seed {saved.get('seed')}; "
-                  f"resume with the same --count and --seed", 2)
-        done = {int(i): r for i, r in (saved.get("done") or {}).items()}
+    first = draw(scn, 1, seed)[0]  # the work of one drawn fibre, for the wall-time estimate
+    check_wall_time(derive_plans(first, str(scenario)) * count, _max_time(max_time), str(scenario), threads)
+    inputs = {"scenario": resolved(scn), "count": count, "seed": seed, "reference": reference}
+    folder = folders.check(out or Path("results") / f"{scn.name}-population", "population", inputs, force=force,
+                           resume=resume, input_files=[scenario])
     _init(arch, threads)
-    try:
-        with render.progress(not (quiet or as_json), count - len(done), f"{scn.name} population") as update:
-            pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference, done=done,
-                                 scheduler=scheduler)
-    except PopulationInterrupted as exc:
-        with output.staged(out_dir) as tmp:
-            output.write_partial_population(tmp, scn, count, seed, exc.rows, exc.drawn)
-        _fail(f"interrupted: kept {len(exc.rows)} of {count} fibres in {out_dir}/population.json (partial); "
-              f"rerun with --resume to complete it", 130)
-    with output.staged(out_dir) as tmp:
-        output.write_population(tmp, pop)
+    with _locked(folder):
+        saved = folder.saved("population.json")
+        done = {int(i): r for i, r in output.read_saved(saved, "population").get("done", {}).items()} if saved else {}
+        try:
+            with render.progress(not (quiet or as_json), count - len(done), f"{scn.name} population") as update:
+                pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
+                                     done=done, scheduler=scheduler)
+        except PopulationInterrupted as exc:
+            with folder.staging("partial") as tmp:
+                output.write_partial_population(tmp, scn, count, seed, exc.rows, exc.drawn)
+            _interrupted(f"interrupted: kept {len(exc.rows)} of {count} fibres in {folder.path}/population.json "
+                         f"(partial); rerun with --resume to complete it")
+        with folder.staging() as tmp:
+            output.write_population(tmp, pop)
     if as_json:
         _emit_json(output.population_doc(pop))
         return
@@ -519,8 +624,9 @@ def population(
         render.console.print(f"Weibull fit of the strengths: m = {w['modulus_m']:.3g} "
                              f"[{w['modulus_ci95'][0]:.3g}, {w['modulus_ci95'][1]:.3g}], scale = {w['scale_MPa']:.4g} MPa "
                              f"[{w['scale_ci95_MPa'][0]:.4g}, {w['scale_ci95_MPa'][1]:.4g}] (95 % bootstrap)", highlight=False)
-    render.console.print(f"wrote {out_dir}/ (population.csv, population.json, histograms.png, curves.png) "
+    render.console.print(f"wrote {folder.path}/ (population.csv, population.json, histograms.png, curves.png) "
                          f"in {pop.wall_time_s:.1f} s", highlight=False)
+    _unfinished(pop.results, "fibres")
 
 
 @app.command()

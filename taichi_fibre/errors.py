@@ -36,3 +36,15 @@ class Interrupted(Exception):
     def __init__(self, results=None, message: str = "interrupted"):
         super().__init__(message)
         self.results = results or []
+
+
+class WriteError(FibreError):
+    """Results that could not be written (full disk, read-only folder). Exit code 4; older results are kept."""
+
+    exit_code = 4
+
+
+class Unfinished(FibreError):
+    """A test that ended before its stop rule (the step cap). Exit code 4: its numbers are no result."""
+
+    exit_code = 4

@@ -1,15 +1,12 @@
-"""Output folders: refuse to overwrite without force, write every file atomically,
-and keep the resolved scenario, package version, seed and backend beside the results."""
+"""What each command writes into its results folder (see ``folders`` for the folder's rules),
+the saved state read back for --resume, and the provenance kept beside every result."""
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import yaml
+from pydantic import BaseModel, ConfigDict, create_model
 
 from . import __version__
 from .errors import FibreError
@@ -17,49 +14,94 @@ from .results import atomic_write, curve_csv, to_json
 from .scenario import Scenario, resolved
 
 
-def check_out_dir(out: Path, force: bool, resume: bool = False) -> Path:
-    """Fail before any work if ``out`` already holds results and neither ``force`` nor ``resume`` is set."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise FibreError(f"{out}: --out exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (force or resume):
-        raise FibreError(f"{out}: results folder exists and is not empty; use --force to overwrite it"
-                         f" (or --resume to complete an interrupted run)")
-    return out
+class _Saved(BaseModel):
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
 
-def load_json(folder: Path, name: str) -> dict[str, Any]:
-    """A JSON document this tool wrote into ``folder`` (for --resume, or a measured summary); {} if absent."""
+def _result_model():
+    """A schema of a saved Result (``Result.as_dict``): its fields with their types, extras allowed."""
+    import dataclasses
+    import typing
+
+    from .results import Result
+
+    hints = typing.get_type_hints(Result)
+    fields = {f.name: (hints[f.name], ... if f.default is dataclasses.MISSING else f.default)
+              for f in dataclasses.fields(Result) if f.name not in ("curve", "extra")}
+    return create_model("SavedResult", __base__=_Saved, **fields)
+
+
+class _SavedRow(_Saved):
+    values: dict[str, float]
+    simulated_elongation_mm: float
+    simulated_max_stress_MPa: float
+    relative_error_percent: float
+    stress_error_percent: float | None = None
+
+
+def read_saved(path: Path, schema: str) -> dict[str, Any]:
+    """A JSON document this tool wrote, read back for --resume and checked against its schema.
+
+    ``schema``: "sweep" (points: saved results), "calibration" (evaluated: candidate rows) or
+    "population" (count, seed, done: saved results by fibre index). A file that is not JSON or
+    does not fit is a FibreError naming the file and the field, never used as it is.
+    """
     import json
 
-    path = Path(folder) / name
-    if not path.is_file():
-        return {}
+    from pydantic import ValidationError
+
+    path = Path(path)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        raise FibreError(f"{path}: cannot be read to resume from; remove it or use --force") from None
-
-
-@contextmanager
-def staged(out: Path):
-    """Write a results folder under a temporary name, then put it in place whole.
-
-    On any error (or Ctrl-C) the temporary folder is removed and an existing
-    ``out`` is left as it was; on success an existing ``out`` (allowed by
-    --force) is replaced.
-    """
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise FibreError(f"{path}: cannot be read to resume from ({exc.__class__.__name__}); "
+                         f"use --force to start again") from None
+    result = _result_model()
+    models = {
+        "sweep": create_model("SavedSweep", __base__=_Saved, points=(list[result], ...)),
+        "calibration": create_model("SavedCalibration", __base__=_Saved, evaluated=(list[_SavedRow], ...)),
+        "population": create_model("SavedPopulation", __base__=_Saved, count=(int, ...), seed=(int, ...),
+                                   done=(dict[int, result], {})),
+    }
     try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if out.exists():
-        shutil.rmtree(out)
-    os.replace(tmp, out)
+        checked = models[schema].model_validate(doc)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"]) or "(document)"
+        raise FibreError(f"{path}: {where}: {err['msg']}; the saved run cannot be resumed, "
+                         f"use --force to start again") from None
+    if schema == "population" and any(not 0 <= i < checked.count for i in checked.done):
+        raise FibreError(f"{path}: done: fibre index out of range 0..{checked.count - 1}; "
+                         f"use --force to start again")
+    return doc
+
+
+CHECKPOINT = "checkpoint.npz"
+
+
+def checkpoint_bytes(batch) -> bytes:
+    """A batch's whole state as an .npz file (``fibre run --checkpoint-every``)."""
+    import io
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    np.savez(buf, **batch.state())
+    return buf.getvalue()
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """The arrays of a checkpoint written by ``checkpoint_bytes``; a FibreError if it cannot be read."""
+    import zipfile
+
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise FibreError(f"{path}: the checkpoint cannot be read ({exc.__class__.__name__}); "
+                         f"use --force to start again") from None
 
 
 def provenance(seed: int | None = None) -> dict[str, Any]:

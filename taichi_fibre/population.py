@@ -133,11 +133,15 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
             keep(i, r)
     results = [rows[i] for i in range(count)]
     pop = Population(scn, count, seed, drawn, results, curves, reference=reference or reference_for(scn.name))
-    pop.stats = {k: describe([r.get(k) for r in results]) for k in STAT_KEYS}
-    types = [r["curve_type"] for r in results]
-    pop.curve_fractions = {t: types.count(t) / len(types) for t in CURVE_TYPES}
-    if fit_weibull:
-        pop.weibull = weibull_fit(np.array([r["max_stress_MPa"] for r in results]), seed)
+    try:  # Ctrl-C while summarising keeps every fibre
+        pop.stats = {k: describe([r.get(k) for r in results]) for k in STAT_KEYS}
+        types = [r["curve_type"] for r in results]
+        pop.curve_fractions = {t: types.count(t) / len(types) for t in CURVE_TYPES}
+        if fit_weibull:
+            pop.weibull = weibull_fit(np.array([r["max_stress_MPa"] for r in results
+                                                if r["max_stress_MPa"] is not None], float), seed)
+    except KeyboardInterrupt:
+        raise PopulationInterrupted(rows, drawn) from None
     pop.wall_time_s = time.perf_counter() - t0
     return pop
 

@@ -159,11 +159,14 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
     if len(sr.paths) == 1 and numeric:
         path = numeric[0]
         x = np.array([display(path, pt.params[path])[0] for pt in points])
-        for name in outputs:
-            y = np.array([r.as_dict()[name] if r.as_dict()[name] is not None else np.nan for r in results], float)
-            fit = linear_fit(x, y)
-            if fit is not None:
-                sr.fits[name] = fit
+        try:  # Ctrl-C while fitting keeps every point
+            for name in outputs:
+                y = np.array([r.as_dict()[name] if r.as_dict()[name] is not None else np.nan for r in results], float)
+                fit = linear_fit(x, y)
+                if fit is not None:
+                    sr.fits[name] = fit
+        except KeyboardInterrupt:
+            raise SweepInterrupted(SweepResult(paths, points, results, outputs=outputs)) from None
     return sr
 
 

@@ -1,0 +1,371 @@
+"""Results folders: the tool touches only what it wrote, one writer at a time.
+
+Every folder a command writes carries ``fibre-manifest.json``: the command,
+the fingerprint of its resolved inputs (and those inputs, to say what
+differs), the files it wrote and its state (``complete`` or ``partial``).
+The rules, checked before any computation:
+
+- ``--out`` may not be, or contain, the current folder or an input file;
+- a non-empty folder without a manifest is never written into, whatever the flags;
+- ``--force`` replaces only the files its manifest lists; any other file stays;
+- ``--resume`` continues only a folder whose manifest has the same command,
+  fingerprint and package version;
+- one command writes a folder at a time: ``.fibre.lock`` holds an exclusive
+  ``flock`` and the owner's pid; the kernel releases it when the owner dies,
+  so a lock left by ``kill -9`` is taken over (and said so);
+- new files are written into ``.fibre-staging-<pid>/`` inside the folder and
+  renamed into place only when all are written; a failure leaves the older
+  results as they were, and staging left by a killed command is removed by
+  the next command on that folder.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import socket
+import time
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+from . import __version__, signals
+from .errors import FibreError, Interrupted, WriteError
+
+MANIFEST = "fibre-manifest.json"
+LOCK = ".fibre.lock"
+STAGING = ".fibre-staging-"
+TOOL = "taichi-fibre"
+
+
+def fingerprint(inputs: dict[str, Any]) -> str:
+    """A short hash of the resolved inputs of a command (canonical JSON)."""
+    text = json.dumps(inputs, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def _flat(doc: Any, prefix: str = "") -> dict[str, Any]:
+    items = doc.items() if isinstance(doc, dict) else enumerate(doc) if isinstance(doc, list) and doc else None
+    if items is None:
+        return {prefix: doc}
+    out: dict[str, Any] = {}
+    for k, v in items:
+        out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def differences(saved: dict[str, Any], now: dict[str, Any], most: int = 3) -> list[str]:
+    """'path (saved X, now Y)' for the dotted paths where two input documents differ."""
+    a, b = _flat(saved), _flat(now)
+    keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    out = [f"{k} (saved {_short(a.get(k))}, now {_short(b.get(k))})" for k in keys[:most]]
+    if len(keys) > most:
+        out.append(f"and {len(keys) - most} more")
+    return out
+
+
+def read_manifest(folder: Path) -> dict[str, Any] | None:
+    """The manifest of ``folder``, checked; None if there is none."""
+    path = Path(folder) / MANIFEST
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise FibreError(f"{path}: not a readable manifest (not JSON); the folder is left as it is, "
+                         f"choose another --out") from None
+    bad = None
+    if not isinstance(doc, dict) or doc.get("tool") != TOOL:
+        bad = "tool"
+    elif not isinstance(doc.get("command"), str):
+        bad = "command"
+    elif doc.get("state") not in ("complete", "partial"):
+        bad = "state"
+    elif not isinstance(doc.get("files"), list) or not all(_safe_relative(f) for f in doc["files"]):
+        bad = "files"
+    elif not isinstance(doc.get("inputs"), dict) or not isinstance(doc.get("fingerprint"), str):
+        bad = "inputs"
+    if bad:
+        raise FibreError(f"{path}: {bad}: not a manifest written by fibre; the folder is left as it is, "
+                         f"choose another --out")
+    return doc
+
+
+def _safe_relative(name: Any) -> bool:
+    if not isinstance(name, str) or not name or name.startswith("/") or "\\" in name or "\0" in name:
+        return False
+    parts = name.split("/")
+    return all(p not in ("", ".", "..") for p in parts) and name not in (MANIFEST, LOCK) \
+        and not parts[0].startswith(STAGING)
+
+
+def _contents(folder: Path) -> list[str]:
+    """Entries of ``folder`` other than the tool's own lock and staging."""
+    if not folder.is_dir():
+        return []
+    return sorted(e.name for e in folder.iterdir() if e.name != LOCK and not e.name.startswith(STAGING))
+
+
+@dataclass
+class Folder:
+    """A results folder checked for a command; ``lock()`` before writing."""
+
+    path: Path
+    command: str
+    inputs: dict[str, Any]
+    previous: dict[str, Any] | None
+    resume: bool
+    notices: list[str] = field(default_factory=list)
+    _fd: int | None = None
+    _made: list[Path] = field(default_factory=list)
+    _defer: ExitStack | None = None
+
+    @property
+    def fingerprint(self) -> str:
+        return fingerprint({"command": self.command, "version": __version__, "inputs": self.inputs})
+
+    @property
+    def resuming(self) -> bool:
+        """Whether saved work in this folder is to be continued."""
+        return self.resume and self.previous is not None
+
+    def saved(self, name: str) -> Path | None:
+        """A file of the previous run (listed in its manifest), for --resume; None if absent."""
+        if not self.resuming or name not in self.previous["files"]:
+            return None
+        path = self.path / name
+        return path if path.is_file() else None
+
+    # ------------------------------------------------------------------ lock
+    @contextmanager
+    def locked(self) -> Iterator["Folder"]:
+        """Create the folder, hold its lock, clean a killed command's staging; undo on the way out."""
+        self._lock()
+        try:
+            yield self
+        finally:
+            self._unlock()
+
+    def _lock(self) -> None:
+        import fcntl
+
+        try:
+            missing = [p for p in [self.path, *self.path.parents] if not p.exists()]
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._made = missing
+            for _ in range(10):
+                fd = os.open(self.path / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    owner = os.read(fd, 200).decode(errors="replace").split()
+                    os.close(fd)
+                    self._remove_made()
+                    pid = f" (pid {owner[0]})" if owner else ""
+                    raise FibreError(f"{self.path}: another fibre command{pid} is writing this folder; "
+                                     f"wait for it to finish or choose another --out") from None
+                try:
+                    same = os.fstat(fd).st_ino == os.stat(self.path / LOCK).st_ino
+                except FileNotFoundError:
+                    same = False
+                if same:
+                    break
+                os.close(fd)  # the file was removed by its last owner in between: take the new one
+            else:
+                raise FibreError(f"{self.path}: could not take the folder's lock")
+            before = os.read(fd, 200).decode(errors="replace").split()
+            if before and before[0] != str(os.getpid()):
+                self.notices.append(f"took over the lock of fibre (pid {before[0]}), which ended without releasing it")
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()} {socket.gethostname()} {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode())
+            self._fd = fd
+        except OSError as exc:
+            self._remove_made()
+            raise FibreError(f"{self.path}: cannot write the results folder: {exc.strerror}") from None
+        for stale in sorted(self.path.glob(STAGING + "*")):
+            shutil.rmtree(stale, ignore_errors=True)
+            self.notices.append(f"removed {stale.name}/, left by an interrupted fibre command")
+
+    def _unlock(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            os.unlink(self.path / LOCK)
+        except OSError:
+            pass
+        os.close(self._fd)
+        self._fd = None
+        self._remove_made()
+
+    def _remove_made(self) -> None:
+        """Remove the folders this command created, if it left them empty."""
+        for p in self._made:
+            try:
+                p.rmdir()
+            except OSError:
+                break
+        self._made = []
+
+    # ----------------------------------------------------------------- write
+    @contextmanager
+    def staging(self, state: str = "complete", protect: bool = True) -> Iterator[Path]:
+        """A folder to write the results into; on success they replace the previous ones.
+
+        Failure while writing (an exception, a full disk, Ctrl-C) removes the
+        staging and leaves the folder as it was. With ``protect`` (or from
+        ``finishing()`` on) SIGINT and SIGTERM wait until the results are in
+        place, and then end the command with the results kept.
+        """
+        assert self._fd is not None, "lock the folder first"
+        tmp = self.path / f"{STAGING}{os.getpid()}"
+        self._defer = ExitStack()
+        committed = False
+        try:
+            tmp.mkdir()
+            with self._defer:
+                if protect:
+                    self.finishing()
+                yield tmp
+                self._commit(tmp, state)
+                committed = True
+        except KeyboardInterrupt:
+            if committed:
+                raise Interrupted(message=f"interrupted; the results were written first: {self.path}/") from None
+            raise
+        except OSError as exc:
+            raise WriteError(f"{exc.filename or self.path}: cannot write the results: "
+                             f"{exc.strerror or exc}; the folder's earlier contents are kept") from None
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def finishing(self) -> None:
+        """Inside ``staging``: from here until the results are in place, SIGINT and SIGTERM wait."""
+        self._defer.enter_context(signals.deferred())
+
+    def _commit(self, tmp: Path, state: str) -> None:
+        new = sorted(p.relative_to(tmp).as_posix() for p in tmp.rglob("*") if p.is_file() or p.is_symlink())
+        old = set(self.previous["files"]) if self.previous else set()
+        clash = [f for f in new if f not in old and (self.path / f).exists()]
+        if clash:
+            raise WriteError(f"{self.path / clash[0]}: exists and was not written by fibre; not replaced "
+                             f"(move it away and run again); the folder's earlier contents are kept")
+        for name in new:
+            (self.path / name).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp / name, self.path / name)
+        root = self.path.resolve()
+        for name in sorted(old - set(new)):
+            target = self.path / name
+            if target.resolve().parent.is_relative_to(root) and (target.is_file() or target.is_symlink()):
+                target.unlink()
+                _prune(target.parent, self.path)
+        self._manifest(state, new)
+
+    def keep(self, name: str, data: bytes) -> None:
+        """Write one file of unfinished work (a checkpoint) in place; the folder is marked partial."""
+        assert self._fd is not None, "lock the folder first"
+        old = set(self.previous["files"]) if self.previous else set()
+        try:
+            if name not in old and (self.path / name).exists():
+                raise WriteError(f"{self.path / name}: exists and was not written by fibre; not replaced")
+            write_bytes(self.path / name, data)
+            self._manifest("partial", sorted(old | {name}))
+        except OSError as exc:
+            raise WriteError(f"{exc.filename or self.path}: cannot write: {exc.strerror or exc}") from None
+
+    def _manifest(self, state: str, files: list[str]) -> None:
+        self.previous = {"tool": TOOL, "version": __version__, "command": self.command, "state": state,
+                         "fingerprint": self.fingerprint, "inputs": self.inputs, "files": files,
+                         "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        write_text(self.path / MANIFEST, json.dumps(self.previous, indent=1, default=str) + "\n")
+        self._made = []  # the folder holds results now: keep it
+
+
+def _prune(folder: Path, root: Path) -> None:
+    """Remove ``folder`` and its parents up to ``root`` while they are empty."""
+    while folder != root and root in folder.parents:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        folder = folder.parent
+
+
+def check(out: Path | str, command: str, inputs: dict[str, Any], *, force: bool = False, resume: bool = False,
+          input_files: Sequence[Path | str] = ()) -> Folder:
+    """Every refusal that needs no writing, before any work; the folder is not touched."""
+    out = Path(out)
+    if force and resume:
+        raise FibreError("--force and --resume: choose one (replace the results, or complete them)")
+    where = out.resolve()
+    cwd = Path.cwd().resolve()
+    if _inside(cwd, where):
+        raise FibreError(f"--out {out}: is the current folder or contains it; choose a results folder "
+                         f"such as results/<name>")
+    for f in input_files:
+        if f is not None and _inside(Path(f).resolve(), where):
+            raise FibreError(f"--out {out}: contains the input file {f}; choose another results folder")
+    if out.exists() and not out.is_dir():
+        raise FibreError(f"--out {out}: exists and is not a folder")
+    previous = read_manifest(out) if out.is_dir() else None
+    contents = _contents(out)
+    if contents and previous is None:
+        raise FibreError(f"{out}: is not empty and holds no {MANIFEST}, so fibre did not write it; nothing "
+                         f"there is touched: choose another --out")
+    if previous is not None:
+        if resume:
+            if previous["command"] != command:
+                raise FibreError(f"{out}: cannot resume: it holds the results of 'fibre {previous['command']}', "
+                                 f"not 'fibre {command}'")
+            folder = Folder(out, command, inputs, previous, resume)
+            if previous["fingerprint"] != folder.fingerprint:
+                what = differences(previous.get("inputs", {}), inputs)
+                if previous.get("version") != __version__:
+                    what.insert(0, f"package version (saved {previous.get('version')}, now {__version__})")
+                raise FibreError(f"{out}: cannot resume: the inputs differ from the saved run: "
+                                 f"{'; '.join(what) or 'fingerprint'}; use --force to replace it")
+            return folder
+        if not force:
+            what = "an unfinished" if previous["state"] == "partial" else "the results of an earlier"
+            hint = "--resume to complete it or --force to replace it" if previous["state"] == "partial" \
+                else "--force to replace them (only the files fibre wrote there)"
+            raise FibreError(f"{out}: holds {what} 'fibre {previous['command']}'; use {hint}")
+    return Folder(out, command, inputs, previous, resume)
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename, mode per the umask."""
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def check_writable(path: Path) -> None:
+    """Refuse (exit 2) a file's folder that cannot be written, before any work."""
+    folder = Path(path).parent
+    probe = next((p for p in [folder, *folder.parents] if p.exists()), None)
+    if probe is None or not os.access(probe, os.W_OK | os.X_OK):
+        raise FibreError(f"{path}: cannot be written ({probe} is not writable)")

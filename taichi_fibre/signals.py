@@ -1,0 +1,60 @@
+"""SIGINT and SIGTERM as one kind of interruption, and sections they wait for.
+
+The CLI installs the handlers: both raise ``KeyboardInterrupt`` (SIGTERM as
+its subclass ``Terminated``), so every path that keeps finished work on
+Ctrl-C keeps it on SIGTERM too, and the exit code says which it was (130 or
+143). Inside ``deferred()`` (renaming results into place) a signal is
+remembered and raised when the section ends.
+"""
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+
+_STATE: dict[str, object] = {"signal": None, "defer": 0, "pending": None}
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C."""
+
+
+def _raise(signum: int) -> None:
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _handler(signum, frame) -> None:
+    _STATE["signal"] = signum
+    if _STATE["defer"]:
+        _STATE["pending"] = signum
+        return
+    _raise(signum)
+
+
+def install() -> None:
+    """SIGINT and SIGTERM raise as above (main thread only)."""
+    signal.signal(signal.SIGINT, _handler)
+    signal.signal(signal.SIGTERM, _handler)
+
+
+@contextmanager
+def deferred():
+    """Hold SIGINT and SIGTERM until the block ends, then raise the one that came."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _STATE["defer"] += 1
+    try:
+        yield
+    finally:
+        _STATE["defer"] -= 1
+    if not _STATE["defer"] and _STATE["pending"] is not None:
+        signum, _STATE["pending"] = _STATE["pending"], None
+        _raise(signum)
+
+
+def exit_code(exc: BaseException | None = None) -> int:
+    """128 + the signal: 130 for SIGINT (and a plain Ctrl-C), 143 for SIGTERM."""
+    if isinstance(exc, Terminated) or (exc is None and _STATE["signal"] == signal.SIGTERM):
+        return 128 + signal.SIGTERM
+    return 128 + signal.SIGINT

@@ -3,8 +3,8 @@
 Per sample: fineness [tex] from mass and length; diameter from Eq. 1,
 d = sqrt(4 f / (pi rho)); from the load-extension curve: maximum load,
 maximum stress, specific stress, maximum strain and elongation at maximum
-load, work of rupture (area under the curve up to the yield point, where the
-slope first reaches zero), modulus (least squares on the linear part, see
+load, work of rupture (area under the curve from the start up to the maximum
+load, see ``work_to_max``), modulus (least squares on the linear part, see
 ``modulus_window``) and the curve type. Per group: mean and SD; between two
 groups: Student's t-test per property (scipy.stats.ttest_ind, equal
 variances, p = 0.05).
@@ -177,11 +177,26 @@ def read_curve(path: Path) -> Curve:
 
 
 # ------------------------------------------------------------------ properties
-def yield_index(load: np.ndarray) -> int:
-    """The first point where the slope reaches zero (the first local maximum), else the last."""
-    d = np.diff(load)
-    idx = np.nonzero(d <= 0.0)[0]
-    return int(idx[0]) if len(idx) else len(load) - 1
+ONSET = 0.02  # the rise of a measured curve starts after the last point at or below 2 % of the maximum load
+
+
+def work_to_max(extension: np.ndarray, load: np.ndarray) -> float:
+    """Work of rupture [J]: the trapezoidal area under the load-extension curve from the first
+    point to the maximum load (the rule of the virtual tests, whose work is taken at the peak).
+
+    A flat zero-load start (slack) adds no area, and load noise averages out in the integral;
+    a "first point where the slope reaches zero" rule stops at the first noise wiggle instead.
+    """
+    i_max = int(np.argmax(load))
+    return float(np.trapezoid(load[: i_max + 1], extension[: i_max + 1]))
+
+
+def onset_index(load: np.ndarray) -> int:
+    """The last point before the maximum with load at or below ``ONSET`` of it (0 if none):
+    where the slack, flat at zero load, ends and the rise begins."""
+    i_max = int(np.argmax(load))
+    low = np.nonzero(load[: i_max + 1] <= ONSET * load[i_max])[0]
+    return int(low[-1]) if len(low) else 0
 
 
 def modulus_window(load: np.ndarray, i_max: int) -> np.ndarray:
@@ -225,7 +240,8 @@ def classify(extension: np.ndarray, load: np.ndarray) -> str:
 
     gradual when, after the maximum, the load does not fall below 20 % of it
     within a further 5 % of the elongation at maximum (or never does): a fibre
-    that fails strand by strand; otherwise brittle, of the ``rise_shape``.
+    that fails strand by strand; otherwise brittle, of the ``rise_shape`` from the onset of load
+    (``onset_index``: slack before it would look like a stiffening rise).
     """
     i_max = int(np.argmax(load))
     peak, e_peak = load[i_max], extension[i_max]
@@ -233,7 +249,8 @@ def classify(extension: np.ndarray, load: np.ndarray) -> str:
     window = extension[after] <= e_peak * 1.05 + 1e-15
     if not np.any(load[after][window] < 0.2 * peak):
         return "gradual"
-    return f"{rise_shape(extension, load)}-brittle"
+    i0 = onset_index(load)
+    return f"{rise_shape(extension[i0:], load[i0:])}-brittle"
 
 
 def properties(sample: Sample, curve: Curve, density: float = DENSITY) -> Measured:
@@ -243,8 +260,7 @@ def properties(sample: Sample, curve: Curve, density: float = DENSITY) -> Measur
     ext, load = curve.extension_m, curve.load_N
     i_max = int(np.argmax(load))
     f_max, e_max = float(load[i_max]), float(ext[i_max])
-    i_y = yield_index(load)
-    work = float(np.trapezoid(load[: i_y + 1], ext[: i_y + 1]))
+    work = work_to_max(ext, load)
     strain = ext / sample.gauge_length_m
     slope = initial_slope(strain, load, load)  # N per unit strain
     return Measured(

@@ -27,8 +27,10 @@ from .errors import FibreError
 DENSITY = 1480.0  # kg/m^3, hemp fibre particle density used in Eq. 1 (Lilholt and Lawther 2000)
 PROPERTIES = ["fineness_tex", "diameter_mm", "max_load_N", "max_stress_MPa", "specific_stress_cN_per_tex",
               "max_strain_percent", "elongation_mm", "work_of_rupture_mJ", "modulus_cN_per_tex", "modulus_GPa"]
-LOAD_UNITS = {"n": 1.0, "cn": 1e-2, "mn": 1e-3, "kn": 1e3}
-EXTENSION_UNITS = {"mm": 1e-3, "m": 1.0, "cm": 1e-2, "um": 1e-6, "µm": 1e-6}
+# the units a curve file may state, case as written (mN is not MN); anything else is refused
+LOAD_UNITS = {"N": 1.0, "cN": 1e-2, "mN": 1e-3, "kN": 1e3}
+EXTENSION_UNITS = {"mm": 1e-3, "m": 1.0, "cm": 1e-2, "um": 1e-6, "\u00b5m": 1e-6}
+STRAIN_UNITS = {"%": 1e-2, "mm/mm": 1.0, "m/m": 1.0}  # a strain column: extension = strain x gauge length
 
 
 class CurveError(FibreError):
@@ -39,6 +41,7 @@ class CurveError(FibreError):
 class Curve:
     extension_m: np.ndarray
     load_N: np.ndarray
+    notes: list[str] = field(default_factory=list)  # what the reader had to assume or convert
 
 
 @dataclass
@@ -83,97 +86,338 @@ def diameter_from_fineness(tex: float, density: float = DENSITY) -> float:
 
 # ------------------------------------------------------------------ reading curves
 _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
+DELIMITERS = {",": ",", "comma": ",", ";": ";", "semicolon": ";", "\t": "\t", "\\t": "\t", "tab": "\t",
+              " ": " ", "space": " ", "whitespace": " "}
+_DELIMITER_NAMES = {",": "','", ";": "';'", "\t": "tab", " ": "space"}
+MISSING_UNITS = ("mm", "N")  # a curve file that states no units at all: the tester default, and a warning
+
+
+@dataclass(frozen=True)
+class CurveFormat:
+    """How to read the curve files, where detection is not wanted: the extension (or strain)
+    and load columns by header name or 1-based number, the column separator (a key of
+    ``DELIMITERS``) and lines to skip at the top before the header."""
+    extension_column: str | None = None
+    load_column: str | None = None
+    delimiter: str | None = None
+    skip_rows: int = 0
+
+    def __post_init__(self):
+        if self.delimiter is not None and self.delimiter not in DELIMITERS:
+            raise FibreError(f"--delimiter: {self.delimiter!r} is not one of ',', ';', tab or space")
+        if self.skip_rows < 0:
+            raise FibreError(f"--skip-rows: must be 0 or more, got {self.skip_rows}")
 
 
 def _split(line: str, delimiter: str) -> list[str]:
     if delimiter == " ":
         return line.split()
-    return [c.strip() for c in next(csv.reader([line], delimiter=delimiter))]
+    cells = [c.strip() for c in next(csv.reader([line], delimiter=delimiter))]
+    while cells and not cells[-1]:
+        cells.pop()
+    return cells
 
 
-def _delimiter(lines: list[str]) -> str:
-    sample = "\n".join(lines[:50])
-    for d in ("\t", ";"):
-        if d in sample:
-            return d
-    if "," in sample:
-        # "1,5 2,3" (decimal commas, spaces between) versus "1.5,2.3"
-        numeric_lines = [ln for ln in lines if re.search(r"\d", ln)]
-        if numeric_lines and all(len(ln.split()) >= 2 for ln in numeric_lines[-5:]):
-            return " "
-        return ","
-    return " "
+def _numeric(cells: list[str]) -> bool:
+    """A row of numbers: at least one, and every non-empty cell a number (point or comma decimal)."""
+    filled = [c for c in cells if c]
+    return bool(filled) and all(_NUMBER.match(c) for c in filled)
 
 
-def _unit_in(text: str, table: dict[str, float]) -> str | None:
-    t = text.lower().replace("[", "(").replace("]", ")")
-    m = re.search(r"\(([^)]*)\)", t)
-    token = (m.group(1) if m else t).strip()
-    return token if token in table else None
+def _detect_delimiter(lines: list[str]) -> str:
+    """The separator that splits the most lines into two or more numbers; comment and metadata lines
+    (a ';' in a note, a ',' in a date) do not vote. Decimal commas between spaces ("1,5 2,3") are
+    read with spaces; ties go to tab, then ';', then ','."""
+    best, best_count = " ", 0
+    for d in ("\t", ";", ",", " "):
+        count = 0
+        for ln in lines:
+            cells = _split(ln, d)
+            if len([c for c in cells if c]) >= 2 and _numeric(cells):
+                count += 1
+        if count > best_count:
+            best, best_count = d, count
+    return best
 
 
-def read_curve(path: Path) -> Curve:
-    """Read a tester export: CSV or tab/semicolon/space separated, header lines, an optional
-    units row, point or comma decimals; extension in mm (or m, cm, um), load in N (or cN, mN, kN)."""
+def _name_unit(cell: str) -> tuple[str, str | None]:
+    """'Load (cN)' -> ('Load', 'cN'); 'Load [N]', 'Force / N' alike; 'Load' -> ('Load', None);
+    the last bracket is the unit ('Tensile strain (Extension) (%)' -> '%')."""
+    s = cell.strip()
+    m = re.match(r"^(.*?)\s*[(\[]([^)\]]*)[)\]]\s*$", s)
+    if m:
+        return m.group(1).strip(), m.group(2).strip() or None
+    m = re.match(r"^(.*\S)\s+/\s*(\S+)$", s)
+    if m:
+        return m.group(1).strip(), m.group(2)
+    return s, None
+
+
+def _clean_unit(unit: str) -> str:
+    return unit.strip().replace("\u03bc", "\u00b5")  # Greek mu to the micro sign
+
+
+def _unit_kind(unit: str | None) -> str | None:
+    """'extension', 'load' or 'strain' for a unit of those tables, else None (case matters: mN, MN)."""
+    if unit is None:
+        return None
+    u = _clean_unit(unit)
+    for kind, table in (("extension", EXTENSION_UNITS), ("load", LOAD_UNITS), ("strain", STRAIN_UNITS)):
+        if u in table:
+            return kind
+    return None
+
+
+def _role(name: str) -> str | None:
+    """What a column name says it holds: 'load', 'extension', 'strain', 'other' (time, stress, rate
+    and the like) or None (an unknown name). 'Tensile strain (Extension)' is a strain."""
+    words = re.findall(r"[^\W\d_]+", name.lower())
+    if not words:
+        return None
+    if any(w.startswith(("time", "stress", "rate", "speed", "temp", "cycle", "zeit", "spannung")) for w in words):
+        return "other"
+    if any(w.startswith(("strain", "dehnung")) for w in words):
+        return "strain"
+    if any(w.startswith(("load", "force")) or w.endswith("kraft") for w in words):
+        return "load"
+    if any(w.startswith(("ext", "displ", "elong", "deform", "travel", "crosshead", "stroke", "position"))
+           or w.endswith("weg") for w in words):
+        return "extension"
+    return None
+
+
+def _units_row(cells: list[str]) -> bool:
+    """A row of units under the names: short unit-like cells, none a column name, at least one a
+    unit of extension, load or strain ('mm', '(N)', '[%]')."""
+    filled = [c for c in cells if c]
+    if not filled or any(_role(c.strip("()[] ")) not in (None,) for c in filled):
+        return False
+    if not all(re.fullmatch(r"[(\[]?\s*[^\s()\[\]]{1,10}\s*[)\]]?", c) for c in filled):
+        return False
+    return any(_unit_kind(c.strip("()[] ")) for c in filled)
+
+
+def _group_header(line: str, width: int) -> list[str] | None:
+    """A space-separated header ('Extension (mm) Load (N)') back into one name per column: split
+    at runs of two or more spaces, else after each unit token, when that gives ``width`` names."""
+    parts = re.split(r"\s{2,}", line.strip())
+    if len(parts) == width:
+        return parts
+    groups, current = [], []
+    for tok in line.split():
+        current.append(tok)
+        if re.fullmatch(r"[(\[][^)\]]*[)\]]", tok):
+            groups.append(" ".join(current))
+            current = []
+    if current:
+        groups.append(" ".join(current))
+    return groups if len(groups) == width else None
+
+
+def _pick(names: list[str], width: int, choice: str, what: str, path: Path, option: str) -> int:
+    """A column chosen on the command line, by 1-based number or by name (with or without its unit)."""
+    if re.fullmatch(r"\d+", choice.strip()):
+        i = int(choice) - 1
+        if not 0 <= i < width:
+            raise CurveError(f"{path}: {option} {choice}: the file has columns 1 to {width}")
+        return i
+    want = choice.strip().lower()
+    for i, n in enumerate(names):
+        if want in (n.strip().lower(), _name_unit(n)[0].lower()):
+            return i
+    listed = ", ".join(repr(n) for n in names) or "none (no header row)"
+    raise CurveError(f"{path}: {option} {choice!r}: no such {what} column; the columns are {listed}")
+
+
+def read_curve(path: Path, fmt: CurveFormat | None = None, gauge_length_m: float | None = None) -> Curve:
+    """Read a tester export into extension [m] and load [N].
+
+    CSV or tab/semicolon/space separated (detected from the rows of numbers, or ``fmt.delimiter``);
+    metadata lines, '#' comments (and ';' comments in files not separated by ';') above and among
+    the rows; a header row of names with the units in them ('Load (cN)', 'Extension [mm]',
+    'Force / N') or in a units row below; point decimals, or comma decimals where the separator is
+    not a comma (a comma-separated file with decimal commas is refused, never misread). The
+    columns are found by name (load/force; extension/displacement/elongation/position, else a
+    tensile strain) or chosen with ``fmt``. A unit that is not recognised is an error; a strain
+    column (%, mm/mm) is converted with ``gauge_length_m`` (refused without one); a file that
+    states no units at all is read in mm and N, with a note in ``Curve.notes``.
+    """
     path = Path(path)
+    fmt = fmt or CurveFormat()
     try:
-        lines = [ln.strip() for ln in path.read_text(encoding="utf-8-sig", errors="replace").splitlines()]
+        raw = path.read_text(encoding="utf-8-sig", errors="replace").splitlines()
     except OSError as exc:
         raise CurveError(f"{path}: cannot read ({exc.__class__.__name__})") from None
-    lines = [ln for ln in lines if ln]
-    if not lines:
+    if fmt.skip_rows and fmt.skip_rows >= len(raw):
+        raise CurveError(f"{path}: --skip-rows {fmt.skip_rows} skips the whole file ({len(raw)} lines)")
+    numbered = [(n, ln.strip()) for n, ln in enumerate(raw, start=1) if n > fmt.skip_rows and ln.strip()]
+    numbered = [(n, ln) for n, ln in numbered if not ln.startswith("#")]
+    if not numbered:
         raise CurveError(f"{path}: empty file")
-    delim = _delimiter(lines)
-    rows, header = [], []
-    for ln in lines:
-        cells = _split(ln, delim)
-        numeric = [c for c in cells if _NUMBER.match(c)]
-        if numeric and len(numeric) == len([c for c in cells if c]):
-            rows.append([float(c.replace(",", ".")) for c in cells if c])
-        elif not rows:
-            header.append(cells)
-    if not rows:
+    delim = DELIMITERS[fmt.delimiter] if fmt.delimiter else _detect_delimiter([ln for _, ln in numbered])
+    if delim != ";":
+        numbered = [(n, ln) for n, ln in numbered if not ln.startswith(";")]
+    split = [(n, ln, _split(ln, delim)) for n, ln in numbered]
+    # a row of numbers: two or more, or one with separators after it (an empty cell: refused below if it is used)
+    is_row = [_numeric(cells) and (len([c for c in cells if c]) >= 2 or (delim != " " and delim in ln))
+              for _, ln, cells in split]
+
+    # the rows of numbers: the longest unbroken block; another block of 3 or more rows is refused
+    blocks, start = [], None
+    for i, ok in enumerate([*is_row, False]):
+        if ok and start is None:
+            start = i
+        elif not ok and start is not None:
+            blocks.append((start, i))
+            start = None
+    if not blocks:
+        ones = [cells for (_, _, cells), ok in zip(split, is_row) if _numeric(cells)]
+        if ones:
+            raise CurveError(f"{path}: only one column; need extension and load")
         raise CurveError(f"{path}: no rows of numbers found")
-    width = min(len(r) for r in rows)
-    if width < 2:
-        raise CurveError(f"{path}: only one column; need extension and load")
-    data = np.array([r[:width] for r in rows])
+    b0, b1 = max(blocks, key=lambda b: b[1] - b[0])
+    for s0, s1 in blocks:
+        if (s0, s1) != (b0, b1) and s1 - s0 >= 3:
+            (a0, a1), (c0, c1) = sorted([(b0, b1), (s0, s1)])
+            raise CurveError(f"{path}: two blocks of numbers (lines {split[a0][0]}-{split[a1 - 1][0]} and"
+                             f" {split[c0][0]}-{split[c1 - 1][0]}) split by {split[a1][1]!r}; one curve per file"
+                             " ('#' comments a line out)")
+    data_lines = split[b0:b1]
+    before = [cells for (_, _, cells), ok in zip(split[:b0], is_row[:b0])]
 
-    # which column is which, and in which unit
-    ext_col, load_col = 0, 1
-    names = header[-2] if len(header) >= 2 else (header[-1] if header else [])
-    unit_row = header[-1] if len(header) >= 2 else []
-    for i, name in enumerate(names[:width]):
-        low = name.lower()
-        if any(k in low for k in ("ext", "elong", "displ", "position")):
-            ext_col = i
-        elif any(k in low for k in ("load", "force")):
-            load_col = i
-    def unit_of(col: int, table: dict[str, float], default: str, what: str, known: str) -> str:
-        """From the column name ('Load (cN)') or the units row; an unreadable units-row entry is an error."""
-        unit = default
-        for row in (names, unit_row):
-            cell = row[col] if col < len(row) else ""
-            if not cell:
-                continue
-            found = _unit_in(cell, table)
+    # header: the names row (and a units row under it) right above the numbers
+    width = max(len(cells) for _, _, cells in data_lines)
+    names: list[str] = []
+    units_row: list[str] = []
+    above = before[-2:] if before else []
+    if len(above) == 2 and _units_row(above[1]) and len(above[1]) >= 2:
+        names, units_row = above[0], above[1]
+    elif above and _units_row(above[-1]) and len(above[-1]) >= 2:
+        raise CurveError(f"{path}: a units row {', '.join(above[-1])!r} with no names row above it")
+    elif above:
+        names = above[-1]
+    if names and delim == " " and len(names) != width:
+        names = _group_header(split[b0 - (2 if units_row else 1)][1], width) or names
+    if names and len([c for c in names if c]) < 2:
+        names = []  # a one-cell line ('Specimen 1', 'Test report') is metadata, not a header
+    if names and len(names) < width:
+        hint = " (decimal commas in a comma-separated file? use ';' or tab between columns)" if delim == "," else ""
+        raise CurveError(f"{path}: the header names {len(names)} columns but the rows have {width}{hint}")
+    if units_row and len(units_row) > len(names):
+        raise CurveError(f"{path}: the units row has {len(units_row)} entries for {len(names)} columns")
+    width = max(width, len(names))
+
+    # decimal commas in a comma-separated file: refuse what cannot be read unambiguously
+    if delim == ",":
+        counts = {len([c for c in cells if c]) for _, _, cells in data_lines}
+        for n, ln, cells in data_lines:
+            if any(re.fullmatch(r"[+-]?0\d+", c) for c in cells):
+                raise CurveError(f"{path}: line {n} ({ln!r}): decimal commas in a comma-separated file"
+                                 f" ('0,05' read as two numbers); use ';' or tab between columns, or quote the numbers")
+        if not names and len(counts) > 1:
+            raise CurveError(f"{path}: rows of {min(counts)} to {max(counts)} comma-separated fields and no header:"
+                             " decimal commas in a comma-separated file? use ';' or tab between columns")
+        if not names and fmt.delimiter is None and not any(re.search(r"[.eE]", c) for _, _, cells in data_lines for c in cells):
+            raise CurveError(f"{path}: a comma-separated file of whole numbers only, with no header: decimal commas"
+                             " cannot be ruled out; give --delimiter ',' if the commas separate columns")
+    marks = {m for _, _, cells in data_lines for c in cells for m in re.findall(r"[.,]", c)}
+    if marks == {".", ","}:
+        raise CurveError(f"{path}: both '.' and ',' used as decimal marks (a thousands separator?); one kind only")
+
+    # which column is which
+    def candidates(role_of: str) -> list[int]:
+        found = []
+        for i, n in enumerate(names):
+            name, unit = _name_unit(n)
+            unit = unit or (units_row[i].strip("()[] ") if i < len(units_row) and units_row[i] else None)
+            role, kind = _role(name), _unit_kind(unit)
+            if role in ("extension", "strain"):
+                role = kind if kind in ("extension", "strain") else role
+            elif role is None and kind is not None:
+                role = kind
+            if role == role_of:
+                found.append(i)
+        return found
+
+    def choose(option: str, what: str, choice: str | None, roles: tuple[str, ...]) -> int:
+        if choice is not None:
+            return _pick(names, width, choice, what, path, option)
+        if not names:
+            if width == 2:
+                return 0 if what == "extension" else 1
+            raise CurveError(f"{path}: {width} columns and no header row naming them; choose with"
+                             " --extension-column and --load-column (1-based numbers)")
+        for role in roles:  # an extension column before a strain column
+            found = candidates(role)
+            if len(found) > 1:
+                listed = ", ".join(repr(names[i]) for i in found)
+                raise CurveError(f"{path}: {len(found)} {role} columns ({listed}); choose one with {option}")
             if found:
-                unit = found
-            elif row is unit_row:
-                raise CurveError(f"{path}: unknown {what} unit {cell!r} (use {known})")
-        return unit
+                return found[0]
+        raise CurveError(f"{path}: no {what} column in the header ({', '.join(repr(n) for n in names)});"
+                         f" choose one with {option}")
 
-    ext_unit = unit_of(ext_col, EXTENSION_UNITS, "mm", "extension", "mm, m, cm or um")
-    load_unit = unit_of(load_col, LOAD_UNITS, "n", "load", "N, cN, mN or kN")
-    ext = data[:, ext_col] * EXTENSION_UNITS[ext_unit]
-    load = data[:, load_col] * LOAD_UNITS[load_unit]
+    ext_col = choose("--extension-column", "extension", fmt.extension_column, ("extension", "strain"))
+    load_col = choose("--load-column", "load", fmt.load_column, ("load",))
+    if ext_col == load_col:
+        raise CurveError(f"{path}: the extension and the load column are the same ({ext_col + 1})")
+
+    notes: list[str] = []
+
+    def unit_of(col: int, what: str) -> tuple[str, str | None]:
+        """(kind, unit) of a column from its name and the units row; an unknown unit is an error."""
+        label = names[col] if col < len(names) else f"column {col + 1}"
+        name, in_name = _name_unit(names[col]) if col < len(names) else ("", None)
+        in_row = units_row[col].strip("()[] ") or None if col < len(units_row) else None
+        if in_name and in_row and _clean_unit(in_name) != _clean_unit(in_row):
+            raise CurveError(f"{path}: column {label!r}: unit {in_name!r} in the name but {in_row!r} in the units row")
+        unit = in_name or in_row
+        allowed = ("extension", "strain") if what == "extension" else ("load",)
+        known = "mm, m, cm, um (extension) or %, mm/mm (strain)" if what == "extension" else "N, cN, mN or kN"
+        if unit is None:
+            if _role(name) == "strain":
+                raise CurveError(f"{path}: column {label!r}: a strain with no unit (give '%' or 'mm/mm')")
+            return what, None
+        kind = _unit_kind(unit)
+        if kind not in allowed:
+            raise CurveError(f"{path}: column {label!r}: unknown {what} unit {unit!r} (use {known})")
+        return kind, _clean_unit(unit)
+
+    ext_kind, ext_unit = unit_of(ext_col, "extension")
+    _, load_unit = unit_of(load_col, "load")
+    if ext_unit is None or load_unit is None:
+        missing = [w for w, u in (("extension", ext_unit), ("load", load_unit)) if u is None]
+        notes.append(f"no unit stated for the {' and '.join(missing)}: read as "
+                     + " and ".join(u for w, u in zip(("extension", "load"), MISSING_UNITS) if w in missing))
+        ext_unit = ext_unit or MISSING_UNITS[0]
+        load_unit = load_unit or MISSING_UNITS[1]
+
+    def column(col: int, what: str) -> np.ndarray:
+        values = []
+        for n, ln, cells in data_lines:
+            cell = cells[col] if col < len(cells) else ""
+            if not cell:
+                raise CurveError(f"{path}: line {n}: no {what} value (column {col + 1})")
+            values.append(float(cell.replace(",", ".")))
+        return np.array(values)
+
+    ext = column(ext_col, "extension")
+    load = column(load_col, "load") * LOAD_UNITS[load_unit]
+    if ext_kind == "strain":
+        label = names[ext_col] if ext_col < len(names) else f"column {ext_col + 1}"
+        if gauge_length_m is None:
+            raise CurveError(f"{path}: column {label!r} is a strain; a gauge length is needed to convert it to extension")
+        ext = ext * STRAIN_UNITS[ext_unit] * gauge_length_m
+        notes.append(f"extension = {label!r} x gauge length {gauge_length_m * 1e3:.6g} mm")
+    else:
+        ext = ext * EXTENSION_UNITS[ext_unit]
     if len(ext) < 5:
         raise CurveError(f"{path}: only {len(ext)} points; a curve needs at least 5")
     if load.max() <= 0:
         raise CurveError(f"{path}: the load never rises above zero")
     if load.min() < -0.05 * load.max():
         raise CurveError(f"{path}: negative loads down to {load.min():.4g} N (more than 5 % of the maximum)")
-    return Curve(ext, load)
+    return Curve(ext, load, notes)
 
 
 # ------------------------------------------------------------------ properties
@@ -346,6 +590,7 @@ class Measurement:
     samples: list[Measured]
     errors: list[str]                      # one line per sample that could not be measured
     discarded: list[str]
+    warnings: list[str] = field(default_factory=list)                              # assumptions, conversions
     groups: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)   # group -> prop -> mean, sd, n
     ttests: dict[str, dict[str, Any]] = field(default_factory=dict)                # prop -> t, p, significant
     curve_types: dict[str, dict[str, float]] = field(default_factory=dict)
@@ -353,7 +598,7 @@ class Measurement:
 
     def summary(self) -> dict[str, Any]:
         return {"groups": self.groups, "curve_types": self.curve_types, "t_tests": self.ttests,
-                "errors": self.errors, "discarded": self.discarded}
+                "errors": self.errors, "discarded": self.discarded, "warnings": self.warnings}
 
 
 def _curve_for(sample: Sample, curves: Sequence[Path], folder: Path) -> Path | None:
@@ -368,12 +613,14 @@ def _curve_for(sample: Sample, curves: Sequence[Path], folder: Path) -> Path | N
 
 
 def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float = 25e-3,
-            density: float = DENSITY, alpha: float = 0.05) -> Measurement:
+            density: float = DENSITY, alpha: float = 0.05, fmt: CurveFormat | None = None) -> Measurement:
+    """Every sample of the table measured from its curve file (``fmt``: how to read those files);
+    a curve that cannot be read is one line in ``errors`` and the others go on."""
     from scipy import stats
 
     samples = read_samples(samples_path, gauge_length)
     folder = Path(samples_path).parent
-    measured, errors, discarded, loaded = [], [], [], {}
+    measured, errors, discarded, warnings, loaded = [], [], [], [], {}
     for s in samples:
         if s.discard:
             discarded.append(s.id)
@@ -383,13 +630,14 @@ def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float
             errors.append(f"{s.id}: no curve file found (looked for {s.id}.csv/.txt/.tsv/.dat)")
             continue
         try:
-            loaded[s.id] = read_curve(path)
+            loaded[s.id] = read_curve(path, fmt, s.gauge_length_m)
             measured.append(properties(s, loaded[s.id], density))
+            warnings += [f"{s.id}: {path.name}: {note}" for note in loaded[s.id].notes]
         except CurveError as exc:
             errors.append(f"{s.id}: {exc}")
     if not measured:
         raise FibreError(f"{samples_path}: no sample could be measured: " + "; ".join(errors or ["none listed"]))
-    m = Measurement(measured, errors, discarded, curves=loaded)
+    m = Measurement(measured, errors, discarded, warnings, curves=loaded)
     by_group: dict[str, list[Measured]] = {}
     for r in measured:
         by_group.setdefault(r.group, []).append(r)

@@ -414,25 +414,47 @@ def reproduce(
 def measure(
     samples: Annotated[Path, typer.Argument(help="sample table (CSV): id, group, mass and length with units")],
     curves: Annotated[Optional[list[Path]], typer.Argument(help="load-extension files [default: <id>.csv/.txt beside the table]")] = None,
-    gauge_length: Annotated[str, typer.Option("--gauge-length", help="gauge length when the table has none")] = "25 mm",
-    density: Annotated[str, typer.Option("--density", help="fibre density for Eq. 1")] = "1480 kg/m^3",
+    gauge_length: Annotated[str, typer.Option("--gauge-length", help="gauge length when the table has none, with its unit")] = "25 mm",
+    density: Annotated[str, typer.Option("--density", help="fibre density for Eq. 1, with its unit")] = "1480 kg/m^3",
+    extension_column: Annotated[Optional[str], typer.Option("--extension-column", help="curve files: the extension (or strain) column, by name or 1-based number [default: found by name]")] = None,
+    load_column: Annotated[Optional[str], typer.Option("--load-column", help="curve files: the load column, by name or 1-based number [default: found by name]")] = None,
+    delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="curve files: column separator ',', ';', tab or space [default: detected]")] = None,
+    skip_rows: Annotated[int, typer.Option("--skip-rows", min=0, help="curve files: lines to skip at the top before the header")] = 0,
     out: Annotated[Optional[Path], typer.Option("--out", help="results folder [default: results/measure/]")] = None,
     as_json: JsonOpt = False,
     force: ForceOpt = False,
 ):
     """Table 1 from lab files: per-sample properties, group means and SDs, Student's t-tests."""
+    import math
+
     from taichi_fibre import measure as M
     from taichi_fibre import output, units
 
-    try:
-        gl = units.to_si(gauge_length, "length")
-        rho = units.to_si(density, "density")
-    except units.UnitError as exc:
-        _fail(f"--gauge-length/--density: {exc}", 2)
+    def quantity(option: str, text: str, kind: str, example: str) -> float:
+        try:
+            float(text)
+        except ValueError:
+            pass
+        else:  # a bare number would be read as SI (25 -> 25 m): refused, never assumed
+            _fail(f"{option}: {text!r} has no unit (e.g. '{example}')", 2)
+        try:
+            value = units.to_si(text, kind)
+        except units.UnitError as exc:
+            _fail(f"{option}: {exc}", 2)
+        if not (math.isfinite(value) and value > 0):
+            _fail(f"{option}: must be positive, got {text!r}", 2)
+        return value
+
+    gl = quantity("--gauge-length", gauge_length, "length", "25 mm")
+    rho = quantity("--density", density, "density", "1480 kg/m^3")
+    fmt = M.CurveFormat(extension_column=extension_column, load_column=load_column, delimiter=delimiter,
+                        skip_rows=skip_rows)
     out_dir = output.check_out_dir(out or Path("results") / "measure", force)
-    m = M.measure(samples, curves or [], gauge_length=gl, density=rho)
+    m = M.measure(samples, curves or [], gauge_length=gl, density=rho, fmt=fmt)
     with output.staged(out_dir) as tmp:
         output.write_measurement(tmp, m)
+    for w in m.warnings:
+        render.err_console.print(f"[yellow]note:[/] {w}", highlight=False, soft_wrap=True)
     if as_json:
         cols, rows = M.samples_rows(m)
         _emit_json({"samples": [dict(zip(cols, r)) for r in rows], **m.summary()})

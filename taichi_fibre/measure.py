@@ -12,7 +12,6 @@ variances, p = 0.05).
 from __future__ import annotations
 
 import csv
-import io
 import math
 import re
 from dataclasses import asdict, dataclass, field
@@ -519,21 +518,71 @@ def properties(sample: Sample, curve: Curve, density: float = DENSITY) -> Measur
 
 
 # ------------------------------------------------------------------ sample table
-def _column(header: list[str], *names: str) -> int | None:
-    low = [h.lower().strip() for h in header]
-    for i, h in enumerate(low):
-        base = re.split(r"[\s(\[_]", h)[0]
-        if base in names or h in names:
-            return i
-    return None
+# header names of the sample table (lower case, '_' and '-' as spaces, the unit taken off);
+# tester software writes 'Specimen label', 'Name', 'Weight'
+SAMPLE_COLUMNS = {
+    "id": ("id", "sample", "sample id", "sample name", "specimen", "specimen id", "specimen label",
+           "specimen name", "name", "label"),
+    "group": ("group", "type", "treatment"),
+    "mass": ("mass", "weight", "fibre mass", "fiber mass", "sample mass", "specimen mass", "sample weight",
+             "specimen weight"),
+    "length": ("length", "fibre length", "fiber length", "sample length", "specimen length"),
+    "gauge": ("gauge", "gauge length"),
+    "notes": ("notes", "note", "comment", "comments", "remarks"),
+    "discard": ("discard", "discarded", "valid"),
+}
+_YES, _NO = ("1", "yes", "true", "y", "x"), ("0", "no", "false", "n")
 
 
-def _quantity(cell: str, header: str, kind: str, where: str) -> float:
-    m = re.search(r"[(\[]([^)\]]+)[)\]]|_(mg|g|kg|mm|cm|m)$", header.strip())
-    unit = (m.group(1) or m.group(2)) if m else None
-    text = cell.strip().replace(",", ".")
-    if unit and _NUMBER.match(cell.strip()):
-        text = f"{text} {unit}"
+def _sample_name_unit(header: str) -> tuple[str, str | None]:
+    """'Weight (mg)' -> ('weight', 'mg'); 'mass_mg' -> ('mass', 'mg'); 'Specimen label' -> ('specimen label', None)."""
+    name, unit = _name_unit(header)
+    if unit is None:
+        m = re.fullmatch(r"(.*?)_(mg|g|kg|ug|\u00b5g|mm|cm|m|um|\u00b5m)", name.strip())
+        if m:
+            name, unit = m.group(1), m.group(2)
+    return re.sub(r"\s+", " ", name.replace("_", " ").replace("-", " ")).strip().lower(), unit
+
+
+def _sample_columns(header: list[str], path: Path) -> dict[str, int | None]:
+    """Each role's column in the header; two columns for one role are refused."""
+    cols: dict[str, int | None] = dict.fromkeys(SAMPLE_COLUMNS)
+    for i, h in enumerate(header):
+        name = _sample_name_unit(h)[0]
+        for role, names in SAMPLE_COLUMNS.items():
+            if name in names:
+                if cols[role] is not None:
+                    raise FibreError(f"{path}: two {role} columns ({header[cols[role]]!r} and {h!r}); keep one")
+                cols[role] = i
+    return cols
+
+
+def _header_unit(header: str, units_cell: str, kind: str, path: Path) -> str | None:
+    """The unit of a quantity column, from its name or the units row; checked to be a ``kind`` once."""
+    in_name = _sample_name_unit(header)[1]
+    in_row = units_cell.strip().strip("()[]").strip() or None
+    if in_name and in_row and in_name != in_row:
+        raise FibreError(f"{path}: column {header!r}: unit {in_name!r} in the name but {in_row!r} in the units row")
+    unit = in_name or in_row
+    if unit is not None:
+        try:
+            units.to_si(f"1 {unit}", kind)
+        except units.UnitError as exc:
+            raise FibreError(f"{path}: column {header!r}: unit {unit!r} is not a {kind} ({exc})") from None
+    return unit
+
+
+def _quantity(cell: str, unit: str | None, kind: str, where: str) -> float:
+    """A positive quantity in SI from a cell ('6.2', '6,2' or '6.2 mg') and its column's unit; a bare
+    number in a column without a unit is refused, never taken as SI."""
+    text = cell.strip()
+    if not text:
+        raise FibreError(f"{where}: empty")
+    if _NUMBER.match(text):
+        if unit is None:
+            raise FibreError(f"{where}: {text!r} has no unit (give it in the header, e.g. '{kind} "
+                             f"({'mg' if kind == 'mass' else 'mm'})', or in the cell)")
+        text = f"{text.replace(',', '.')} {unit}"
     try:
         value = units.to_si(text, kind)
     except units.UnitError as exc:
@@ -543,42 +592,98 @@ def _quantity(cell: str, header: str, kind: str, where: str) -> float:
     return value
 
 
+def _positive(value: float, what: str, unit: str, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise FibreError(f"{source}: {what} must be a positive number of {unit}, got {value!r}")
+    return float(value)
+
+
 def read_samples(path: Path, gauge_length: float) -> list[Sample]:
-    """The sample table: id, group, mass and length with units (in the cells or the header),
-    optional gauge_length, notes and discard columns."""
+    """The sample table: id, group, mass and length with units (in the cells, the header names or a
+    units row under them), optional gauge length, notes and discard/valid columns.
+
+    Lines above the header (a tester's metadata) and '#' comments are skipped; the header is the
+    first line naming an id and a mass column (SAMPLE_COLUMNS), with ',', ';' or tab between.
+    Refused: a missing column, a row with more cells than the header (decimal commas in a
+    comma-separated table), an empty or duplicate id, an empty group, a bare number without a
+    unit, a value that is not positive, a discard flag that is not yes/no.
+    """
     path = Path(path)
+    gauge_length = _positive(gauge_length, "the default gauge length", "m", str(path))
     try:
         text = path.read_text(encoding="utf-8-sig")
-    except OSError as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise FibreError(f"{path}: cannot read ({exc.__class__.__name__})") from None
-    delim = "\t" if "\t" in text.splitlines()[0] else (";" if ";" in text.splitlines()[0] else ",")
-    rows = [r for r in csv.reader(io.StringIO(text), delimiter=delim) if any(c.strip() for c in r)]
-    if len(rows) < 2:
-        raise FibreError(f"{path}: needs a header row and at least one sample")
-    header = rows[0]
-    cols = {"id": _column(header, "id", "sample", "sample_id"), "group": _column(header, "group", "type"),
-            "mass": _column(header, "mass"), "length": _column(header, "length"),
-            "gauge": _column(header, "gauge", "gauge_length"), "notes": _column(header, "notes", "note"),
-            "discard": _column(header, "discard", "discarded", "valid")}
+    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), start=1) if ln.strip() and not ln.lstrip().startswith("#")]
+    header, delim, start = None, ",", 0
+    for k, (_, ln) in enumerate(lines):
+        for d in ("\t", ";", ","):
+            cells = [c.strip() for c in next(csv.reader([ln], delimiter=d))]
+            roles = {r for c in cells for r, names in SAMPLE_COLUMNS.items() if _sample_name_unit(c)[0] in names}
+            if {"id", "mass"} <= roles:
+                header, delim, start = cells, d, k
+                break
+        if header:
+            break
+    if header is None:
+        raise FibreError(f"{path}: no header row naming an id (id, sample, specimen, specimen label, name) and a"
+                         " mass (mass, weight) column")
+    while header and not header[-1]:
+        header.pop()
+    rows = [(n, [c.strip() for c in r]) for n, ln in lines[start + 1:] for r in csv.reader([ln], delimiter=delim)]
+    cols = _sample_columns(header, path)
     for key in ("id", "group", "mass", "length"):
         if cols[key] is None:
             raise FibreError(f"{path}: no '{key}' column in the header {header}")
-    samples = []
-    for n, row in enumerate(rows[1:], start=2):
+    units_row: list[str] = []
+    first = rows[0][1] if rows else []
+
+    def at(key: str) -> str:
+        return first[cols[key]] if cols[key] is not None and cols[key] < len(first) else ""
+
+    if rows and not at("id") and (at("mass") or at("length")) and all(
+            re.fullmatch(r"[(\[]?[^\d\s()\[\]]{1,8}[)\]]?", c) for c in first if c):
+        units_row = rows.pop(0)[1]  # under the names: ',,(mg),(mm)': no id, short unit-like cells
+
+    def unit(key: str, kind: str) -> str | None:
+        if cols[key] is None:
+            return None
+        cell = units_row[cols[key]] if cols[key] < len(units_row) else ""
+        return _header_unit(header[cols[key]], cell, kind, path)
+
+    mass_unit, length_unit, gauge_unit = unit("mass", "mass"), unit("length", "length"), unit("gauge", "length")
+    if not rows:
+        raise FibreError(f"{path}: needs a header row and at least one sample")
+    valid_col = cols["discard"] is not None and _sample_name_unit(header[cols["discard"]])[0] == "valid"
+    samples, seen = [], {}
+    for n, row in rows:
+        while row and not row[-1]:
+            row.pop()
+        where = f"{path}: row {n}"
+        if len(row) > len(header):
+            hint = " (decimal commas in a comma-separated table? use ';' or tab between columns)" if delim == "," else ""
+            raise FibreError(f"{where}: {len(row)} cells for {len(header)} columns{hint}")
+
         def cell(k, row=row):
             return row[cols[k]].strip() if cols[k] is not None and cols[k] < len(row) else ""
 
-        where = f"{path}: row {n}"
+        sid, group = cell("id"), cell("group")
+        if not sid:
+            raise FibreError(f"{where}, {header[cols['id']]}: empty sample id")
+        if sid in seen:
+            raise FibreError(f"{where}, {header[cols['id']]}: duplicate sample id {sid!r} (also row {seen[sid]})")
+        seen[sid] = n
+        if not group:
+            raise FibreError(f"{where}, {header[cols['group']]}: empty group for sample {sid!r}")
         flag = cell("discard").lower()
-        if cols["discard"] is not None and header[cols["discard"]].lower().startswith("valid"):
-            discard = flag in ("0", "no", "false", "n")  # a 'valid' column: no means discard
-        else:
-            discard = flag in ("1", "yes", "true", "x", "y")
+        if flag and flag not in _YES + _NO:
+            raise FibreError(f"{where}, {header[cols['discard']]}: {cell('discard')!r} is not yes/no (or 1/0, true/false)")
+        discard = flag in _NO if valid_col else flag in _YES  # a 'valid' column: no means discard
         samples.append(Sample(
-            id=cell("id"), group=cell("group"),
-            mass_kg=_quantity(cell("mass"), header[cols["mass"]], "mass", f"{where}, mass"),
-            length_m=_quantity(cell("length"), header[cols["length"]], "length", f"{where}, length"),
-            gauge_length_m=_quantity(cell("gauge"), header[cols["gauge"]], "length", f"{where}, gauge length")
+            id=sid, group=group,
+            mass_kg=_quantity(cell("mass"), mass_unit, "mass", f"{where}, {header[cols['mass']]}"),
+            length_m=_quantity(cell("length"), length_unit, "length", f"{where}, {header[cols['length']]}"),
+            gauge_length_m=_quantity(cell("gauge"), gauge_unit, "length", f"{where}, {header[cols['gauge']]}")
             if cell("gauge") else gauge_length,
             notes=cell("notes"), discard=discard))
     return samples
@@ -616,10 +721,16 @@ def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float
             density: float = DENSITY, alpha: float = 0.05, fmt: CurveFormat | None = None) -> Measurement:
     """Every sample of the table measured from its curve file (``fmt``: how to read those files);
     a curve that cannot be read is one line in ``errors`` and the others go on."""
-    from scipy import stats
-
+    density = _positive(density, "the fibre density", "kg/m^3", str(samples_path))
+    if not 0.0 < alpha < 1.0:
+        raise FibreError(f"{samples_path}: the t-test level alpha must lie between 0 and 1, got {alpha!r}")
     samples = read_samples(samples_path, gauge_length)
     folder = Path(samples_path).parent
+    stems: dict[str, Path] = {}
+    for c in curves:
+        if Path(c).stem in stems:
+            raise FibreError(f"{c}: a second curve file for sample {Path(c).stem!r} (also {stems[Path(c).stem]})")
+        stems[Path(c).stem] = Path(c)
     measured, errors, discarded, warnings, loaded = [], [], [], [], {}
     for s in samples:
         if s.discard:
@@ -635,6 +746,8 @@ def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float
             warnings += [f"{s.id}: {path.name}: {note}" for note in loaded[s.id].notes]
         except CurveError as exc:
             errors.append(f"{s.id}: {exc}")
+    ids = {s.id for s in samples}
+    warnings += [f"{c}: no sample {Path(c).stem!r} in {samples_path}; not used" for c in curves if Path(c).stem not in ids]
     if not measured:
         raise FibreError(f"{samples_path}: no sample could be measured: " + "; ".join(errors or ["none listed"]))
     m = Measurement(measured, errors, discarded, warnings, curves=loaded)
@@ -654,11 +767,27 @@ def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float
         for p in PROPERTIES:
             a = [getattr(r, p) for r in ra if getattr(r, p) is not None]
             b = [getattr(r, p) for r in rb if getattr(r, p) is not None]
-            if len(a) > 1 and len(b) > 1:
-                t, pv = stats.ttest_ind(a, b, equal_var=True)
-                if math.isfinite(t) and math.isfinite(pv):  # not when both groups have no spread
-                    m.ttests[p] = {"groups": [ga, gb], "t": float(t), "p": float(pv), "significant": bool(pv < alpha)}
+            test = t_test(a, b, alpha)
+            if test is not None:
+                m.ttests[p] = {"groups": [ga, gb], **test}
     return m
+
+
+def t_test(a: Sequence[float], b: Sequence[float], alpha: float = 0.05) -> dict[str, Any] | None:
+    """Student's t-test (equal variances) of two groups: t, p and whether p < alpha; None with fewer
+    than two values in a group, or when neither group spreads by more than 1e-9 of the mean: there
+    scipy divides rounding noise (1-ulp differences come out 'significant', p = 0.01)."""
+    from scipy import stats
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(a) < 2 or len(b) < 2:
+        return None
+    if max(np.ptp(a), np.ptp(b)) <= 1e-9 * max(abs(a.mean()), abs(b.mean())):
+        return None
+    t, pv = stats.ttest_ind(a, b, equal_var=True)
+    if not (math.isfinite(t) and math.isfinite(pv)):
+        return None
+    return {"t": float(t), "p": float(pv), "significant": bool(pv < alpha)}
 
 
 def samples_rows(m: Measurement) -> tuple[list[str], list[list[Any]]]:

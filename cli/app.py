@@ -76,15 +76,12 @@ def _init(arch: str, threads: int | None):
 
 
 def _measured_group(measured_file: Path, group: str | None) -> tuple[dict, dict]:
-    """The summary.json of `fibre measure` and the named group in it."""
-    from taichi_fibre.measure import targets_from_summary
-    from taichi_fibre.output import load_json
+    """The summary.json of `fibre measure` (checked against its schema) and the named group in it."""
+    from taichi_fibre.measure import load_summary, targets_from_summary
 
     if group is None:
         _fail("--measured needs --group (e.g. --group unretted)", 2)
-    summary = load_json(measured_file.parent, measured_file.name)
-    if not summary:
-        _fail(f"{measured_file}: file not found", 2)
+    summary = load_summary(measured_file)
     return targets_from_summary(summary, group, str(measured_file)), summary["groups"][group]
 
 

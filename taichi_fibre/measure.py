@@ -15,6 +15,7 @@ import csv
 import math
 import re
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -795,13 +796,121 @@ def samples_rows(m: Measurement) -> tuple[list[str], list[list[Any]]]:
     return cols, [[getattr(r, c) for c in cols] for r in m.samples]
 
 
-def targets_from_summary(summary: dict, group: str, source: str) -> dict[str, float]:
-    """Calibration targets (SI) from a summary.json: the group's mean maximum stress and elongation."""
+# ------------------------------------------------------------------ summary.json read back
+@lru_cache(maxsize=1)
+def _summary_model():
+    """The pydantic model of a summary.json (built on first use: pydantic costs start-up time)."""
+    from typing import Annotated, Literal, Optional
+
+    from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
+
+    Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+    class Stat(BaseModel):
+        model_config = ConfigDict(strict=True, extra="forbid")
+        mean: Optional[Annotated[Finite, Field(gt=0)]]   # every Table 1 property is positive
+        sd: Optional[Annotated[Finite, Field(ge=0)]]
+        n: Annotated[int, Field(ge=0)]
+
+        @model_validator(mode="after")
+        def _counts(self):
+            if (self.mean is None) != (self.n == 0):
+                raise ValueError(f"mean {self.mean} does not fit n = {self.n} (a mean exactly when n >= 1)")
+            if (self.sd is None) != (self.n < 2):
+                raise ValueError(f"sd {self.sd} does not fit n = {self.n} (an SD exactly when n >= 2)")
+            return self
+
+    Group = create_model("Group", __config__=ConfigDict(strict=True, extra="allow"),
+                         **{p: (Stat, ...) for p in PROPERTIES})
+
+    class TTest(BaseModel):
+        model_config = ConfigDict(strict=True, extra="forbid")
+        groups: Annotated[list[str], Field(min_length=2, max_length=2)]
+        t: Finite
+        p: Annotated[Finite, Field(ge=0, le=1)]
+        significant: bool
+
+    Fraction = Annotated[Finite, Field(ge=0, le=1)]
+    CurveType = Literal["linear-brittle", "polynomial-brittle", "gradual"]
+
+    class Summary(BaseModel):
+        model_config = ConfigDict(strict=True, extra="allow")
+        groups: Annotated[dict[str, Group], Field(min_length=1)]
+        curve_types: dict[str, dict[CurveType, Fraction]] = {}
+        t_tests: dict[str, TTest] = {}
+        errors: list[str] = []
+        discarded: list[str] = []
+        warnings: list[str] = []
+
+    return Summary
+
+
+def load_summary(path: Path) -> dict[str, Any]:
+    """A summary.json of `fibre measure`, checked against its schema before any use: every group
+    with each Table 1 property's mean (finite, positive), SD (finite, >= 0) and n consistent with
+    them; t-tests and curve-type fractions well formed. Anything else is a FibreError naming the
+    file and the field. Returns the document as read."""
+    import json
+
+    from pydantic import ValidationError
+
+    path = Path(path)
+    if not path.is_file():
+        raise FibreError(f"{path}: file not found" if not path.exists() else f"{path}: not a file")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise FibreError(f"{path}: not a text (UTF-8) file; expected the summary.json of 'fibre measure'") from None
+    except json.JSONDecodeError as exc:
+        raise FibreError(f"{path}: not JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
+    except OSError as exc:
+        raise FibreError(f"{path}: cannot read ({exc.__class__.__name__})") from None
+    if not isinstance(doc, dict):
+        raise FibreError(f"{path}: a JSON {type(doc).__name__}, not the object of a summary.json of 'fibre measure'")
+    try:
+        _summary_model().model_validate(doc)
+    except ValidationError as exc:
+        errs = exc.errors()
+        e = errs[0]
+        where = ".".join(str(k) for k in e["loc"]) or "(top level)"
+        msg = e["msg"].removeprefix("Value error, ")
+        got = "" if e["type"] in ("missing", "value_error") else f" (got {e['input']!r:.60})"
+        more = f" (and {len(errs) - 1} more)" if len(errs) > 1 else ""
+        raise FibreError(f"{path}: {where}: {msg}{got}{more}") from None
+    return doc
+
+
+def _group(summary: dict, group: str, source: str) -> dict:
     groups = summary.get("groups", {})
     if group not in groups:
         raise FibreError(f"{source}: no group {group!r}; the summary has {', '.join(groups) or 'none'}")
-    g = groups[group]
-    try:
-        return {"max_stress": g["max_stress_MPa"]["mean"] * 1e6, "elongation": g["elongation_mm"]["mean"] * 1e-3}
-    except (KeyError, TypeError):
-        raise FibreError(f"{source}: group {group!r} lacks max_stress_MPa or elongation_mm means") from None
+    return groups[group]
+
+
+def targets_from_summary(summary: dict, group: str, source: str) -> dict[str, float]:
+    """Calibration targets (SI) from a summary.json (``load_summary``): the group's mean maximum
+    stress and elongation."""
+    g = _group(summary, group, source)
+    for p in ("max_stress_MPa", "elongation_mm"):
+        if not isinstance(g.get(p), dict) or g[p].get("mean") is None:
+            raise FibreError(f"{source}: groups.{group}.{p}: no measured mean")
+    return {"max_stress": g["max_stress_MPa"]["mean"] * 1e6, "elongation": g["elongation_mm"]["mean"] * 1e-3}
+
+
+def population_targets(summary: dict, group: str, source: str) -> dict[str, dict[str, float]]:
+    """Targets of a population fit from a summary.json: mean and SD (both positive: the fit divides
+    by them) of maximum load, maximum stress and elongation, keyed as ``population.FIT_STATS``."""
+    from .population import FIT_STATS
+
+    g = _group(summary, group, source)
+    out = {}
+    for ours, theirs in FIT_STATS.items():
+        st = g.get(theirs) or {}
+        for q in ("mean", "sd"):
+            v = st.get(q)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not (math.isfinite(v) and v > 0):
+                n = st.get("n")
+                raise FibreError(f"{source}: groups.{group}.{theirs}.{q}: a population fit needs a positive {q}, got {v!r}"
+                                 f" (n = {n})")
+        out[ours] = {"mean": float(st["mean"]), "sd": float(st["sd"])}
+    return out

@@ -175,8 +175,12 @@ def test_column_delimiter_and_skip_rows_options(tmp_path):
     c = read(tmp_path, whole, M.CurveFormat(delimiter=","))
     assert close(c.load_N[-1], 57.0, rtol=1e-12) and close(c.extension_m[-1], 19e-3, rtol=1e-12)
     # a header that looks like data to the reader, skipped
-    text = "Machine 5566 serial 1234\n99 98\nExtension (mm) Load (N)\n" + rows("{e} {f}")
-    assert_curve(read(tmp_path, text, M.CurveFormat(skip_rows=2)))
+    text = "Machine 5566 serial 1234\n99 98\n97 96\n95 94\nExtension (mm) Load (N)\n" + rows("{e} {f}")
+    with pytest.raises(M.CurveError, match="two blocks of numbers"):
+        read(tmp_path, text)
+    assert_curve(read(tmp_path, text, M.CurveFormat(skip_rows=4)))
+    with pytest.raises(M.CurveError, match="skips the whole file"):
+        read(tmp_path, text, M.CurveFormat(skip_rows=100))
     with pytest.raises(M.FibreError, match="--delimiter"):
         M.CurveFormat(delimiter="|")
 

@@ -1,0 +1,63 @@
+"""`fibre measure` options for odd tester exports: --extension-column, --load-column, --delimiter, --skip-rows."""
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from cli.app import app
+from conftest import close
+
+runner = CliRunner()
+E = np.linspace(0.0, 0.8, 41)
+F = 30.0 * E / 0.8
+
+
+def export(tmp_path, header, fmt, ids=("u0", "u1", "r0", "r1"), pre="", e=E, f=F):
+    (tmp_path / "samples.csv").write_text("id,group,mass (mg),length (mm)\nu0,unretted,6.255,45\nu1,unretted,6.255,45\n"
+                                          "r0,retted,4.815,45\nr1,retted,4.815,45\n")
+    for sid in ids:
+        (tmp_path / f"{sid}.csv").write_text(pre + header + "\n" + "".join(fmt.format(e=a, f=b, s=a / 25 * 100) + "\n"
+                                                                           for a, b in zip(e, f)))
+    return str(tmp_path / "samples.csv")
+
+
+def measure(*args):
+    return runner.invoke(app, ["measure", *map(str, args), "--json"])
+
+
+def test_column_options_pick_the_columns(tmp_path):
+    samples = export(tmp_path, "Crosshead (mm),Extensometer (mm),Load (N),Load 2 (N)", "{e},{e},{f},{f}")
+    r = measure(samples, "--out", tmp_path / "a")
+    assert r.exit_code == 2 and "2 extension columns" in r.stderr and "--extension-column" in r.stderr
+    assert r.stderr.count("\n") == 1 and not (tmp_path / "a").exists()
+    r = measure(samples, "--extension-column", "Extensometer", "--load-column", "3", "--out", tmp_path / "b")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert all(close(s["elongation_mm"], 0.8, rtol=1e-9) and close(s["max_load_N"], 30.0, rtol=1e-9) for s in doc["samples"])
+
+
+def test_delimiter_and_skip_rows_options(tmp_path):
+    """Whole numbers in a CSV need --delimiter ','; a calibration table above the curve needs --skip-rows."""
+    whole = np.arange(0, 41)
+    samples = export(tmp_path, "", "{e},{f}", pre="load cell calibration\n0,0\n500,1\n1000,2\ncurve\n",
+                     e=whole, f=whole * 30 // 40)
+    r = measure(samples, "--out", tmp_path / "a")
+    assert r.exit_code == 2 and "two blocks of numbers (lines 2-4 and 7-47)" in r.stderr, r.output
+    r = measure(samples, "--skip-rows", "5", "--out", tmp_path / "a")
+    assert r.exit_code == 2 and "whole numbers only" in r.stderr, r.output
+    r = measure(samples, "--delimiter", ",", "--skip-rows", "5", "--out", tmp_path / "b")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)  # stdout stays JSON; the assumed units are a note on stderr
+    assert close(doc["samples"][0]["max_load_N"], 30.0, rtol=1e-9) and close(doc["samples"][0]["elongation_mm"], 40.0, rtol=1e-9)
+    assert "read as mm and N" in r.stderr and len(doc["warnings"]) == 4
+    r = measure(samples, "--delimiter", "|", "--out", tmp_path / "c")
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1 and "--delimiter: '|'" in r.stderr
+
+
+def test_strain_percent_curves_use_the_gauge_length(tmp_path):
+    samples = export(tmp_path, "Tensile strain (%);Load (N)", "{s:.8g};{f}")
+    r = measure(samples, "--gauge-length", "25 mm", "--out", tmp_path / "a")
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)["samples"][0]
+    assert close(s["elongation_mm"], 0.8, rtol=1e-6) and close(s["max_strain_percent"], 3.2, rtol=1e-6)
+    assert "gauge length 25 mm" in r.stderr

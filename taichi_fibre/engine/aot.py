@@ -14,7 +14,9 @@ kernels read and write them exactly as with the Python front end.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import fcntl
 import hashlib
 import importlib.metadata
 import importlib.util
@@ -25,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +37,7 @@ _SOURCES = ("solver.py", "laws.py", "layout.py", "runtime.py", "aot.py")  # kern
 _ARCH_X64 = 4
 _ARG_I32, _ARG_NDARRAY = 0, 2
 _DTYPES = {"f64": (2, np.float64), "i32": (5, np.int32)}
+BUILD_TIMEOUT_S = 900.0
 
 
 class AotError(RuntimeError):
@@ -75,7 +79,10 @@ def module_key() -> str:
     here = Path(__file__).parent
     for name in _SOURCES:
         h.update((here / name).read_bytes())
-    h.update(importlib.metadata.version("taichi").encode())
+    try:
+        h.update(importlib.metadata.version("taichi").encode())
+    except importlib.metadata.PackageNotFoundError:
+        raise AotError("the taichi package is not installed") from None
     h.update(f"{os.uname().machine} {os.cpu_count()}".encode())  # the thread count is compiled in
     return h.hexdigest()[:16]
 
@@ -87,34 +94,263 @@ def cache_dir() -> Path:
     return Path(root) / "kernels"
 
 
-def ensure_built() -> Path:
-    """The module folder for this key, building it in a child process if missing."""
-    final = cache_dir() / module_key()
-    if (final / "signature.json").is_file():
-        return final
+MANIFEST = "manifest.json"  # written last by ``build``: every other file's size and sha256
+BUILD_PREFIX = ".build-"     # temporary folders of builds in progress, beside the modules
+STALE_BUILD_S = 3600.0       # a build folder this old is a killed build's, whatever its key
+_MISSING = "missing"
+
+
+def _notice(message: str) -> None:
+    print(f"taichi-fibre: {message}", file=sys.stderr, flush=True)
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _manifest_digest(files: dict) -> str:
+    return _sha256(json.dumps(files, sort_keys=True).encode())
+
+
+def _check_signature(sig) -> None:
+    """Raise ValueError unless ``sig`` is what ``build`` writes: what ``bind`` hands to the C API."""
+    if not isinstance(sig, dict) or not all(isinstance(sig.get(k), list) for k in KERNELS):
+        raise ValueError("no argument list for every kernel")
+    for name in KERNELS:
+        for a in sig[name]:
+            if not isinstance(a, dict) or not isinstance(a.get("name"), str):
+                raise ValueError(f"{name}: an argument without a name")
+            if a.get("kind") == "scalar":
+                if a.get("dtype") != "i32":
+                    raise ValueError(f"{name}: scalar {a['name']} is not i32")
+                continue
+            shape, ndim = a.get("elem_shape"), a.get("ndim")
+            if a.get("kind") != "ndarray" or a.get("dtype") not in _DTYPES or type(ndim) is not int \
+                    or not 0 <= ndim <= 16 or not isinstance(shape, list) or len(shape) > 16 \
+                    or not all(type(d) is int and d >= 0 for d in shape):
+                raise ValueError(f"{name}: argument {a['name']} is malformed")
+
+
+def _write_manifest(out: Path, key: str) -> None:
+    """Size and sha256 of every file in ``out``, written last (atomically within the folder)."""
+    files = {}
+    for f in sorted(out.rglob("*")):
+        if f.is_file() and f.name != MANIFEST:
+            data = f.read_bytes()
+            files[f.relative_to(out).as_posix()] = {"bytes": len(data), "sha256": _sha256(data)}
+    doc = {"format": 1, "key": key, "files": files, "digest": _manifest_digest(files)}
+    part = out / f"{MANIFEST}.part"
+    part.write_text(json.dumps(doc, indent=1))
+    os.replace(part, out / MANIFEST)
+
+
+def verify(folder: Path, key: str | None = None) -> tuple[str | None, dict | None]:
+    """(None, signature) if ``folder`` is a whole module of this key, else (why not, None).
+
+    Reads every file and checks it against the manifest, so nothing corrupt
+    ever reaches the C API (which may crash on it rather than fail).
+    """
+    key = key or module_key()
     try:
-        final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=final.parent))
+        if not folder.exists():
+            return _MISSING, None
+        if not folder.is_dir():
+            return "not a folder", None
+        if not any(folder.iterdir()):
+            return "empty folder", None
+        try:
+            doc = json.loads((folder / MANIFEST).read_bytes())
+        except FileNotFoundError:
+            return f"no {MANIFEST}", None
+        except ValueError:
+            return f"{MANIFEST} is garbage", None
+        files = doc.get("files") if isinstance(doc, dict) else None
+        if not isinstance(files, dict) or doc.get("format") != 1 or doc.get("digest") != _manifest_digest(files):
+            return f"{MANIFEST} is garbage", None
+        if doc.get("key") != key:
+            return f"{MANIFEST} is of another module ({doc.get('key')!r})", None
+        if "signature.json" not in files:
+            return f"{MANIFEST} lists no signature.json", None
+        for name, want in files.items():
+            parts = Path(name).parts
+            if not parts or Path(name).is_absolute() or ".." in parts or not isinstance(want, dict):
+                return f"{MANIFEST} is garbage", None
+            f = folder / name
+            if not f.is_file():
+                return f"{name} is missing", None
+            data = f.read_bytes()
+            if len(data) != want.get("bytes"):
+                what = "truncated" if isinstance(want.get("bytes"), int) and len(data) < want["bytes"] else "the wrong size"
+                return f"{name} is {what}: {len(data)} bytes, not {want.get('bytes')}", None
+            if _sha256(data) != want.get("sha256"):
+                return f"{name} fails its checksum", None
+            if name == "signature.json":
+                try:
+                    signature = json.loads(data)
+                    _check_signature(signature)
+                except ValueError as exc:
+                    return f"signature.json is garbage: {exc}", None
+        return None, signature
     except OSError as exc:
-        raise AotError(f"cannot write the kernel cache {final.parent}: {exc.strerror}") from None
+        return f"unreadable: {exc.strerror or exc}", None
+
+
+def _remove(path: Path) -> None:
+    """Delete a file or folder tree, whatever is left of it."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
+@contextlib.contextmanager
+def _locked(parent: Path, key: str):
+    """An exclusive lock on this key's builds; yields False where the file system has no locks."""
+    try:
+        fd = os.open(parent / f".lock-{key}", os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError:
+        yield False
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            held = True
+        except OSError:
+            held = False
+        yield held
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _sweep(parent: Path, key: str, own_are_dead: bool) -> list[str]:
+    """Remove build folders of killed builds: any over STALE_BUILD_S old, and this key's when it holds the lock.
+
+    Only folders named ``BUILD_PREFIX...`` directly in ``parent`` (the tool's own cache folder);
+    returns the names removed.
+    """
+    removed = []
+    now = time.time()
+    try:
+        entries = list(os.scandir(parent))
+    except OSError:
+        return removed
+    for e in entries:
+        if not e.name.startswith(BUILD_PREFIX) or not e.is_dir(follow_symlinks=False):
+            continue
+        try:
+            stale = now - e.stat(follow_symlinks=False).st_mtime > STALE_BUILD_S
+        except OSError:
+            continue
+        if stale or (own_are_dead and e.name.startswith(f"{BUILD_PREFIX}{key}-")):
+            shutil.rmtree(e.path, ignore_errors=True)
+            removed.append(e.name)
+    return removed
+
+
+def _identity(folder: Path) -> tuple[int, int] | None:
+    try:
+        st = folder.stat()
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def ensure_built() -> Path:
+    """The module folder for this key, verified; built in a child process if missing or corrupt."""
+    return _ensure()[0]
+
+
+def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None) -> tuple[Path, dict, bool]:
+    """(folder, signature, whether it was built now) of a verified module of this key.
+
+    ``broken``: the identity of a folder that verified but would not load, and why; it
+    is rebuilt unless another process replaced it meanwhile.
+    """
+    key = module_key()
+    parent = cache_dir()
+    final = parent / key
+    if broken is None:
+        why, sig = verify(final, key)
+        if why is None:
+            _sweep(parent, key, own_are_dead=False)
+            return final, sig, False
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise AotError(f"cannot write the kernel cache {parent}: {exc.strerror}") from None
+    with _locked(parent, key) as held:
+        why, sig = verify(final, key)  # again: another process may have built it meanwhile
+        if broken is not None and _identity(final) == broken[0]:
+            why = broken[1]  # the folder that would not load, whatever the C API left of it
+        elif why is None:
+            return final, sig, False
+        strays = _sweep(parent, key, own_are_dead=held)  # holding the lock, this key's builds are dead
+        if why == _MISSING and strays:
+            why = f"an interrupted build left {strays[0]}"
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-", dir=parent))
+        except OSError as exc:
+            raise AotError(f"cannot write the kernel cache {parent}: {exc.strerror}") from None
+        try:
+            _build_in(tmp, key)
+            sig = _install(tmp, final, key)
+        finally:
+            _remove(tmp)
+    if why != _MISSING:
+        _notice(f"kernel cache {final} was corrupt ({why}); rebuilt")
+    return final, sig, True
+
+
+def _build_in(tmp: Path, key: str) -> None:
     try:
         proc = subprocess.run([sys.executable, "-m", "taichi_fibre.engine.aot", str(tmp)],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
-            raise AotError(f"building the engine's AOT module failed: {tail[0]}")
+                              capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise AotError(f"building the engine's AOT module took over {BUILD_TIMEOUT_S:.0f} s") from None
+    if proc.returncode != 0:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
+        raise AotError(f"building the engine's AOT module failed: {tail[0]}")
+    why, _ = verify(tmp, key)
+    if why is not None:
+        raise AotError(f"building the engine's AOT module failed: the new module's {why}")
+
+
+def _install(tmp: Path, final: Path, key: str) -> dict:
+    """Put the verified build ``tmp`` in place of whatever ``final`` is; its signature."""
+    if os.path.lexists(final):  # corrupt (checked under the lock): out of the way first
+        aside = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-old-", dir=final.parent))
         try:
-            os.replace(tmp, final)  # atomic: a reader sees no module or a whole one
-        except OSError:
-            if not (final / "signature.json").is_file():  # not another process's finished build
-                raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return final
+            os.replace(final, aside / "module")
+        except OSError as exc:
+            _remove(aside)
+            raise AotError(f"cannot replace the corrupt kernel cache {final}: {exc.strerror}") from None
+        _remove(aside)
+    try:
+        os.replace(tmp, final)  # atomic: a reader sees no module or a whole one
+    except OSError as exc:
+        why, sig = verify(final, key)  # another process's finished build (no lock on this file system)
+        if why is not None:
+            raise AotError(f"cannot write the kernel cache {final}: {exc.strerror}") from None
+        return sig
+    why, sig = verify(final, key)
+    if why is not None:
+        raise AotError(f"the kernel cache {final} is corrupt right after its build ({why})")
+    return sig
+
+
+def _discard(final: Path, identity: tuple[int, int] | None) -> None:
+    """Remove a module that verified but does not load, so the next run builds it again."""
+    key = final.name
+    with contextlib.suppress(OSError), _locked(final.parent, key):
+        if identity is not None and _identity(final) == identity:
+            aside = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-old-", dir=final.parent))
+            os.replace(final, aside / "module")
+            _remove(aside)
 
 
 def build(out: Path) -> None:
-    """Compile the kernels into an AOT module in ``out`` (run in a child process)."""
+    """Compile the kernels into an AOT module in ``out`` (run in a child process); the manifest last."""
     import taichi as ti
 
     from . import runtime, solver
@@ -137,47 +373,81 @@ def build(out: Path) -> None:
             else:
                 args.append({"name": a.name, "kind": "scalar", "dtype": str(ann)})
         signature[name] = args
+    _check_signature(signature)
     mod.save(str(out))
     (out / "signature.json").write_text(json.dumps(signature, indent=1))
+    _write_manifest(out, module_key())
+
+
+class _LoadError(AotError):
+    """The C API would not load a module that verified (rebuilt once, then given up)."""
+
+
+_LIB: list = []
+
+
+def _c_api():
+    """The C API library, loaded once, its functions typed."""
+    if _LIB:
+        return _LIB[0]
+    lib_dir = _taichi_dir() / "_lib"
+    os.environ.setdefault("TI_LIB_DIR", str(lib_dir / "runtime"))  # the runtime bitcode the C API links
+    try:
+        lib = ctypes.CDLL(str(lib_dir / "c_api" / "lib" / "libtaichi_c_api.so"))
+    except OSError as exc:
+        raise AotError(f"cannot load Taichi's C API: {exc}") from None
+    vp = ctypes.c_void_p
+    for fn, res, argt in (
+        ("ti_create_runtime", vp, [ctypes.c_uint32, ctypes.c_uint32]),
+        ("ti_destroy_runtime", None, [vp]),
+        ("ti_load_aot_module", vp, [vp, ctypes.c_char_p]),
+        ("ti_get_aot_module_kernel", vp, [vp, ctypes.c_char_p]),
+        ("ti_import_cpu_memory", vp, [vp, vp, ctypes.c_size_t]),
+        ("ti_launch_kernel", None, [vp, vp, ctypes.c_uint32, vp]),
+        ("ti_wait", None, [vp]),
+        ("ti_get_last_error", ctypes.c_int, [ctypes.POINTER(ctypes.c_uint64), ctypes.c_char_p]),
+        ("ti_set_last_error", None, [ctypes.c_int, ctypes.c_char_p]),
+    ):
+        getattr(lib, fn).restype = res
+        getattr(lib, fn).argtypes = argt
+    _LIB.append(lib)
+    return lib
 
 
 class Module:
-    """A loaded AOT module: one C-API runtime on the CPU and its kernels."""
+    """A loaded AOT module: one C-API runtime on the CPU and its kernels.
 
-    def __init__(self, path: Path):
-        lib_dir = _taichi_dir() / "_lib"
-        os.environ.setdefault("TI_LIB_DIR", str(lib_dir / "runtime"))  # the runtime bitcode the C API links
-        lib = ctypes.CDLL(str(lib_dir / "c_api" / "lib" / "libtaichi_c_api.so"))
-        vp = ctypes.c_void_p
-        for fn, res, argt in (
-            ("ti_create_runtime", vp, [ctypes.c_uint32, ctypes.c_uint32]),
-            ("ti_load_aot_module", vp, [vp, ctypes.c_char_p]),
-            ("ti_get_aot_module_kernel", vp, [vp, ctypes.c_char_p]),
-            ("ti_import_cpu_memory", vp, [vp, vp, ctypes.c_size_t]),
-            ("ti_launch_kernel", None, [vp, vp, ctypes.c_uint32, vp]),
-            ("ti_wait", None, [vp]),
-            ("ti_get_last_error", ctypes.c_int, [ctypes.POINTER(ctypes.c_uint64), ctypes.c_char_p]),
-        ):
-            getattr(lib, fn).restype = res
-            getattr(lib, fn).argtypes = argt
-        self._lib = lib
+    ``path`` must have passed ``verify`` (which gives ``signature``): the C API
+    may crash, rather than fail, on a corrupt module.
+    """
+
+    def __init__(self, path: Path, signature: dict):
+        lib = self._lib = _c_api()
         self._rt = self._checked(lib.ti_create_runtime(_ARCH_X64, 0), "creating the CPU runtime")
-        self._mod = self._checked(lib.ti_load_aot_module(self._rt, str(path).encode()), f"loading {path}")
-        self.signature = json.loads((path / "signature.json").read_text())
-        self._kernels: dict[str, int] = {}
+        try:
+            self._mod = self._checked(lib.ti_load_aot_module(self._rt, str(path).encode()), f"loading {path}",
+                                      _LoadError)
+            self.signature = signature
+            self._kernels: dict[str, int] = {}
+            self.kernel("advance")  # the one every run needs: compiled now, so a bad module fails here
+        except AotError:
+            lib.ti_destroy_runtime(self._rt)
+            raise
 
     def kernel(self, name: str):
         """Kernel ``name``, compiled from the module's LLVM IR on first use."""
         if name not in self._kernels:
-            self._kernels[name] = self._checked(self._lib.ti_get_aot_module_kernel(self._mod, name.encode()), name)
+            self._kernels[name] = self._checked(self._lib.ti_get_aot_module_kernel(self._mod, name.encode()),
+                                                f"loading kernel {name}", _LoadError)
         return self._kernels[name]
 
-    def _checked(self, handle, what: str):
+    def _checked(self, handle, what: str, error: type[AotError] = AotError):
         size = ctypes.c_uint64(4096)
         msg = ctypes.create_string_buffer(4096)
         code = self._lib.ti_get_last_error(ctypes.byref(size), msg)
         if code != 0 or not handle:
-            raise AotError(f"Taichi C API error {code} {what}: {msg.value.decode(errors='replace')}")
+            self._lib.ti_set_last_error(0, None)  # the error stays set otherwise, and a retry would report it
+            raise error(f"Taichi C API error {code} {what}: {msg.value.decode(errors='replace')}")
         return handle
 
     def bind(self, name: str, arrays: dict[str, np.ndarray]) -> "Launch":
@@ -234,8 +504,23 @@ _PRELOAD: dict[str, object] = {}
 def _load_now() -> Module:
     key = module_key()
     if key not in _LOADED:
-        module = Module(ensure_built())
-        module.kernel("advance")  # the one every run needs
+        path, signature, fresh = _ensure()
+        try:
+            module = Module(path, signature)
+        except _LoadError as exc:
+            if not fresh:  # it verified, yet the C API refuses it: build it again, once
+                identity = _identity(path)
+                path, signature, fresh = _ensure(broken=(identity, f"the C API could not load it: {exc}"))
+                try:
+                    module = Module(path, signature)
+                except _LoadError as again:
+                    exc = again
+                else:
+                    _LOADED[key] = module
+                    return module
+            _discard(path, _identity(path))
+            raise AotError(f"the kernel cache {path} does not load even freshly built ({exc}); "
+                           f"removed it, so the next run builds it again") from None
         _LOADED[key] = module
     return _LOADED[key]
 

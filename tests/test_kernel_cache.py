@@ -1,0 +1,221 @@
+"""The kernel cache is verified before the C API sees it, and repaired when it is not whole.
+
+Each test has its own cache folder (TAICHI_FIBRE_CACHE), filled from one
+module built for the session; the ones where the C API could crash run
+the real command line in a child process.
+"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from taichi_fibre.engine import aot
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTICE = "taichi-fibre: kernel cache {path} was corrupt ("
+
+
+@pytest.fixture(scope="session")
+def pristine(tmp_path_factory):
+    """One module of this key, built once for the session (in a child process, like every build)."""
+    root = tmp_path_factory.mktemp("pristine")
+    env = {**os.environ, "TAICHI_FIBRE_CACHE": str(root), "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", "from taichi_fibre.engine import aot; print(aot.ensure_built())"],
+                         env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    folder = Path(out.stdout.strip())
+    assert aot.verify(folder)[0] is None
+    return folder
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch, pristine):
+    """A private cache holding a copy of the pristine module; (module folder, env for a child)."""
+    monkeypatch.setenv("TAICHI_FIBRE_CACHE", str(tmp_path))
+    folder = aot.cache_dir() / aot.module_key()
+    folder.parent.mkdir(parents=True)
+    shutil.copytree(pristine, folder)
+    env = {**os.environ, "TAICHI_FIBRE_CACHE": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    return folder, env
+
+
+def fibre(env, *args, timeout=600):
+    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *map(str, args)], env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def rewrite_manifest(folder: Path) -> None:
+    """Make a damaged module's manifest match it again (what no build writes: for a module that verifies yet fails)."""
+    aot._write_manifest(folder, folder.name)
+
+
+def test_a_build_writes_a_manifest_of_every_file_last(pristine):
+    doc = json.loads((pristine / aot.MANIFEST).read_text())
+    files = {p.name for p in pristine.iterdir() if p.name != aot.MANIFEST}
+    assert set(doc["files"]) == files and {"signature.json", "metadata.tcb"} <= files
+    assert doc["key"] == pristine.name
+    newest = max(p.stat().st_mtime_ns for p in pristine.iterdir() if p.name != aot.MANIFEST)
+    assert (pristine / aot.MANIFEST).stat().st_mtime_ns >= newest
+
+
+def _truncate(folder, name):
+    f = folder / name
+    f.write_bytes(f.read_bytes()[:10])
+
+
+def _flip(folder, name):
+    f = folder / name
+    data = bytearray(f.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    f.write_bytes(bytes(data))
+
+
+CORRUPTIONS = {
+    "truncated metadata.tcb": (lambda d: _truncate(d, "metadata.tcb"), "metadata.tcb is truncated"),
+    "truncated advance.ll": (lambda d: _truncate(d, "advance.ll"), "advance.ll is truncated"),
+    "missing metadata.tcb": (lambda d: (d / "metadata.tcb").unlink(), "metadata.tcb is missing"),
+    "garbage signature.json": (lambda d: (d / "signature.json").write_text("garbage"), "signature.json is"),
+    "checksum mismatch": (lambda d: _flip(d, "metadata.json"), "metadata.json fails its checksum"),
+    "no manifest": (lambda d: (d / aot.MANIFEST).unlink(), "no manifest.json"),
+    "garbage manifest": (lambda d: (d / aot.MANIFEST).write_text('{"format": 1'), "manifest.json is garbage"),
+    "empty folder": (lambda d: [p.unlink() for p in d.iterdir()], "empty folder"),
+    "a file instead": (lambda d: (shutil.rmtree(d), d.write_text("x")), "not a folder"),
+}
+
+
+@pytest.mark.parametrize("name", CORRUPTIONS)
+def test_verify_names_what_is_wrong(cache, name):
+    folder, _ = cache
+    damage, why = CORRUPTIONS[name]
+    damage(folder)
+    reason, signature = aot.verify(folder)
+    assert reason is not None and reason.startswith(why) and signature is None
+
+
+def test_verify_refuses_a_signature_that_would_mislead_the_c_api(cache):
+    folder, _ = cache
+    sig = json.loads((folder / "signature.json").read_text())
+    sig["advance"][0]["ndim"] = 99  # beyond the C API's 16 dimensions
+    (folder / "signature.json").write_text(json.dumps(sig))
+    rewrite_manifest(folder)
+    assert aot.verify(folder)[0].startswith("signature.json is garbage")
+
+
+@pytest.mark.parametrize("name", ["truncated metadata.tcb", "garbage signature.json", "empty folder"])
+def test_a_corrupt_cache_is_rebuilt_with_one_notice_and_never_crashes_a_bad_command(cache, name):
+    """The preload thread meets the damage before the argument is checked: it verifies, rebuilds, says so."""
+    folder, env = cache
+    damage, why = CORRUPTIONS[name]
+    damage(folder)
+    out = fibre(env, "run", "/nonexistent.yaml")
+    assert out.returncode == 2, out.stderr  # not -11 (SIGSEGV): a truncated metadata.tcb crashed the C API
+    lines = out.stderr.splitlines()
+    assert "error: /nonexistent.yaml: file not found" in lines
+    notices = [ln for ln in lines if ln.startswith("taichi-fibre:")]
+    assert len(notices) == 1, out.stderr
+    assert notices[0].startswith(NOTICE.format(path=folder) + why) and notices[0].endswith("); rebuilt")
+    assert aot.verify(folder)[0] is None
+    again = fibre(env, "run", "/nonexistent.yaml")  # repaired: nothing more to say
+    assert again.returncode == 2 and again.stderr.splitlines() == ["error: /nonexistent.yaml: file not found"]
+
+
+def test_a_module_that_verifies_but_does_not_load_is_rebuilt_not_left_slow(cache):
+    """The C API refuses it (a kernel's code is cut short, the manifest matches): rebuilt, then the AOT path."""
+    folder, env = cache
+    _truncate(folder, "advance.ll")
+    rewrite_manifest(folder)
+    assert aot.verify(folder)[0] is None
+    code = "from taichi_fibre.engine import runtime; print(runtime.init().backend)"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["aot"]
+    notices = [ln for ln in out.stderr.splitlines() if ln.startswith("taichi-fibre:")]
+    assert len(notices) == 1 and notices[0].startswith(f"{NOTICE.format(path=folder)}the C API could not load it")
+    assert notices[0].endswith("); rebuilt")
+    again = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert again.stdout.split() == ["aot"] and "taichi-fibre:" not in again.stderr
+
+
+def test_a_module_that_still_does_not_load_after_a_rebuild_says_so_and_is_tried_again_next_time(cache, monkeypatch,
+                                                                                                   capsys):
+    folder, _ = cache
+    attempts = []
+
+    class Refused(aot.Module):
+        def __init__(self, path, signature):
+            attempts.append(path)
+            raise aot._LoadError("Taichi C API error -9 loading kernel advance: refused")
+
+    monkeypatch.setattr(aot, "Module", Refused)
+    monkeypatch.setattr(aot, "_LOADED", {})
+    with pytest.raises(aot.AotError) as info:
+        aot._load_now()
+    assert attempts == [folder, folder]  # as found, then rebuilt
+    assert "does not load even freshly built" in str(info.value) and "the next run builds it again" in str(info.value)
+    assert f"kernel cache {folder} was corrupt (the C API could not load it" in capsys.readouterr().err
+    assert not folder.exists()  # so the next process builds it again rather than staying on the slow path
+    assert aot.verify(folder)[0] == "missing"
+
+
+def test_a_c_runtime_that_cannot_start_falls_back_with_one_notice_and_leaves_the_module(cache):
+    """Not the module's fault (here: no runtime bitcode): no rebuild, Taichi's front end, one notice."""
+    folder, env = cache
+    code = "from taichi_fibre.engine import runtime; print(runtime.init().backend)"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "TI_LIB_DIR": "/nonexistent"},
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and out.stdout.split() == ["jit"], out.stderr
+    notices = [ln for ln in out.stderr.splitlines() if ln.startswith("taichi-fibre:")]
+    assert len(notices) == 1 and notices[0].endswith("; using Taichi's Python front end"), out.stderr
+    assert "creating the CPU runtime" in notices[0]
+    assert aot.verify(folder)[0] is None
+
+
+def test_a_killed_build_is_cleaned_up_and_the_module_built(tmp_path, monkeypatch):
+    monkeypatch.setenv("TAICHI_FIBRE_CACHE", str(tmp_path))
+    parent, key = aot.cache_dir(), aot.module_key()
+    parent.mkdir(parents=True)
+    stray = parent / f"{aot.BUILD_PREFIX}{key}-killed"  # a build of this key killed before its rename
+    (stray / "advance.ll").parent.mkdir()
+    (stray / "advance.ll").write_text("half")
+    old = parent / f"{aot.BUILD_PREFIX}0123456789abcdef-old"  # another key's, hours old
+    old.mkdir()
+    os.utime(old, (time.time() - 2 * aot.STALE_BUILD_S,) * 2)
+    young = parent / f"{aot.BUILD_PREFIX}0123456789abcdef-young"  # another key's, maybe building now
+    young.mkdir()
+    mine = parent / "notes"  # not the tool's
+    mine.mkdir()
+    os.utime(mine, (time.time() - 2 * aot.STALE_BUILD_S,) * 2)
+    err = subprocess.run([sys.executable, "-c", "from taichi_fibre.engine import aot; aot.ensure_built()"],
+                         env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True, timeout=600)
+    assert err.returncode == 0, err.stderr
+    assert err.stderr.strip() == (f"{NOTICE.format(path=parent / key)}an interrupted build left {stray.name}); "
+                                  "rebuilt")
+    assert aot.verify(parent / key)[0] is None
+    assert not stray.exists() and not old.exists()
+    assert young.exists() and mine.exists()
+    assert not [p for p in parent.iterdir() if p.name.startswith(aot.BUILD_PREFIX) and key in p.name]
+
+
+@pytest.mark.parametrize("start", ["empty", "corrupt"])
+def test_two_processes_building_at_once_both_end_with_a_valid_module(tmp_path, start, pristine):
+    env = {**os.environ, "TAICHI_FIBRE_CACHE": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    folder = tmp_path / "kernels" / pristine.name
+    if start == "corrupt":
+        shutil.copytree(pristine, folder)
+        _truncate(folder, "metadata.tcb")
+    code = "from taichi_fibre.engine import aot; print(aot.load().kernel('energies') and aot.ensure_built())"
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (stdout, stderr) in zip(procs, outs):
+        assert p.returncode == 0, stderr
+        assert stdout.strip() == str(folder)
+    assert aot.verify(folder)[0] is None
+    notices = [ln for _, e in outs for ln in e.splitlines() if ln.startswith("taichi-fibre:")]
+    assert len(notices) == (1 if start == "corrupt" else 0)  # one repairs it, the other finds it whole
+    assert not [p for p in folder.parent.iterdir() if p.name.startswith(aot.BUILD_PREFIX)]

@@ -58,8 +58,8 @@ def guarded(fn):
             return fn(*args, **kwargs)
         except FibreError as exc:
             _fail(str(exc), exc.exit_code)
-        except BackendError as exc:
-            _fail(str(exc), 2)
+        except BackendError as exc:  # names the option at fault, e.g. "--arch: ..."
+            _fail(f"{exc.option}: {exc}" if getattr(exc, "option", None) else str(exc), 2)
         except DivergedError as exc:
             _fail(str(exc), 3)
         except (KeyboardInterrupt, Interrupted):

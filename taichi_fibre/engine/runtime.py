@@ -6,14 +6,24 @@ no silent fallback, and the arch actually obtained is reported.
 from __future__ import annotations
 
 import contextlib
+import os
+import re
 import sys
+import tempfile
 from dataclasses import dataclass
 
 _STATE: dict[str, object] = {}
 
 
 class BackendError(RuntimeError):
-    """The requested Taichi backend is not available on this machine."""
+    """The requested Taichi backend is not available on this machine.
+
+    ``option`` names the setting at fault ("--arch"), for a command line to show.
+    """
+
+    def __init__(self, message: str, option: str | None = None):
+        super().__init__(message)
+        self.option = option
 
 
 @dataclass(frozen=True)
@@ -25,6 +35,7 @@ class Runtime:
 
 
 BACKENDS = ("auto", "aot", "jit")
+ARCHS = ("cpu", "cuda", "vulkan", "metal", "gpu")
 
 
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, backend: str = "auto") -> Runtime:
@@ -58,16 +69,20 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
             if backend == "aot":
                 raise BackendError(str(exc)) from None
             print(f"taichi-fibre: {exc}; using Taichi's Python front end", file=sys.stderr)
+    if arch not in ARCHS:
+        raise BackendError(f"unknown arch {arch!r}; choose one of {', '.join(ARCHS)}", option="--arch")
     import taichi as ti
 
-    archs = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal, "gpu": ti.gpu}
-    if arch not in archs:
-        raise BackendError(f"unknown arch {arch!r}; choose one of {', '.join(archs)}")
+    # "gpu" is the first of these that works. Not Taichi's own list: it goes on to OpenGL,
+    # whose probe crashes the process on a machine without a display.
+    archs = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal,
+             "gpu": [ti.cuda, ti.metal, ti.vulkan]}
     kwargs: dict[str, object] = {}
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
+    log = _Log()
     try:
-        with contextlib.redirect_stdout(sys.stderr):  # "[Taichi] Starting on arch=..." goes to stderr
+        with _taichi_log(log), contextlib.redirect_stdout(sys.stderr):  # "[Taichi] Starting on arch=..."
             ti.init(
                 arch=archs[arch],
                 default_fp=ti.f64,
@@ -82,11 +97,62 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
                 **kwargs,
             )
     except Exception as exc:  # Taichi raises a plain RuntimeError when the arch is missing
-        raise BackendError(f"Taichi backend {arch!r} is not available here: {exc}") from None
+        why = _last_log_line(log.text) or ("" if str(exc).startswith("Arch=") else str(exc))
+        if arch == "gpu":
+            why = "none of cuda, metal, vulkan works"
+        raise BackendError(f"Taichi backend {arch!r} is not available on this machine" + (f" ({why})" if why else ""),
+                           option="--arch") from None
+    log.replay()
     got = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     if arch != "gpu" and got != ("x64" if arch == "cpu" else arch) and not (arch == "cpu" and got == "arm64"):
-        raise BackendError(f"asked for Taichi backend {arch!r} but got {got!r}")
+        raise BackendError(f"asked for Taichi backend {arch!r} but got {got!r}", option="--arch")
     return _remember(wanted, Runtime(arch=got, precision=precision, threads=threads, backend="jit"))
+
+
+class _Log:
+    """What Taichi logged while held: ``text``, and ``replay`` to show it after all."""
+
+    text = ""
+
+    def replay(self) -> None:
+        if self.text:
+            sys.stderr.write(self.text)
+            sys.stderr.flush()
+
+
+@contextlib.contextmanager
+def _taichi_log(log: _Log):
+    """Hold what is written to file descriptor 2 (Taichi's C++ log, and Python's stderr) meanwhile.
+
+    A failed ``ti.init`` then makes one line, not a log line and an error.
+    """
+    with contextlib.suppress(ValueError, OSError):
+        sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no descriptor 2: nothing to hold
+        yield log
+        return
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            yield log
+        finally:
+            with contextlib.suppress(ValueError, OSError):
+                sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.seek(0)
+            log.text = held.read().decode(errors="replace")
+
+
+_LOG_PREFIX = re.compile(r"^\[[A-Z] [^\]]*\] (\[[^\]]*\] )?")
+
+
+def _last_log_line(text: str) -> str:
+    """The last of Taichi's log lines, without its level, time and source location."""
+    lines = [_LOG_PREFIX.sub("", ln).strip() for ln in text.splitlines() if ln.strip()]
+    return lines[-1].rstrip(".") if lines else ""
 
 
 def _uses_aot(arch: str, threads: int | None, backend: str) -> bool:

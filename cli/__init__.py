@@ -6,18 +6,114 @@ ENGINE_COMMANDS = ("run", "calibrate", "sweep", "reproduce", "population", "anim
 
 
 def main() -> None:
-    """Entry point: start loading the engine's kernels, then import and run the Typer app."""
-    _preload(sys.argv[1:])
+    """Entry point: start loading the engine's kernels, then import and run the Typer app.
+
+    Every refusal is one line on stderr, ``error: ...``: click's usage errors
+    (exit 2) as well as the commands' own; Ctrl-C anywhere exits 130.
+    """
+    try:
+        code = _run(sys.argv[1:])
+        _wait_for_preload()  # here, where Ctrl-C is still caught, not at interpreter exit
+    except KeyboardInterrupt:
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C while exiting makes no traceback
+        _error("interrupted")
+        code = 130
+    sys.exit(code)
+
+
+def _run(args: list[str]) -> int:
+    """Parse ``args`` and run the command; its exit code.
+
+    The Typer app's click command is run directly rather than by ``app()``:
+    that would print usage errors as a box of several lines and turn Ctrl-C
+    into a silent exit 130.
+    """
+    import errno
+
+    _preload(args)
+    import typer
+
     from .app import app
 
-    app()
+    # click's exceptions, or those of the copy of click that Typer >= 0.22 ships
+    errors = sys.modules[typer.BadParameter.__module__]
+    utils = sys.modules[typer.echo.__module__]
+    no_args = getattr(errors, "NoArgsIsHelpError", ())
+    command = typer.main.get_command(app)
+    try:
+        with command.make_context("fibre", list(args)) as ctx:
+            command.invoke(ctx)
+        return 0
+    except typer.Exit as exc:  # typer.Exit(code) of a command, --help
+        return exc.exit_code
+    except no_args as exc:  # plain ``fibre``: the help (Typer's rich help has printed it already)
+        if exc.format_message():
+            typer.echo(exc.format_message())
+        return exc.exit_code
+    except errors.UsageError as exc:  # unknown option or command, missing argument, bad value
+        where = exc.ctx.command_path if exc.ctx is not None else "fibre"
+        _error(f"{_sentence(exc.format_message())}; see '{where} --help'")
+        return 2
+    except errors.ClickException as exc:
+        _error(_sentence(exc.format_message()))
+        return 2
+    except typer.Abort as exc:  # Ctrl-C or the end of the input at a prompt
+        if isinstance(exc.__context__, EOFError):
+            _error("no answer: the input ended at a prompt")
+            return 2
+        _error("interrupted")
+        return 130
+    except EOFError:
+        _error("no answer: the input ended at a prompt")
+        return 2
+    except OSError as exc:
+        if exc.errno != errno.EPIPE:
+            raise
+        # stdout closed by its reader (``fibre ... | head``): no more output, as click does
+        sys.stdout = utils.PacifyFlushWrapper(sys.stdout)
+        sys.stderr = utils.PacifyFlushWrapper(sys.stderr)
+        return 1
+
+
+def _sentence(message: str) -> str:
+    """Click's message as one line in the house style: lower case first, no full stop."""
+    text = " ".join(line.strip() for line in message.splitlines() if line.strip()).rstrip(".")
+    if len(text) > 1 and text[0].isupper() and text[1].islower():
+        text = text[0].lower() + text[1:]
+    return text
+
+
+def _error(message: str) -> None:
+    """``error: message``, one line on stderr, like the commands' own refusals."""
+    try:
+        from rich.markup import escape
+
+        from .render import err_console
+    except Exception:  # interrupted before rich was imported, or it is broken: plain text
+        sys.stderr.write(f"error: {message}\n")
+        sys.stderr.flush()
+        return
+    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+
+
+def _wait_for_preload() -> None:
+    """Wait for a kernel preload the command did not use (its thread is not a daemon)."""
+    mod = sys.modules.get("taichi_fibre.engine.aot")
+    thread = getattr(mod, "_PRELOAD", {}).get("thread") if mod is not None else None
+    if thread is not None:
+        thread.join()
 
 
 def _preload(args: list[str]) -> None:
     """Load the AOT kernels in the background while Typer, rich and the input are read.
 
     Only for an engine command on the CPU with all cores (what ``runtime.init``
-    will then ask for); anything else loads nothing here.
+    will then ask for); anything else loads nothing here. The module is
+    verified before the C API sees it, so a corrupt kernel cache cannot
+    crash a command, whatever its input; and a preload that cannot even
+    start is left to the command's own ``runtime.init`` to report.
     """
     names = [a.split("=")[0] for a in args]
     words = [a for a in args if not a.startswith("-")]
@@ -28,6 +124,9 @@ def _preload(args: list[str]) -> None:
         arch = args[k].split("=", 1)[1] if "=" in args[k] else (args[k + 1:k + 2] or [""])[0]
         if arch != "cpu":
             return
-    from taichi_fibre.engine import runtime
+    try:
+        from taichi_fibre.engine import runtime
 
-    runtime.preload()
+        runtime.preload()
+    except Exception:  # an optimisation only: init() meets the same problem and says so
+        return

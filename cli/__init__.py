@@ -9,17 +9,21 @@ def main() -> None:
     """Entry point: start loading the engine's kernels, then import and run the Typer app.
 
     Every refusal is one line on stderr, ``error: ...``: click's usage errors
-    (exit 2) as well as the commands' own; Ctrl-C anywhere exits 130.
+    (exit 2) as well as the commands' own; Ctrl-C anywhere exits 130, SIGTERM 143.
     """
+    from taichi_fibre import signals
+
+    signals.install()  # SIGTERM interrupts like Ctrl-C: finished work is kept, exit 143
     try:
         code = _run(sys.argv[1:])
         _wait_for_preload()  # here, where Ctrl-C is still caught, not at interpreter exit
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         import signal
 
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C while exiting makes no traceback
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         _error("interrupted")
-        code = 130
+        code = signals.exit_code(exc)
     sys.exit(code)
 
 

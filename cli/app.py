@@ -710,15 +710,17 @@ def animate(
     threads: ThreadsOpt = None,
 ):
     """Render a virtual test: the fibre stretching and breaking, bonds coloured by stress."""
+    from taichi_fibre import folders
     from taichi_fibre.animate import Frames, render as render_animation
     from taichi_fibre.runner import prepare_all, run_batch
     from taichi_fibre.scenario import load_scenario
 
     scn = load_scenario(scenario, set_ or [])
-    if out.exists() and not force:
-        _fail(f"{out}: exists; use --force to overwrite it", 2)
     if out.suffix not in (".gif", ".mp4"):
         _fail(f"{out}: the animation must be a .gif or .mp4 file", 2)
+    if out.exists() and not (force and out.is_file()):
+        _fail(f"{out}: exists; use --force to replace it", 2)
+    folders.check_writable(out)
     p = prepare_all([scn], [str(scenario)])[0]
     _init(arch, threads)
     shots = Frames(pos0=p.specimen.pos.copy())

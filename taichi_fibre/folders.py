@@ -367,5 +367,5 @@ def check_writable(path: Path) -> None:
     """Refuse (exit 2) a file's folder that cannot be written, before any work."""
     folder = Path(path).parent
     probe = next((p for p in [folder, *folder.parents] if p.exists()), None)
-    if probe is None or not os.access(probe, os.W_OK | os.X_OK):
-        raise FibreError(f"{path}: cannot be written ({probe} is not writable)")
+    if probe is None or not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise FibreError(f"{path}: cannot be written ({probe} is not a writable folder)")

@@ -1,8 +1,12 @@
 """Quantities at the boundary: strings with units in, SI floats out.
 
-YAML and the command line take "25 mm", "2 mm/min", "358 MPa" or plain SI
-numbers (PyYAML reads ``1.02e10`` as a string; it is accepted as a number).
-The common units (SI prefixes of m, g, s, N, Pa, J and min, h) are read by
+YAML and the command line take "25 mm", "2 mm/min", "358 MPa": a number
+then a unit. Plain numbers are SI, for the Python API; text (YAML files,
+command-line strings) must carry a unit for a dimensional value, which the
+scenario checks with ``unitless`` and ``missing_unit`` (PyYAML reads
+``1.02e10`` as a string, so a numeric string counts as a plain number too).
+A dimensionless quantity ("25 percent") or a malformed one ("2 5 mm") is
+refused for any kind. The common units (SI prefixes of m, g, s, N, Pa, J and min, h) are read by
 a small parser here; anything else goes to pint, imported only then, which
 also writes the error message for a unit of the wrong kind. Importing pint
 costs a quarter of a second, about half of a short run's start-up.
@@ -24,6 +28,10 @@ KINDS: dict[str, tuple[str, str]] = {
     "time": ("s", "5e-8 s"),
     "mass": ("kg", "3.5 mg"),
 }
+
+# The unit each kind is usually written in: the hint for a number without one.
+DISPLAY: dict[str, str] = {"length": "mm", "velocity": "mm/min", "pressure": "MPa", "density": "kg/m^3",
+                           "force": "N", "torque": "N m", "time": "s", "mass": "mg"}
 
 
 # Dimensions as exponents of (m, kg, s), and the common units' SI factors.
@@ -98,26 +106,54 @@ def to_si(value: object, kind: str) -> float:
 
 
 def _parse_with_units(text: str, kind: str, si_unit: str, example: str) -> float:
+    """A number then a unit pint knows (the unit alone is parsed, so "2 5 mm" is no quantity)."""
     import pint
 
+    m = _NUMBER.match(text)
+    unit_text = text[m.end():].strip() if m else ""
+    if m is None or not unit_text or unit_text[0] in "0123456789+-.":
+        raise UnitError(f"cannot read {text!r} as a {kind}: write a number then a unit, e.g. '{example}'")
     ureg = registry()
     try:
-        quantity = ureg.Quantity(text)
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError) as exc:
+        unit = ureg.parse_units(unit_text)
+    except pint.errors.UndefinedUnitError as exc:
         raise UnitError(f"cannot read {text!r} as a {kind} (e.g. '{example}'): {exc}") from None
     except Exception:
         raise UnitError(f"cannot read {text!r} as a {kind} (e.g. '{example}')") from None
-    if not isinstance(quantity, ureg.Quantity):
-        return float(quantity)
-    if quantity.dimensionless:
-        # "1.02e10" style plain number with no unit: SI
-        return float(quantity.to("dimensionless").magnitude)
+    if unit.dimensionless:
+        raise UnitError(f"{text!r} is dimensionless, not a {kind} (e.g. '{example}')")
     try:
-        return float(quantity.to(si_unit).magnitude)
+        return float(ureg.Quantity(float(m.group(1)), unit).to(si_unit).magnitude)
     except pint.errors.DimensionalityError:
-        raise UnitError(
-            f"{text!r} is not a {kind}: its unit is {quantity.units:~} (e.g. '{example}')"
-        ) from None
+        raise UnitError(f"{text!r} is not a {kind}: its unit is {unit:~} (e.g. '{example}')") from None
+
+
+def unitless(value: object) -> str | None:
+    """The text of ``value`` if it is a plain finite number (or a numeric string), else None."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return str(value) if math.isfinite(value) else None
+    if isinstance(value, str):
+        text = value.strip()
+        try:
+            number = float(text)
+        except ValueError:
+            return None
+        return text if math.isfinite(number) else None
+    return None
+
+
+def missing_unit(text: str, kind: str) -> str:
+    """The error for a plain number given as text where a ``kind`` belongs, with a hint.
+
+    The hint is the number in the kind's display unit (mm, MPa, mm/min ...);
+    a pressure of 1e5 or more is hinted in Pa (1e5 MPa is beyond any fibre).
+    """
+    unit = DISPLAY[kind]
+    if kind == "pressure" and abs(float(text)) >= 1e5:
+        unit = "Pa"
+    return f"{text} has no unit; a {kind} needs one: {text} {unit}?"
 
 
 def format_si(value: float, unit: str) -> str:

@@ -42,3 +42,46 @@ def test_fast_reader_declines(text, kind):
 def test_wrong_kind_is_an_error_naming_the_unit():
     with pytest.raises(units.UnitError, match="is not a pressure"):
         units.to_si("25 mm", "pressure")
+
+
+@pytest.mark.parametrize("text,kind,message", [
+    ("25 percent", "length", "is dimensionless"),
+    ("25 %", "length", "is dimensionless"),
+    ("3 m/m", "length", "is dimensionless"),
+    ("2 5 mm", "length", "cannot read '2 5 mm'"),
+    ("2 1 mm", "length", "cannot read"),
+    ("mm", "length", "cannot read 'mm'"),
+    ("25 mm mm", "length", "is not a length"),
+    ("1e999 mm", "length", "must be finite"),
+])
+def test_dimensionless_and_malformed_quantities_are_refused(text, kind, message):
+    with pytest.raises(units.UnitError, match=message):
+        units.to_si(text, kind)
+
+
+def test_pint_still_reads_units_outside_the_table():
+    assert units.to_si("0.34 millimeter", "length") == pytest.approx(0.34e-3, rel=1e-15)
+    assert units.to_si("2 inch", "length") == pytest.approx(0.0508, rel=1e-15)
+
+
+@pytest.mark.parametrize("value,text", [(25, "25"), (0.34, "0.34"), ("1.02e10", "1.02e10"), (" 7 ", "7"),
+                                        ("25 mm", None), (True, None), (float("nan"), None), ("inf", None),
+                                        (None, None), ([1], None)])
+def test_unitless_finds_plain_numbers(value, text):
+    assert units.unitless(value) == text
+
+
+@pytest.mark.parametrize("text,kind,hint", [
+    ("25", "length", "25 mm?"), ("2", "velocity", "2 mm/min?"), ("358", "pressure", "358 MPa?"),
+    ("1.02e10", "pressure", "1.02e10 Pa?"), ("1480", "density", "1480 kg/m^3?"), ("1e-4", "force", "1e-4 N?"),
+    ("1e-7", "torque", "1e-7 N m?"), ("5e-8", "time", "5e-8 s?"), ("3.5", "mass", "3.5 mg?"),
+])
+def test_missing_unit_hints_the_display_unit(text, kind, hint):
+    message = units.missing_unit(text, kind)
+    assert message == f"{text} has no unit; a {kind} needs one: {hint}"
+    assert units.to_si(hint.rstrip("?"), kind) > 0  # the hint itself reads
+
+
+def test_plain_numbers_stay_si_for_python():
+    assert units.to_si(0.025, "length") == 0.025
+    assert units.to_si("1.02e10", "pressure") == 1.02e10

@@ -312,11 +312,14 @@ def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
     if "=" not in text:
         raise ScenarioError(source, text, "expected PATH=VALUE, e.g. bond.modulus='1.05e10 Pa'")
     path, _, value = text.partition("=")
+    path = path.strip()
     try:
-        parsed = yaml.safe_load(value) if value.strip() else value
+        parsed = load_yaml_text(value) if value.strip() else value
+    except YAMLRefused as exc:
+        raise ScenarioError(source, f"{path}.{exc.field}" if exc.field else path, exc.problem) from None
     except yaml.YAMLError:
         parsed = value
-    return path.strip(), parsed
+    return path, parsed
 
 
 def _clean_loc(err) -> list[str]:
@@ -355,16 +358,100 @@ def validate(raw: Any, source: str) -> Scenario:
         raise ScenarioError(source, field, msg) from None
 
 
+MAX_FILE_BYTES = 10_000_000   # a scenario is a few hundred bytes; measured value lists fit easily
+MAX_ALIAS_NODES = 100_000     # nodes YAML aliases may add to a document (billion laughs)
+
+
+class YAMLRefused(Exception):
+    """YAML that parses but is refused: a duplicate key, aliases expanding too far."""
+
+    def __init__(self, field: str | None, problem: str):
+        super().__init__(f"{field}: {problem}" if field else problem)
+        self.field, self.problem = field, problem
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing duplicate keys and alias bombs before anything is built."""
+
+    def get_single_node(self):
+        node = super().get_single_node()
+        if node is not None:
+            self._inspect(node)
+        return node
+
+    def _inspect(self, root) -> None:
+        """Duplicate keys (with their dotted path), recursive aliases and the expanded size, on the node graph."""
+        size: dict[int, int] = {}
+        active: set[int] = set()
+        stack = [(root, False, "")]
+        while stack:
+            node, finished, where = stack.pop()
+            nid = id(node)
+            children = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
+                        else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
+            if finished:
+                active.discard(nid)
+                size[nid] = 1 + sum(size[id(c)] for c in children)
+                continue
+            if nid in size:
+                continue
+            if nid in active:
+                raise YAMLRefused(where or None, "a recursive YAML alias (a node containing itself)")
+            active.add(nid)
+            stack.append((node, True, where))
+            if isinstance(node, yaml.MappingNode):
+                seen = set()
+                for key_node, value_node in node.value:
+                    merge = key_node.tag == "tag:yaml.org,2002:merge"  # '<<: *base' may repeat keys
+                    key = self.construct_object(key_node) if isinstance(key_node, yaml.ScalarNode) and not merge else None
+                    name = repr(key) if not isinstance(key, str) or not key.isprintable() else key
+                    label = where if merge else f"{where}.{name}" if where else name
+                    try:
+                        duplicate = key is not None and key in seen
+                        seen.add(key)
+                    except TypeError:
+                        duplicate = False
+                    if duplicate:
+                        mark = key_node.start_mark
+                        raise YAMLRefused(label, f"duplicate key (line {mark.line + 1}, column {mark.column + 1})")
+                    stack.append((key_node, False, label))
+                    stack.append((value_node, False, label))
+            elif isinstance(node, yaml.SequenceNode):
+                stack.extend((c, False, f"{where}.{i}" if where else str(i)) for i, c in enumerate(node.value))
+        if size[id(root)] - len(size) > MAX_ALIAS_NODES:
+            raise YAMLRefused(None, f"YAML aliases would expand the document to {size[id(root)]:.3g} nodes "
+                                    f"(at most {MAX_ALIAS_NODES} more than written); refused before expanding")
+
+
+def load_yaml_text(text: str) -> Any:
+    """``yaml.safe_load`` refusing duplicate keys and alias bombs (``YAMLRefused``)."""
+    loader = _Loader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
 def read_yaml(path: str | Path) -> Any:
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ScenarioError(str(path), None, f"file is over {MAX_FILE_BYTES // 1_000_000} MB; not read")
+        with path.open("rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise ScenarioError(str(path), None, f"file is over {MAX_FILE_BYTES // 1_000_000} MB; not read")
+        text = data.decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError(str(path), None, "file not found") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # a folder, no permission, not UTF-8, a bad path
         raise ScenarioError(str(path), None, f"cannot read: {exc.__class__.__name__}") from None
     try:
-        return yaml.safe_load(text)
+        return load_yaml_text(text)
+    except YAMLRefused as exc:
+        raise ScenarioError(str(path), exc.field, exc.problem) from None
+    except RecursionError:
+        raise ScenarioError(str(path), None, "invalid YAML: nested too deeply") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""

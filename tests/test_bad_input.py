@@ -81,6 +81,16 @@ CASES = [
     ("empty-file", "", "mapping"),
     ("yaml-tab-indent", "name: x\nfibre:\n\tlength: 25 mm\n", "invalid YAML"),
     ("yaml-duplicate-colon", "name: x: y\n", "invalid YAML"),
+    # duplicate keys, at any depth (PyYAML would keep the last silently)
+    ("duplicate-key-top", yaml.safe_dump(UNRETTED) + "name: other\n", "name: duplicate key (line"),
+    ("duplicate-key-nested", yaml.safe_dump(UNRETTED).replace("  length: 25 mm\n", "  length: 25 mm\n  length: 30 mm\n"),
+     "fibre.length: duplicate key (line"),
+    ("duplicate-key-flow", "name: x\nfibre: {diameter: {distribution: normal, mean: 1 mm, mean: 2 mm}}\n",
+     "fibre.diameter.mean: duplicate key"),
+    # YAML aliases: refused before expanding
+    ("billion-laughs", "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n"
+     + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 10)), "aliases would expand"),
+    ("recursive-alias", "name: &n [*n]\n", "recursive YAML alias"),
 ]
 
 
@@ -115,6 +125,7 @@ def test_corpus_is_large():
     (["--set", "fibre.length=12 kg"], "fibre.length"),
     (["--set", "solver.damping=2"], "solver.damping"),
     (["--threads", "0"], "--threads"),
+    (["--set", "fibre.diameter={mean: 1 mm, mean: 2 mm}"], "fibre.diameter.mean: duplicate key"),
 ])
 def test_bad_command_lines(args, expected, tmp_path):
     from conftest import SCENARIOS
@@ -134,3 +145,48 @@ def test_bad_override_path(tmp_path):
     assert r.exit_code == 2
     assert "bond.modulos: no such parameter (did you mean 'modulus'?)" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def one_line(r):
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.output, r.output
+    return lines[0]
+
+
+def test_file_over_10_mb_is_not_read(tmp_path, monkeypatch):
+    import taichi_fibre.scenario as S
+
+    path = tmp_path / "big.yaml"
+    path.write_text(yaml.safe_dump(UNRETTED) + "#" * (S.MAX_FILE_BYTES + 1) + "\n")
+    read = []
+    monkeypatch.setattr(S, "load_yaml_text", lambda text: read.append(text))
+    r = runner.invoke(app, ["show", str(path)])
+    assert r.exit_code == 2
+    assert "file is over 10 MB" in one_line(r)
+    assert read == []
+
+
+def test_a_stream_without_size_is_not_read_past_the_limit(tmp_path, monkeypatch):
+    """A pipe has no size to check first: it is read up to the limit and refused."""
+    import os
+    import threading
+
+    import taichi_fibre.scenario as S
+
+    monkeypatch.setattr(S, "MAX_FILE_BYTES", 1000)
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+
+    def write():
+        try:
+            with open(fifo, "w") as fh:
+                fh.write("# " + "x" * 3000 + "\n")
+        except BrokenPipeError:
+            pass
+
+    writer = threading.Thread(target=write, daemon=True)
+    writer.start()
+    r = runner.invoke(app, ["show", str(fifo)])
+    writer.join(timeout=5)
+    assert r.exit_code == 2
+    assert "file is over" in one_line(r)

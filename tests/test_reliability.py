@@ -117,8 +117,8 @@ def test_random_documents_never_crash_the_loader(doc, tmp_path_factory):
     path.write_text(yaml.safe_dump(doc))
     try:
         load_scenario(path)
-    except FibreError:
-        pass
+    except FibreError as exc:
+        assert "\n" not in str(exc)
 
 
 fields = st.sampled_from([("fibre", "length"), ("fibre", "diameter"), ("bond", "modulus"),
@@ -137,5 +137,17 @@ def test_random_values_in_a_valid_scenario_never_crash(field, value, tmp_path_fa
     path.write_text(yaml.safe_dump(raw))
     try:
         load_scenario(path)
-    except FibreError:
-        pass
+    except FibreError as exc:
+        assert "\n" not in str(exc)
+
+
+@settings(max_examples=100, deadline=None)
+@given(text=st.text(alphabet="ab:{}[],&*!<'\"- \n0123456789.mx", max_size=60))
+def test_random_yaml_text_never_crashes_the_loader(text, tmp_path_factory):
+    """Aliases, anchors, merge keys and duplicate keys in any arrangement: a scenario or one FibreError."""
+    path = tmp_path_factory.mktemp("fuzz") / "s.yaml"
+    path.write_text(text)
+    try:
+        load_scenario(path, ["name=x"])
+    except FibreError as exc:
+        assert "\n" not in str(exc)

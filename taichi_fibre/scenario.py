@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 import yaml
@@ -28,12 +29,24 @@ class QuantityKind:
     kind: str
 
 
+# Magnitudes a quantity may have (SI, zero aside), many decades beyond any fibre test: past
+# them the derived masses, stiffnesses and steps leave floating point (1/mass overflows ...).
+RANGES = {"length": (1e-9, 1e6), "velocity": (1e-15, 1e4), "pressure": (1e-3, 1e15), "density": (1e-3, 1e6),
+          "force": (1e-18, 1e9), "torque": (1e-27, 1e9), "time": (1e-18, 1e6)}
+
+
 def _quantity(kind: str):
+    lo, hi = RANGES[kind]
+
     def parse(value: Any) -> float:
         try:
-            return units.to_si(value, kind)
+            v = units.to_si(value, kind)
         except units.UnitError as exc:
             raise ValueError(str(exc)) from None
+        if v != 0 and not lo <= abs(v) <= hi:
+            raise ValueError(f"{value!r} is outside the magnitudes this model takes for a {kind} "
+                             f"({lo:g} to {hi:g} {units.KINDS[kind][0]})")
+        return v
 
     return Annotated[float, BeforeValidator(parse), QuantityKind(kind)]
 
@@ -47,8 +60,23 @@ Torque = _quantity("torque")
 Time = _quantity("time")
 
 
+def _not_bool(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError(f"expected a number, got a boolean ({value})")
+    return value
+
+
+# Plain numbers: YAML's true/yes are no numbers (pydantic would read them as 1).
+Number = Annotated[float, BeforeValidator(_not_bool)]
+Integer = Annotated[int, BeforeValidator(_not_bool)]
+
+MAX_STEPS = 2_000_000_000  # step counts: the kernels count steps in int32
+MAX_SEED = 2**32 - 1       # numpy seeds: 0 .. 2**32 - 1
+_NAME = re.compile(r"[A-Za-z0-9_+-]([A-Za-z0-9_.+-]*[A-Za-z0-9_+-])?")
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True)
+    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True, allow_inf_nan=False)
 
 
 def _distribution(kind: str, quantity):
@@ -106,19 +134,19 @@ class Interface(_Strict):
     """Bonds joining neighbouring strands of a bundle, ball to ball across."""
 
     modulus: Pressure = Field(gt=0)
-    stiffness_ratio: float = Field(1.0, gt=0)
+    stiffness_ratio: Number = Field(1.0, gt=0)
     tensile_strength: Pressure = Field(gt=0)
     shear_strength: Pressure = Field(gt=0)
-    radius_multiplier: float = Field(0.5, gt=0, le=1)
+    radius_multiplier: Number = Field(0.5, gt=0, le=1)
 
 
 class Fibre(_Strict):
     length: Length = Field(gt=0, description="fibre length l [m]")
     diameter: Union[Length, LengthDistribution] = Field(description="fibre (strand) and ball diameter D [m]")
     density: Density = Field(1480.0, gt=0, description="fibre particle density [kg/m^3]")
-    direction: tuple[float, float, float] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
+    direction: tuple[Number, Number, Number] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
     crimp: Crimp | None = None
-    strands: int = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
+    strands: Integer = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
 
     @field_validator("diameter")
     @classmethod
@@ -131,6 +159,18 @@ class Fibre(_Strict):
             raise ValueError(f"diameter ({d * 1e3:g} mm) must be smaller than length ({length * 1e3:g} mm)")
         return diameter
 
+    @field_validator("crimp")
+    @classmethod
+    def _sampled_crimp(cls, crimp, info: ValidationInfo):
+        length = info.data.get("length")
+        if crimp is not None and crimp.amplitude > crimp.wavelength:
+            raise ValueError(f"the amplitude ({crimp.amplitude * 1e3:g} mm) must not exceed the wavelength "
+                             f"({crimp.wavelength * 1e3:g} mm)")
+        if crimp is not None and length is not None and crimp.wavelength < length / 1000:
+            raise ValueError(f"the wavelength ({crimp.wavelength * 1e3:g} mm) must be at least a thousandth "
+                             f"of the length ({length * 1e3:g} mm)")
+        return crimp
+
     @field_validator("direction")
     @classmethod
     def _non_zero(cls, direction):
@@ -141,17 +181,17 @@ class Fibre(_Strict):
 
 class Ball(_Strict):
     modulus: Pressure = Field(1.25e7, gt=0, description="ball modulus E_c [Pa]; kn = 4 R E_c")
-    stiffness_ratio: float = Field(1.0, gt=0, description="kn/ks of the ball contact")
-    friction: float = Field(1.0, ge=0, description="ball friction coefficient")
+    stiffness_ratio: Number = Field(1.0, gt=0, description="kn/ks of the ball contact")
+    friction: Number = Field(1.0, ge=0, description="ball friction coefficient")
 
 
 class Bond(_Strict):
     modulus: Union[Pressure, PressureDistribution] = Field(description="bond modulus E_bar [Pa]; kn_bar = E_bar / L")
-    stiffness_ratio: float = Field(1.0, gt=0, description="kn_bar/ks_bar")
+    stiffness_ratio: Number = Field(1.0, gt=0, description="kn_bar/ks_bar")
     tensile_strength: Union[Pressure, PressureDistribution] = Field(description="sigma_c [Pa] (Weibull scale when weibull_modulus is set)")
     shear_strength: Pressure = Field(gt=0, description="tau_c [Pa]")
-    radius_multiplier: float = Field(1.0, gt=0, description="lambda: bond radius = lambda R")
-    weibull_modulus: float | None = Field(None, gt=0, description="per-bond strength scatter: Weibull modulus m")
+    radius_multiplier: Number = Field(1.0, gt=0, description="lambda: bond radius = lambda R")
+    weibull_modulus: Number | None = Field(None, gt=0, description="per-bond strength scatter: Weibull modulus m")
 
     @field_validator("modulus", "tensile_strength")
     @classmethod
@@ -166,7 +206,7 @@ class Test(_Strict):
     pull_velocity: Velocity = Field(2.0e-3 / 60.0, gt=0, description="grip velocity [m/s]")
     stop: Literal["first_break", "target_stress", "load_drop"] = "first_break"
     target_stress: Pressure | None = Field(None, gt=0, description="stress that ends a target_stress test [Pa]")
-    load_drop: float = Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")
+    load_drop: Number = Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")
     tip_force: Force | None = Field(None, description="cantilever: transverse force at the free end [N]")
     end_torque: Torque | None = Field(None, description="torsion: torque about the axis at the free end [N m]")
 
@@ -189,16 +229,16 @@ class Test(_Strict):
 
 
 class Solver(_Strict):
-    damping: float = Field(0.7, ge=0, lt=1, description="PFC local damping alpha")
-    timestep_safety: float = Field(0.8, gt=0, le=1, description="dt = safety * critical step")
+    damping: Number = Field(0.7, ge=0, lt=1, description="PFC local damping alpha")
+    timestep_safety: Number = Field(0.8, gt=0, le=1, description="dt = safety * critical step")
     timestep: Union[Literal["auto"], Time] = Field("auto", description="'auto' or a step [s] below the critical one")
-    speedup: Union[Literal["auto"], float] = Field("auto", description="pull speed-up factor; 1 = the real speed")
-    quasi_static_ratio: float = Field(15.0, gt=0, description="auto speed-up: test time in axial wave transit times")
-    min_steps: int = Field(2000, ge=1, description="auto speed-up: at least this many steps to the expected end")
+    speedup: Union[Literal["auto"], Number] = Field("auto", description="pull speed-up factor; 1 = the real speed")
+    quasi_static_ratio: Number = Field(15.0, gt=0, description="auto speed-up: test time in axial wave transit times")
+    min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the expected end")
     affine_start: bool = Field(True, description="start with the steady affine velocity profile")
-    record_points: int = Field(400, ge=10, le=100_000, description="curve points recorded per test")
-    max_steps: int = Field(200_000_000, gt=0, description="hard cap on steps per test")
-    static_tolerance: float = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")
+    record_points: Integer = Field(400, ge=10, le=100_000, description="curve points recorded per test")
+    max_steps: Integer = Field(200_000_000, gt=0, le=MAX_STEPS, description="hard cap on steps per test")
+    static_tolerance: Number = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")
 
     @field_validator("speedup")
     @classmethod
@@ -228,16 +268,16 @@ class Calibrate(_Strict):
         "elongation", description="elongation: one parameter at the measured stress; stress_and_elongation: "
                                   "bond.modulus and bond.tensile_strength with real breakage")
     measured: Measured
-    grid: list[Union[float, str]] | None = Field(None, description="candidate values (grid mode)")
-    bracket: tuple[Union[float, str], Union[float, str]] | None = None
-    tolerance_percent: float = Field(0.1, gt=0, description="solve mode: relative error to reach [%]")
-    candidates_per_round: int = Field(4, ge=1, le=64)
+    grid: list[Union[Number, str]] | None = Field(None, description="candidate values (grid mode)")
+    bracket: tuple[Union[Number, str], Union[Number, str]] | None = None
+    tolerance_percent: Number = Field(0.1, gt=0, description="solve mode: relative error to reach [%]")
+    candidates_per_round: Integer = Field(4, ge=1, le=64)
 
 
 class Scenario(_Strict):
-    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.+-]+$")
+    name: str = Field(max_length=200, description="a file-name-safe slug: results/<name>/")
     description: str = ""
-    seed: int = 0
+    seed: Integer = Field(0, ge=0, le=MAX_SEED)
     fibre: Fibre
     ball: Ball = Ball()
     bond: Bond
@@ -246,6 +286,14 @@ class Scenario(_Strict):
     interface: Interface | None = None
     calibrate: Calibrate | None = None
     sweep: dict[str, Any] | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _slug(cls, name):
+        if not _NAME.fullmatch(name) or ".." in name:
+            raise ValueError(f"must be a file-name-safe name: letters, digits, _, -, + and . (a dot neither "
+                             f"first nor last, no '..'; no '/'), got {name!r}")
+        return name
 
     @model_validator(mode="after")
     def _bundle(self):
@@ -334,6 +382,10 @@ def _format_error(exc: ValidationError) -> tuple[str, str]:
     # a union ('auto' or a quantity): the quantity's complaint says more than "should be 'auto'"
     if err["type"] == "literal_error":
         err = next((e for e in errors if _clean_loc(e) == loc and e["type"] != "literal_error"), err)
+    # a union given a mapping (a distribution): the model's complaint, not the plain value's
+    if err["type"] == "value_error" and isinstance(err.get("input"), dict):
+        err = next((e for e in errors if _clean_loc(e)[:len(loc)] == loc and len(_clean_loc(e)) > len(loc)), err)
+        loc = _clean_loc(err)
     field = ".".join(loc) or None
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden" and loc:

@@ -91,7 +91,43 @@ CASES = [
     ("billion-laughs", "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n"
      + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 10)), "aliases would expand"),
     ("recursive-alias", "name: &n [*n]\n", "recursive YAML alias"),
+    # booleans are no numbers
+    ("damping-bool", variant(setitem("solver", "damping", True)), "solver.damping: expected a number, got a boolean"),
+    ("strands-yes", "strands-yes", "fibre.strands: expected a number, got a boolean"),
+    ("record-points-bool", variant(setitem("solver", "record_points", False)), "solver.record_points: expected a number"),
+    ("seed-bool", variant(lambda r: r.update(seed=True)), "seed: expected a number"),
+    # quantities: a dimensionless value, malformed text, magnitudes out of reach
+    ("length-percent", variant(setitem("fibre", "length", "25 percent")), "fibre.length: '25 percent' is dimensionless"),
+    ("length-two-numbers", variant(setitem("fibre", "length", "2 5 mm")), "fibre.length: cannot read '2 5 mm'"),
+    ("length-unit-only", variant(setitem("fibre", "length", "mm")), "fibre.length: cannot read 'mm'"),
+    ("density-tiny", variant(setitem("fibre", "density", "1e-300 kg/m^3")), "fibre.density: '1e-300 kg/m^3' is outside"),
+    ("modulus-huge", variant(setitem("bond", "modulus", "1e300 Pa")), "bond.modulus: '1e300 Pa' is outside"),
+    ("crimp-amplitude-over-wavelength", variant(setitem("fibre", "crimp", {"amplitude": "2 mm", "wavelength": "1 mm"})),
+     "fibre.crimp: the amplitude (2 mm) must not exceed the wavelength"),
+    ("crimp-wavelength-too-short", variant(setitem("fibre", "crimp", {"amplitude": "1 um", "wavelength": "10 um"})),
+     "fibre.crimp: the wavelength (0.01 mm) must be at least a thousandth"),
+    # integers in range: numpy seeds, int32 step counters
+    ("seed-negative", variant(lambda r: r.update(seed=-1)), "seed: Input should be greater than or equal to 0"),
+    ("seed-too-large", variant(lambda r: r.update(seed=2**32)), "seed: Input should be less than or equal to 4294967295"),
+    ("strands-too-many", variant(setitem("fibre", "strands", 20)), "fibre.strands"),
+    ("record-points-too-many", variant(setitem("solver", "record_points", 100_001)), "solver.record_points"),
+    ("min-steps-too-many", variant(setitem("solver", "min_steps", 2_000_000_001)), "solver.min_steps: Input should be less"),
+    ("max-steps-past-int32", variant(setitem("solver", "max_steps", 2**31)), "solver.max_steps: Input should be less"),
+    # names: file-name-safe slugs (the results folder is results/<name>/)
+    ("name-dot-dot", variant(lambda r: r.update(name="..")), "name: must be a file-name-safe name"),
+    ("name-dot", variant(lambda r: r.update(name=".")), "name: must be a file-name-safe name"),
+    ("name-hidden", variant(lambda r: r.update(name=".hidden")), "name: must be a file-name-safe name"),
+    ("name-inner-dot-dot", variant(lambda r: r.update(name="a..b")), "name: must be a file-name-safe name"),
+    ("name-trailing-dot", variant(lambda r: r.update(name="x.")), "name: must be a file-name-safe name"),
+    ("name-backslash", variant(lambda r: r.update(name="a\\b")), "name: must be a file-name-safe name"),
+    ("name-too-long", variant(lambda r: r.update(name="x" * 201)), "name"),
 ]
+
+# documents whose text matters (YAML spellings a dict dump would not produce)
+TEXT = {
+    "strands-yes": yaml.safe_dump(UNRETTED).replace("fibre:\n", "fibre:\n  strands: yes\n"),
+}
+CASES = [(i, TEXT.get(doc, doc) if isinstance(doc, str) else doc, e) for i, doc, e in CASES]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
@@ -126,6 +162,10 @@ def test_corpus_is_large():
     (["--set", "solver.damping=2"], "solver.damping"),
     (["--threads", "0"], "--threads"),
     (["--set", "fibre.diameter={mean: 1 mm, mean: 2 mm}"], "fibre.diameter.mean: duplicate key"),
+    (["--set", "name=.."], "name: must be a file-name-safe name"),
+    (["--set", "name=../../x"], "name: must be a file-name-safe name"),
+    (["--set", "solver.max_steps=yes"], "solver.max_steps: expected a number, got a boolean"),
+    (["--set", "seed=-1"], "seed: Input should be greater than or equal to 0"),
 ])
 def test_bad_command_lines(args, expected, tmp_path):
     from conftest import SCENARIOS
@@ -151,6 +191,18 @@ def one_line(r):
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "Traceback" not in r.output, r.output
     return lines[0]
+
+
+def test_set_name_cannot_reach_outside_the_results_folder(tmp_path, monkeypatch):
+    """--set name=.. used to pass and the default results folder became results/.. (the working folder)."""
+    from conftest import SCENARIOS
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "keep.txt").write_text("mine")
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--set", "name=..", "--force"])
+    assert r.exit_code == 2
+    assert "name: must be a file-name-safe name" in one_line(r)
+    assert (tmp_path / "keep.txt").read_text() == "mine" and not (tmp_path / "results").exists()
 
 
 def test_file_over_10_mb_is_not_read(tmp_path, monkeypatch):

@@ -105,7 +105,8 @@ def test_ctrl_c_during_run_exits_130_and_writes_nothing(ctrl_c_after, tmp_path):
 
 
 values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
-                   st.text(max_size=12), st.sampled_from(["25 mm", "0 Pa", "1e10", "-3 mm/min", "nan m", "auto"]))
+                   st.text(max_size=12), st.sampled_from(["25 mm", "0 Pa", "1e10", "-3 mm/min", "nan m", "auto",
+                                                          "25 percent", "2 5 mm", "1e300 mm", "yes", "1e-300 Pa"]))
 documents = st.recursive(values, lambda c: st.one_of(st.lists(c, max_size=3),
                                                      st.dictionaries(st.text(max_size=8), c, max_size=4)), max_leaves=12)
 
@@ -123,7 +124,9 @@ def test_random_documents_never_crash_the_loader(doc, tmp_path_factory):
 
 fields = st.sampled_from([("fibre", "length"), ("fibre", "diameter"), ("bond", "modulus"),
                           ("bond", "tensile_strength"), ("solver", "damping"), ("test", "pull_velocity"),
-                          ("solver", "timestep"), ("fibre", "direction"), ("test", "stop")])
+                          ("solver", "timestep"), ("fibre", "direction"), ("test", "stop"), ("fibre", "strands"),
+                          ("fibre", "crimp"), ("solver", "max_steps"), ("solver", "record_points"),
+                          ("bond", "weibull_modulus"), ("test", "tip_force")])
 
 
 @settings(max_examples=150, deadline=None)

@@ -325,14 +325,31 @@ class Scenario(_Strict):
         return validate(raw, source)
 
 
+def _members(annotation) -> list:
+    """The alternatives of a field's type: Union/Optional flattened (Annotated kept)."""
+    if get_origin(annotation) is Union or type(annotation).__name__ == "UnionType":
+        return [m for arg in get_args(annotation) for m in _members(arg)]
+    return [annotation]
+
+
+def _section(annotation, next_key: str | None = None):
+    """The model class inside a field's type (a section, or a distribution), or None."""
+    models = [m for m in _members(annotation) if isinstance(m, type) and issubclass(m, BaseModel)]
+    return next((m for m in models if next_key in m.model_fields), models[0] if models else None)
+
+
 def _model_at(path: list[str]):
-    """The pydantic model class owning the last key of ``path`` (or None)."""
+    """The pydantic model class owning the last key of ``path`` (or None).
+
+    Walks optional sections (``interface``, ``calibrate``, ``fibre.crimp``) and
+    distributions (``fibre.diameter.sd``) too.
+    """
     model: Any = Scenario
-    for key in path[:-1]:
+    for i, key in enumerate(path[:-1]):
         field = model.model_fields.get(key)
-        if field is None or not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+        model = _section(field.annotation, path[i + 1]) if field is not None else None
+        if model is None:
             return None, key
-        model = field.annotation
     return model, path[-1]
 
 
@@ -346,11 +363,14 @@ def set_path(raw: dict, dotted: str, value: Any, source: str) -> None:
         suggestion = f" (did you mean '{hint[0]}'?)" if hint else ""
         raise ScenarioError(source, dotted, f"no such parameter{suggestion}")
     node = raw
-    for k in keys[:-1]:
+    for i, k in enumerate(keys[:-1]):
         child = node.get(k)
-        if not isinstance(child, dict):
-            child = {} if child is None else child
-            node[k] = child
+        if child is None:
+            child = node[k] = {}
+        elif not isinstance(child, dict):
+            parent = ".".join(keys[:i + 1])
+            raise ScenarioError(source, dotted, f"{parent} is {child!r}, not a section of fields; "
+                                                f"set {parent} as a whole (e.g. {parent}={{...}})")
         node = child
     node[keys[-1]] = value
 

@@ -3,6 +3,7 @@ run as one batch, with a least-squares line when one number varies."""
 from __future__ import annotations
 
 import itertools
+import re
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -80,10 +81,17 @@ def expand(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = F
     else:
         combos = list(itertools.product(*lists))
     points = []
+    names: set[str] = set()
     for combo in combos:
         overrides = dict(zip(paths, combo))
         scn = base.with_overrides(overrides, source)
-        scn = scn.with_overrides({"name": _point_name(base.name, paths, scn)}, source)
+        # a file-name-safe point name (a section value such as a crimp is written with '=' and ',')
+        name = re.sub(r"\.{2,}", ".", re.sub(r"[^A-Za-z0-9_.+-]", "", _point_name(base.name, paths, scn)))[:200]
+        name = name.rstrip(".") or base.name
+        if name in names:
+            name = f"{name[:190]}-{len(points)}"
+        names.add(name)
+        scn = scn.with_overrides({"name": name}, source)
         points.append(Point({p: float(get_path(scn, p)) for p in paths if _is_number(get_path(scn, p))}, scn))
     return points
 
@@ -178,7 +186,14 @@ def spec_from_scenario(scn: Scenario, source: str) -> tuple[list[tuple[str, list
         raise ScenarioError(source, "sweep.vary", "must map parameter paths to lists of values")
     pairs = []
     for path, values in vary.items():
+        if not isinstance(path, str):
+            raise ScenarioError(source, "sweep.vary", f"{path!r} is not a dotted parameter path such as fibre.length")
         if not isinstance(values, list) or not values:
             raise ScenarioError(source, f"sweep.vary.{path}", "must be a non-empty list of values")
         pairs.append((path, values))
-    return pairs, bool(block.get("zip", False)), block.get("outputs")
+    zip_, outputs = block.get("zip", False), block.get("outputs")
+    if not isinstance(zip_, bool):
+        raise ScenarioError(source, "sweep.zip", f"must be true or false, got {zip_!r}")
+    if outputs is not None and not (isinstance(outputs, list) and outputs and all(isinstance(o, str) for o in outputs)):
+        raise ScenarioError(source, "sweep.outputs", f"must be a non-empty list of result keys, got {outputs!r}")
+    return pairs, zip_, outputs

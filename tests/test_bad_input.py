@@ -164,6 +164,7 @@ def test_corpus_is_large():
     (["--set", "fibre.diameter={mean: 1 mm, mean: 2 mm}"], "fibre.diameter.mean: duplicate key"),
     (["--set", "name=.."], "name: must be a file-name-safe name"),
     (["--set", "name=../../x"], "name: must be a file-name-safe name"),
+    (["--set", "fibre.diameter.sd=0.05 mm"], "fibre.diameter is '0.34 mm', not a section of fields"),
     (["--set", "solver.max_steps=yes"], "solver.max_steps: expected a number, got a boolean"),
     (["--set", "seed=-1"], "seed: Input should be greater than or equal to 0"),
 ])
@@ -242,3 +243,16 @@ def test_a_stream_without_size_is_not_read_past_the_limit(tmp_path, monkeypatch)
     writer.join(timeout=5)
     assert r.exit_code == 2
     assert "file is over" in one_line(r)
+
+
+@pytest.mark.parametrize("block,expected", [
+    ({"vary": {1: ["1 mm"]}}, "sweep.vary: 1 is not a dotted parameter path"),
+    ({"vary": {"fibre.length": ["1 mm"]}, "zip": "maybe"}, "sweep.zip: must be true or false"),
+    ({"vary": {"fibre.length": ["1 mm"]}, "outputs": 5}, "sweep.outputs: must be a non-empty list"),
+])
+def test_sweep_block_shape(block, expected, tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({**UNRETTED, "sweep": block}))
+    r = runner.invoke(app, ["sweep", str(path), "--out", str(tmp_path / "s")])
+    assert r.exit_code == 2
+    assert expected in one_line(r)

@@ -535,7 +535,7 @@ def init(
 
     from taichi_fibre import reference
     from taichi_fibre.results import atomic_write
-    from taichi_fibre.scenario import validate
+    from taichi_fibre.scenario import require_units, validate
 
     presets = {}
     for fibre in ("unretted", "retted"):
@@ -560,7 +560,8 @@ def init(
             raw["bond"][key] = ask(text, raw["bond"][key])
     raw["test"]["pull_velocity"] = ask("pull velocity", raw["test"]["pull_velocity"])
     raw["test"]["stop"] = ask("stop rule (first_break, load_drop)", "first_break")
-    scn = validate(raw, "fibre init")  # refuse to write anything invalid
+    require_units(raw, "fibre init")  # typed text: '25' for a length is refused with the hint '25 mm?'
+    scn = validate(raw, "fibre init")  # refuse to write anything invalid (a bad name too: one line, exit 2)
     target = path or Path("scenarios") / f"{scn.name}.yaml"
     if target.exists() and not force:
         _fail(f"{target}: exists; use --force to overwrite it", 2)

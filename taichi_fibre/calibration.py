@@ -268,6 +268,10 @@ def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, fo
     kind = quantity_kind(spec.parameter)
 
     def si(v, field_name):
+        # text (the --grid option, a YAML string) must carry the unit; Python numbers are SI
+        text = units.unitless(v) if kind and isinstance(v, str) else None
+        if text is not None:
+            raise ScenarioError(source, field_name, units.missing_unit(text, kind))
         try:
             return units.to_si(v, kind) if kind else float(v)
         except (units.UnitError, ValueError) as exc:

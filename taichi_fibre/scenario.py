@@ -1,8 +1,12 @@
 """The scenario: a strict pydantic model of the YAML file, SI inside.
 
-Quantities are written with units ("25 mm", "358 MPa") or as plain SI
-numbers. ``load_scenario`` applies dotted ``--set path=value`` overrides
-before validation; every error is one line naming the file and the field.
+Quantities are written with units ("25 mm", "358 MPa"); plain numbers are
+SI, for the Python API only: ``load_scenario`` refuses a dimensional value
+without a unit in the file or in a ``--set`` (``require_units``). It applies
+dotted ``--set path=value`` overrides before validation; every error is one
+line naming the file and the field. The YAML reader refuses duplicate keys,
+aliases that expand a document by more than ``MAX_ALIAS_NODES`` nodes and
+files over ``MAX_FILE_BYTES``.
 """
 from __future__ import annotations
 
@@ -375,8 +379,90 @@ def set_path(raw: dict, dotted: str, value: Any, source: str) -> None:
     node[keys[-1]] = value
 
 
+def _quantity_kinds(annotation, metadata=()) -> list[str]:
+    kinds = [m.kind for m in metadata if isinstance(m, QuantityKind)]
+    return kinds + [m.kind for arg in _members(annotation) for m in getattr(arg, "__metadata__", ())
+                    if isinstance(m, QuantityKind)]
+
+
+def _unitless_in(value: Any, annotation, metadata, loc: list[str], parameter: Any):
+    """(dotted field, number text, kind) of the first plain number where a quantity belongs, or None."""
+    if isinstance(value, dict):
+        model = _section(annotation)
+        if model is None:
+            return None
+        for key, v in value.items():
+            field = model.model_fields.get(key) if isinstance(key, str) else None
+            if field is None:
+                continue
+            sub = [*loc, key]
+            if model is Calibrate and key in ("grid", "bracket"):
+                param = value.get("parameter", parameter)
+                kind = quantity_kind(param) if isinstance(param, str) else None
+                found = _unitless_in(v, list[_quantity(kind)], (), sub, parameter) if kind else None
+            elif model is Scenario and key == "sweep":
+                found = _unitless_in_sweep(v, sub)
+            else:
+                found = _unitless_in(v, field.annotation, field.metadata, sub, parameter)
+            if found:
+                return found
+        return None
+    if isinstance(value, (list, tuple)):
+        inner = next((get_args(m)[0] for m in _members(annotation) if get_origin(m) is list), None)
+        for i, v in enumerate(value if inner is not None else ()):
+            found = _unitless_in(v, inner, (), [*loc, str(i)], parameter)
+            if found:
+                return found
+        return None
+    kinds = _quantity_kinds(annotation, metadata)
+    text = units.unitless(value) if kinds else None
+    return (".".join(loc), text, kinds[0]) if text is not None else None
+
+
+def _unitless_in_sweep(block: Any, loc: list[str]):
+    vary = block.get("vary") if isinstance(block, dict) else None
+    for path, values in (vary.items() if isinstance(vary, dict) else ()):
+        if isinstance(path, str) and isinstance(values, list):
+            for i, v in enumerate(values):
+                found = _unitless_in(_nest(path, v), Scenario, (), [], "bond.modulus")
+                if found:
+                    return f"{'.'.join(loc)}.vary.{path}[{i}]{found[0][len(path):]}", found[1], found[2]
+    return None
+
+
+def _nest(dotted: str, value: Any) -> dict:
+    for key in reversed(dotted.split(".")):
+        value = {key: value}
+    return value
+
+
+def require_units(raw: Any, source: str, path: str | None = None, parameter: Any = None) -> None:
+    """Refuse a plain number where a dimensional value belongs, in text input (a file, ``--set``, ``--vary``).
+
+    ``raw`` is a whole raw scenario, or the value set at ``path``. A plain
+    number (YAML reads ``25`` as an int, ``1.02e10`` as a string) is SI for the
+    Python API but ambiguous in a file: ``fibre.length: 25`` is an error with
+    the hint ``25 mm?``. ``parameter`` is the calibrated parameter the values
+    of ``calibrate.grid`` and ``calibrate.bracket`` belong to, when ``raw``
+    does not say.
+    """
+    if parameter is None:
+        parameter = "bond.modulus"
+    doc = _nest(path, raw) if path else raw
+    if not isinstance(doc, dict):
+        return
+    found = _unitless_in(doc, Scenario, (), [], parameter)
+    if found:
+        field, text, kind = found
+        raise ScenarioError(source, field, units.missing_unit(text, kind))
+
+
 def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
-    """'bond.modulus=1.05e10 Pa' -> ('bond.modulus', '1.05e10 Pa')."""
+    """'bond.modulus=1.05e10 Pa' -> ('bond.modulus', '1.05e10 Pa').
+
+    The value is read as YAML ('[1 mm, 2 mm]' is a list); one that is not
+    YAML stays the text given.
+    """
     if "=" not in text:
         raise ScenarioError(source, text, "expected PATH=VALUE, e.g. bond.modulus='1.05e10 Pa'")
     path, _, value = text.partition("=")
@@ -532,13 +618,25 @@ def read_yaml(path: str | Path) -> Any:
 
 
 def load_scenario(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Scenario:
-    """Read, override and validate a scenario file."""
+    """Read, override and validate a scenario file.
+
+    ``overrides`` are ``--set`` strings ('fibre.length=30 mm', text: a
+    dimensional value needs its unit) or a dict of dotted paths to Python
+    values (plain numbers are SI).
+    """
     source = str(path)
     raw = read_yaml(path)
-    if isinstance(raw, dict) and overrides:
-        items = overrides.items() if isinstance(overrides, dict) else (parse_override(o) for o in overrides)
-        for dotted, value in items:
-            set_path(raw, dotted, value, source)
+    if isinstance(raw, dict):
+        require_units(raw, source)
+        if overrides:
+            text = not isinstance(overrides, dict)
+            items = list(overrides.items()) if not text else [parse_override(o) for o in overrides]
+            for dotted, value in items:
+                set_path(raw, dotted, value, source)
+            calibrate = raw.get("calibrate")
+            parameter = calibrate.get("parameter") if isinstance(calibrate, dict) else None
+            for dotted, value in items if text else ():
+                require_units(value, source, dotted, parameter)
     return validate(raw, source)
 
 

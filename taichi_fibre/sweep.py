@@ -10,7 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import FibreError, ScenarioError
-from .scenario import Scenario, get_path, parse_override, quantity_kind
+from .scenario import Scenario, get_path, parse_override, quantity_kind, require_units
 
 # The unit each kind is shown in at the boundary (tables, CSV, fits).
 DISPLAY_UNITS = {"length": ("mm", 1e3), "pressure": ("MPa", 1e-6), "velocity": ("mm/min", 6e4),
@@ -26,11 +26,16 @@ def display(path: str, si_value: float) -> tuple[float, str]:
 
 
 def parse_vary(text: str, source: str = "--vary") -> tuple[str, list[Any]]:
-    """'fibre.length=20mm,25mm' -> ('fibre.length', ['20mm', '25mm'])."""
+    """'fibre.length=20mm,25mm' -> ('fibre.length', ['20mm', '25mm']).
+
+    Text: a dimensional value needs its unit ('fibre.length=20,25' is refused).
+    """
     path, value = parse_override(text, source)
     values = value if isinstance(value, list) else [v.strip() for v in str(value).split(",") if v.strip()]
     if not values:
         raise ScenarioError(source, path, "no values to vary")
+    for v in values:
+        require_units(v, source, path)
     return path, values
 
 

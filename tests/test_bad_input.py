@@ -113,6 +113,36 @@ CASES = [
     ("record-points-too-many", variant(setitem("solver", "record_points", 100_001)), "solver.record_points"),
     ("min-steps-too-many", variant(setitem("solver", "min_steps", 2_000_000_001)), "solver.min_steps: Input should be less"),
     ("max-steps-past-int32", variant(setitem("solver", "max_steps", 2**31)), "solver.max_steps: Input should be less"),
+    # dimensional numbers without a unit (plain SI numbers are for the Python API only)
+    ("length-no-unit", variant(setitem("fibre", "length", 25)), "fibre.length: 25 has no unit; a length needs one: 25 mm?"),
+    ("diameter-no-unit-float", variant(setitem("fibre", "diameter", 0.34)), "fibre.diameter: 0.34 has no unit; a length needs one: 0.34 mm?"),
+    ("modulus-no-unit", "modulus-no-unit", "bond.modulus: 1.02e10 has no unit; a pressure needs one: 1.02e10 Pa?"),
+    ("strength-no-unit", variant(setitem("bond", "tensile_strength", 358)), "bond.tensile_strength: 358 has no unit; a pressure needs one: 358 MPa?"),
+    ("velocity-no-unit", variant(setitem("test", "pull_velocity", 2)), "test.pull_velocity: 2 has no unit; a velocity needs one: 2 mm/min?"),
+    ("density-no-unit", variant(setitem("fibre", "density", 1480)), "fibre.density: 1480 has no unit; a density needs one: 1480 kg/m^3?"),
+    ("tip-force-no-unit", variant(lambda r: r["test"].update(kind="cantilever", stop="first_break", tip_force=1e-4)),
+     "test.tip_force: 0.0001 has no unit; a force needs one: 0.0001 N?"),
+    ("end-torque-no-unit", variant(lambda r: r["test"].update(kind="torsion", end_torque="1e-7")),
+     "test.end_torque: 1e-7 has no unit; a torque needs one: 1e-7 N m?"),
+    ("timestep-no-unit", variant(setitem("solver", "timestep", "5e-8")), "solver.timestep: 5e-8 has no unit; a time needs one: 5e-8 s?"),
+    ("distribution-no-unit", variant(setitem("fibre", "diameter", {"distribution": "normal", "mean": "0.34 mm", "sd": 0.07})),
+     "fibre.diameter.sd: 0.07 has no unit; a length needs one: 0.07 mm?"),
+    ("values-no-unit", variant(setitem("fibre", "diameter", {"distribution": "values", "values": ["0.3 mm", 0.4]})),
+     "fibre.diameter.values.1: 0.4 has no unit"),
+    ("crimp-no-unit", variant(setitem("fibre", "crimp", {"amplitude": 0.2, "wavelength": "5 mm"})), "fibre.crimp.amplitude: 0.2 has no unit"),
+    ("interface-no-unit", variant(lambda r: r.update(interface={"modulus": 2e9, "tensile_strength": "40 MPa",
+                                                                 "shear_strength": "40 MPa"})),
+     "interface.modulus: 2000000000.0 has no unit; a pressure needs one: 2000000000.0 Pa?"),
+    ("sweep-no-unit", variant(lambda r: r.update(sweep={"vary": {"fibre.length": ["20 mm", 25]}})),
+     "sweep.vary.fibre.length[1]: 25 has no unit; a length needs one: 25 mm?"),
+    ("calibrate-grid-no-unit", variant(lambda r: r.update(calibrate={
+        "measured": {"max_stress": "358 MPa", "elongation": "0.88 mm"}, "grid": ["9e9 Pa", "1.02e10"]})),
+     "calibrate.grid.1: 1.02e10 has no unit; a pressure needs one: 1.02e10 Pa?"),
+    ("calibrate-bracket-no-unit", variant(lambda r: r.update(calibrate={
+        "parameter": "fibre.diameter", "measured": {"max_stress": "358 MPa", "elongation": "0.88 mm"},
+        "bracket": [0.2, "0.4 mm"]})), "calibrate.bracket.0: 0.2 has no unit; a length needs one: 0.2 mm?"),
+    ("measured-no-unit", variant(lambda r: r.update(calibrate={"measured": {"max_stress": 358, "elongation": "0.88 mm"}})),
+     "calibrate.measured.max_stress: 358 has no unit"),
     # names: file-name-safe slugs (the results folder is results/<name>/)
     ("name-dot-dot", variant(lambda r: r.update(name="..")), "name: must be a file-name-safe name"),
     ("name-dot", variant(lambda r: r.update(name=".")), "name: must be a file-name-safe name"),
@@ -126,6 +156,7 @@ CASES = [
 # documents whose text matters (YAML spellings a dict dump would not produce)
 TEXT = {
     "strands-yes": yaml.safe_dump(UNRETTED).replace("fibre:\n", "fibre:\n  strands: yes\n"),
+    "modulus-no-unit": yaml.safe_dump(UNRETTED).replace("modulus: 1.02e10 Pa", "modulus: 1.02e10"),
 }
 CASES = [(i, TEXT.get(doc, doc) if isinstance(doc, str) else doc, e) for i, doc, e in CASES]
 
@@ -161,6 +192,11 @@ def test_corpus_is_large():
     (["--set", "fibre.length=12 kg"], "fibre.length"),
     (["--set", "solver.damping=2"], "solver.damping"),
     (["--threads", "0"], "--threads"),
+    (["--set", "fibre.length=25"], "fibre.length: 25 has no unit; a length needs one: 25 mm?"),
+    (["--set", "bond.modulus=1.05e10"], "bond.modulus: 1.05e10 has no unit; a pressure needs one: 1.05e10 Pa?"),
+    (["--set", "test.pull_velocity=2"], "test.pull_velocity: 2 has no unit; a velocity needs one: 2 mm/min?"),
+    (["--set", "fibre.diameter={distribution: normal, mean: 0.34 mm, sd: 0.07}"], "fibre.diameter.sd: 0.07 has no unit"),
+    (["--set", "calibrate.grid=[9e9]"], "calibrate.grid.0: 9e9 has no unit"),
     (["--set", "fibre.diameter={mean: 1 mm, mean: 2 mm}"], "fibre.diameter.mean: duplicate key"),
     (["--set", "name=.."], "name: must be a file-name-safe name"),
     (["--set", "name=../../x"], "name: must be a file-name-safe name"),
@@ -245,6 +281,16 @@ def test_a_stream_without_size_is_not_read_past_the_limit(tmp_path, monkeypatch)
     assert "file is over" in one_line(r)
 
 
+def test_sweep_vary_needs_units(tmp_path):
+    from conftest import SCENARIOS
+
+    r = runner.invoke(app, ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=20,25",
+                            "--out", str(tmp_path / "s")])
+    assert r.exit_code == 2
+    assert "--vary: fibre.length: 20 has no unit; a length needs one: 20 mm?" in one_line(r)
+    assert not (tmp_path / "s").exists()
+
+
 @pytest.mark.parametrize("block,expected", [
     ({"vary": {1: ["1 mm"]}}, "sweep.vary: 1 is not a dotted parameter path"),
     ({"vary": {"fibre.length": ["1 mm"]}, "zip": "maybe"}, "sweep.zip: must be true or false"),
@@ -256,3 +302,38 @@ def test_sweep_block_shape(block, expected, tmp_path):
     r = runner.invoke(app, ["sweep", str(path), "--out", str(tmp_path / "s")])
     assert r.exit_code == 2
     assert expected in one_line(r)
+
+
+def test_calibrate_grid_option_needs_units(tmp_path):
+    from conftest import SCENARIOS
+
+    r = runner.invoke(app, ["calibrate", str(SCENARIOS / "calibrate_unretted.yaml"), "--grid", "9.0e9,1.02e10",
+                            "--out", str(tmp_path / "c")])
+    assert r.exit_code == 2
+    assert "calibrate.grid: 9.0e9 has no unit; a pressure needs one: 9.0e9 Pa?" in one_line(r)
+    assert not (tmp_path / "c").exists()
+
+
+def test_calibrate_grid_from_python_keeps_si_floats():
+    from conftest import SCENARIOS
+    from taichi_fibre import calibration as C
+    from taichi_fibre.scenario import load_scenario
+
+    base = load_scenario(SCENARIOS / "calibrate_unretted.yaml")
+    with pytest.raises(Exception, match="positive"):  # SI floats are read (and checked) as such
+        C.from_spec(base, base.calibrate, [1e10, -1e9])
+
+
+@pytest.mark.parametrize("answers,expected", [
+    ("custom\n../x\n", "fibre init: name: must be a file-name-safe name"),
+    ("custom\n.hidden\n", "fibre init: name: must be a file-name-safe name"),
+    ("unretted\nok\n25\n", "fibre init: fibre.length: 25 has no unit; a length needs one: 25 mm?"),
+    ("unretted\nok\n\n0.3\n", "fibre init: fibre.diameter: 0.3 has no unit; a length needs one: 0.3 mm?"),
+])
+def test_init_refuses_bad_answers_in_one_line(answers, expected, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rest = "\n" * 10  # the remaining prompts take their defaults
+    r = runner.invoke(app, ["init"], input=answers + rest)
+    assert r.exit_code == 2, r.output
+    assert expected in one_line(r)
+    assert not (tmp_path / "scenarios").exists()

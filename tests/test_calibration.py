@@ -68,7 +68,7 @@ def test_grid_rejects_non_positive_values():
 def test_sweep_expansion_product_and_zip():
     base = load_scenario(SCENARIOS / "unretted.yaml")
     a = parse_vary("fibre.length=10mm,20mm")
-    b = parse_vary("bond.modulus=1e10,1.1e10")
+    b = parse_vary("bond.modulus=1e10 Pa,1.1e10 Pa")
     assert len(expand(base, [a, b])) == 4
     pts = expand(base, [a, b], zip_=True)
     assert [(p.params["fibre.length"], p.params["bond.modulus"]) for p in pts] == [(0.01, 1e10), (0.02, 1.1e10)]
@@ -126,15 +126,15 @@ def test_cli_calibrate_solve_json(tmp_path):
 
 
 def test_cli_calibrate_explicit_grid_and_measurements(tmp_path):
-    r = invoke("calibrate", SCENARIOS / "unretted.yaml", "--grid", "9.0e9,1.02e10,1.1e10",
+    r = invoke("calibrate", SCENARIOS / "unretted.yaml", "--grid", "9.0e9 Pa,1.02e10 Pa,1.1e10 Pa",
                "--measured-stress", "358 MPa", "--measured-elongation", "0.88 mm", "--out", tmp_path / "c", "--json")
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["calibrated"]["bond.modulus"] == 1.02e10
 
 
 @pytest.mark.parametrize("args,expected", [
-    (["--grid", "1e10,-2e9"], "positive"),
-    (["--grid", "1e10,2 mm"], "calibrate.grid"),
+    (["--grid", "1e10 Pa,-2e9 Pa"], "positive"),
+    (["--grid", "1e10 Pa,2 mm"], "calibrate.grid"),
     (["--parameter", "bond.modulos"], "calibrate.parameter"),
 ])
 def test_cli_calibrate_bad_input(args, expected, tmp_path):

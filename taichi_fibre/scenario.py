@@ -138,10 +138,10 @@ class Interface(_Strict):
     """Bonds joining neighbouring strands of a bundle, ball to ball across."""
 
     modulus: Pressure = Field(gt=0)
-    stiffness_ratio: Number = Field(1.0, gt=0)
+    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3)
     tensile_strength: Pressure = Field(gt=0)
     shear_strength: Pressure = Field(gt=0)
-    radius_multiplier: Number = Field(0.5, gt=0, le=1)
+    radius_multiplier: Number = Field(0.5, ge=1e-3, le=1)
 
 
 class Fibre(_Strict):
@@ -178,24 +178,24 @@ class Fibre(_Strict):
     @field_validator("direction")
     @classmethod
     def _non_zero(cls, direction):
-        if not all(math.isfinite(c) for c in direction) or sum(c * c for c in direction) == 0.0:
-            raise ValueError("direction must be a finite, non-zero vector")
+        if not all(abs(c) <= 1e100 for c in direction) or sum(c * c for c in direction) == 0.0:
+            raise ValueError("direction must be a non-zero vector of finite components (at most 1e100)")
         return direction
 
 
 class Ball(_Strict):
     modulus: Pressure = Field(1.25e7, gt=0, description="ball modulus E_c [Pa]; kn = 4 R E_c")
-    stiffness_ratio: Number = Field(1.0, gt=0, description="kn/ks of the ball contact")
-    friction: Number = Field(1.0, ge=0, description="ball friction coefficient")
+    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3, description="kn/ks of the ball contact")
+    friction: Number = Field(1.0, ge=0, le=100, description="ball friction coefficient")
 
 
 class Bond(_Strict):
     modulus: Union[Pressure, PressureDistribution] = Field(description="bond modulus E_bar [Pa]; kn_bar = E_bar / L")
-    stiffness_ratio: Number = Field(1.0, gt=0, description="kn_bar/ks_bar")
+    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3, description="kn_bar/ks_bar")
     tensile_strength: Union[Pressure, PressureDistribution] = Field(description="sigma_c [Pa] (Weibull scale when weibull_modulus is set)")
     shear_strength: Pressure = Field(gt=0, description="tau_c [Pa]")
-    radius_multiplier: Number = Field(1.0, gt=0, description="lambda: bond radius = lambda R")
-    weibull_modulus: Number | None = Field(None, gt=0, description="per-bond strength scatter: Weibull modulus m")
+    radius_multiplier: Number = Field(1.0, ge=1e-3, le=10, description="lambda: bond radius = lambda R")
+    weibull_modulus: Number | None = Field(None, ge=0.1, le=1000, description="per-bond strength scatter: Weibull modulus m")
 
     @field_validator("modulus", "tensile_strength")
     @classmethod
@@ -234,10 +234,10 @@ class Test(_Strict):
 
 class Solver(_Strict):
     damping: Number = Field(0.7, ge=0, lt=1, description="PFC local damping alpha")
-    timestep_safety: Number = Field(0.8, gt=0, le=1, description="dt = safety * critical step")
+    timestep_safety: Number = Field(0.8, ge=1e-3, le=1, description="dt = safety * critical step")
     timestep: Union[Literal["auto"], Time] = Field("auto", description="'auto' or a step [s] below the critical one")
     speedup: Union[Literal["auto"], Number] = Field("auto", description="pull speed-up factor; 1 = the real speed")
-    quasi_static_ratio: Number = Field(15.0, gt=0, description="auto speed-up: test time in axial wave transit times")
+    quasi_static_ratio: Number = Field(15.0, ge=1e-3, le=1e6, description="auto speed-up: test time in axial wave transit times")
     min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the expected end")
     affine_start: bool = Field(True, description="start with the steady affine velocity profile")
     record_points: Integer = Field(400, ge=10, le=100_000, description="curve points recorded per test")
@@ -247,8 +247,8 @@ class Solver(_Strict):
     @field_validator("speedup")
     @classmethod
     def _speedup(cls, v):
-        if v != "auto" and not (v >= 1.0 and math.isfinite(v)):
-            raise ValueError(f"must be 'auto' or a finite number >= 1, got {v}")
+        if v != "auto" and not 1.0 <= v <= 1e12:
+            raise ValueError(f"must be 'auto' or a number from 1 to 1e12, got {v}")
         return v
 
     @field_validator("timestep")

@@ -106,6 +106,18 @@ CASES = [
      "fibre.crimp: the amplitude (2 mm) must not exceed the wavelength"),
     ("crimp-wavelength-too-short", variant(setitem("fibre", "crimp", {"amplitude": "1 um", "wavelength": "10 um"})),
      "fibre.crimp: the wavelength (0.01 mm) must be at least a thousandth"),
+    # plain numbers in range (past them a run divides by zero or overflows)
+    ("interface-stiffness-ratio-tiny", variant(lambda r: r.update(fibre={**r["fibre"], "strands": 2}, interface={
+        "modulus": "2 GPa", "tensile_strength": "40 MPa", "shear_strength": "40 MPa", "stiffness_ratio": 1e-300})),
+     "interface.stiffness_ratio: Input should be greater than or equal to 0.001"),
+    ("ball-stiffness-ratio-huge", variant(setitem("ball", "stiffness_ratio", 1e300)), "ball.stiffness_ratio"),
+    ("friction-huge", variant(setitem("ball", "friction", 1e300)), "ball.friction"),
+    ("bond-radius-multiplier-tiny", variant(setitem("bond", "radius_multiplier", 1e-300)), "bond.radius_multiplier"),
+    ("weibull-modulus-tiny", variant(setitem("bond", "weibull_modulus", 1e-300)), "bond.weibull_modulus"),
+    ("timestep-safety-tiny", variant(setitem("solver", "timestep_safety", 1e-300)), "solver.timestep_safety"),
+    ("quasi-static-ratio-huge", variant(setitem("solver", "quasi_static_ratio", 1e300)), "solver.quasi_static_ratio"),
+    ("speedup-huge", variant(setitem("solver", "speedup", 1e300)), "solver.speedup: must be 'auto' or a number from 1"),
+    ("direction-huge", variant(setitem("fibre", "direction", [1e300, 1e300, 0])), "fibre.direction"),
     # integers in range: numpy seeds, int32 step counters
     ("seed-negative", variant(lambda r: r.update(seed=-1)), "seed: Input should be greater than or equal to 0"),
     ("seed-too-large", variant(lambda r: r.update(seed=2**32)), "seed: Input should be less than or equal to 4294967295"),

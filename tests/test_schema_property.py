@@ -292,6 +292,15 @@ def test_vary_reaches_every_section(case):
     assert len({p.scenario.name for p in points}) == len(points)
 
 
+def test_vary_over_a_section_gives_file_name_safe_distinct_points():
+    base = load_scenario(BASE)
+    pairs = [parse_vary("fibre.crimp=[{amplitude: 0.1 mm, wavelength: 5 mm}, {amplitude: 0.2 mm, wavelength: 5 mm}]")]
+    points = expand(base, pairs)
+    names = [p.scenario.name for p in points]
+    assert len(set(names)) == 2 and all("=" not in n and "," not in n for n in names)
+    assert [p.scenario.fibre.crimp.amplitude for p in points] == [1e-4, 2e-4]
+
+
 def test_every_section_is_reachable_by_set():
     """Every field of every section (through optional sections and distributions) is a settable path."""
     from taichi_fibre.scenario import _model_at, _section

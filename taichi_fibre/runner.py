@@ -32,7 +32,8 @@ def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = N
 
 def plan_of(scn: Scenario, source: str, refuse: bool = True) -> Plan:
     """One scenario's plan: exact (its fibre laid out) up to ``SECTION_ABOVE_BALLS`` balls, derived beyond."""
-    return prepare(scn, source, build=check_size(scn, source) <= SECTION_ABOVE_BALLS, refuse=refuse)[2]
+    build = not scn.distributions() and check_size(scn, source) <= SECTION_ABOVE_BALLS  # prepare refuses a distribution
+    return prepare(scn, source, build=build, refuse=refuse)[2]
 
 
 def derive_plans(scenarios: Sequence[Scenario], source: str) -> list[Plan]:

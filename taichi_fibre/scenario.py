@@ -1,16 +1,21 @@
 """The scenario: a strict pydantic model of the YAML file, SI inside.
 
-Quantities are written with units ("25 mm", "358 MPa") or as plain SI
-numbers. ``load_scenario`` applies dotted ``--set path=value`` overrides
-before validation; every error is one line naming the file and the field.
+Quantities are written with units ("25 mm", "358 MPa"); plain numbers are
+SI, for the Python API only: ``load_scenario`` refuses a dimensional value
+without a unit in the file or in a ``--set`` (``require_units``). It applies
+dotted ``--set path=value`` overrides before validation; every error is one
+line naming the file and the field. The YAML reader refuses duplicate keys,
+aliases that expand a document by more than ``MAX_ALIAS_NODES`` nodes and
+files over ``MAX_FILE_BYTES``.
 """
 from __future__ import annotations
 
 import difflib
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 import yaml
@@ -28,12 +33,24 @@ class QuantityKind:
     kind: str
 
 
+# Magnitudes a quantity may have (SI, zero aside), many decades beyond any fibre test: past
+# them the derived masses, stiffnesses and steps leave floating point (1/mass overflows ...).
+RANGES = {"length": (1e-9, 1e6), "velocity": (1e-15, 1e4), "pressure": (1e-3, 1e15), "density": (1e-3, 1e6),
+          "force": (1e-18, 1e9), "torque": (1e-27, 1e9), "time": (1e-18, 1e6)}
+
+
 def _quantity(kind: str):
+    lo, hi = RANGES[kind]
+
     def parse(value: Any) -> float:
         try:
-            return units.to_si(value, kind)
+            v = units.to_si(value, kind)
         except units.UnitError as exc:
             raise ValueError(str(exc)) from None
+        if v != 0 and not lo <= abs(v) <= hi:
+            raise ValueError(f"{value!r} is outside the magnitudes this model takes for a {kind} "
+                             f"({lo:g} to {hi:g} {units.KINDS[kind][0]})")
+        return v
 
     return Annotated[float, BeforeValidator(parse), QuantityKind(kind)]
 
@@ -47,8 +64,23 @@ Torque = _quantity("torque")
 Time = _quantity("time")
 
 
+def _not_bool(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError(f"expected a number, got a boolean ({value})")
+    return value
+
+
+# Plain numbers: YAML's true/yes are no numbers (pydantic would read them as 1).
+Number = Annotated[float, BeforeValidator(_not_bool)]
+Integer = Annotated[int, BeforeValidator(_not_bool)]
+
+MAX_STEPS = 2_000_000_000  # step counts: the kernels count steps in int32
+MAX_SEED = 2**32 - 1       # numpy seeds: 0 .. 2**32 - 1
+_NAME = re.compile(r"[A-Za-z0-9_+-]([A-Za-z0-9_.+-]*[A-Za-z0-9_+-])?")
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True)
+    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True, allow_inf_nan=False)
 
 
 def _distribution(kind: str, quantity):
@@ -106,19 +138,19 @@ class Interface(_Strict):
     """Bonds joining neighbouring strands of a bundle, ball to ball across."""
 
     modulus: Pressure = Field(gt=0)
-    stiffness_ratio: float = Field(1.0, gt=0)
+    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3)
     tensile_strength: Pressure = Field(gt=0)
     shear_strength: Pressure = Field(gt=0)
-    radius_multiplier: float = Field(0.5, gt=0, le=1)
+    radius_multiplier: Number = Field(0.5, ge=1e-3, le=1)
 
 
 class Fibre(_Strict):
     length: Length = Field(gt=0, description="fibre length l [m]")
     diameter: Union[Length, LengthDistribution] = Field(description="fibre (strand) and ball diameter D [m]")
     density: Density = Field(1480.0, gt=0, description="fibre particle density [kg/m^3]")
-    direction: tuple[float, float, float] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
+    direction: tuple[Number, Number, Number] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
     crimp: Crimp | None = None
-    strands: int = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
+    strands: Integer = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
 
     @field_validator("diameter")
     @classmethod
@@ -131,27 +163,39 @@ class Fibre(_Strict):
             raise ValueError(f"diameter ({d * 1e3:g} mm) must be smaller than length ({length * 1e3:g} mm)")
         return diameter
 
+    @field_validator("crimp")
+    @classmethod
+    def _sampled_crimp(cls, crimp, info: ValidationInfo):
+        length = info.data.get("length")
+        if crimp is not None and crimp.amplitude > crimp.wavelength:
+            raise ValueError(f"the amplitude ({crimp.amplitude * 1e3:g} mm) must not exceed the wavelength "
+                             f"({crimp.wavelength * 1e3:g} mm)")
+        if crimp is not None and length is not None and crimp.wavelength < length / 1000:
+            raise ValueError(f"the wavelength ({crimp.wavelength * 1e3:g} mm) must be at least a thousandth "
+                             f"of the length ({length * 1e3:g} mm)")
+        return crimp
+
     @field_validator("direction")
     @classmethod
     def _non_zero(cls, direction):
-        if not all(math.isfinite(c) for c in direction) or sum(c * c for c in direction) == 0.0:
-            raise ValueError("direction must be a finite, non-zero vector")
+        if not all(abs(c) <= 1e100 for c in direction) or sum(c * c for c in direction) == 0.0:
+            raise ValueError("direction must be a non-zero vector of finite components (at most 1e100)")
         return direction
 
 
 class Ball(_Strict):
     modulus: Pressure = Field(1.25e7, gt=0, description="ball modulus E_c [Pa]; kn = 4 R E_c")
-    stiffness_ratio: float = Field(1.0, gt=0, description="kn/ks of the ball contact")
-    friction: float = Field(1.0, ge=0, description="ball friction coefficient")
+    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3, description="kn/ks of the ball contact")
+    friction: Number = Field(1.0, ge=0, le=100, description="ball friction coefficient")
 
 
 class Bond(_Strict):
     modulus: Union[Pressure, PressureDistribution] = Field(description="bond modulus E_bar [Pa]; kn_bar = E_bar / L")
-    stiffness_ratio: float = Field(1.0, gt=0, description="kn_bar/ks_bar")
+    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3, description="kn_bar/ks_bar")
     tensile_strength: Union[Pressure, PressureDistribution] = Field(description="sigma_c [Pa] (Weibull scale when weibull_modulus is set)")
     shear_strength: Pressure = Field(gt=0, description="tau_c [Pa]")
-    radius_multiplier: float = Field(1.0, gt=0, description="lambda: bond radius = lambda R")
-    weibull_modulus: float | None = Field(None, gt=0, description="per-bond strength scatter: Weibull modulus m")
+    radius_multiplier: Number = Field(1.0, ge=1e-3, le=10, description="lambda: bond radius = lambda R")
+    weibull_modulus: Number | None = Field(None, ge=0.1, le=1000, description="per-bond strength scatter: Weibull modulus m")
 
     @field_validator("modulus", "tensile_strength")
     @classmethod
@@ -166,7 +210,7 @@ class Test(_Strict):
     pull_velocity: Velocity = Field(2.0e-3 / 60.0, gt=0, description="grip velocity [m/s]")
     stop: Literal["first_break", "target_stress", "load_drop"] = "first_break"
     target_stress: Pressure | None = Field(None, gt=0, description="stress that ends a target_stress test [Pa]")
-    load_drop: float = Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")
+    load_drop: Number = Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")
     tip_force: Force | None = Field(None, description="cantilever: transverse force at the free end [N]")
     end_torque: Torque | None = Field(None, description="torsion: torque about the axis at the free end [N m]")
 
@@ -189,23 +233,23 @@ class Test(_Strict):
 
 
 class Solver(_Strict):
-    damping: float = Field(0.7, ge=0, lt=1, description="PFC local damping alpha")
-    timestep_safety: float = Field(0.8, gt=0, le=1, description="dt = safety * critical step")
+    damping: Number = Field(0.7, ge=0, lt=1, description="PFC local damping alpha")
+    timestep_safety: Number = Field(0.8, ge=1e-3, le=1, description="dt = safety * critical step")
     timestep: Union[Literal["auto"], Time] = Field("auto", description="'auto' or a step [s] below the critical one")
-    speedup: Union[Literal["auto"], float] = Field("auto", description="pull speed-up factor; 1 = the real speed")
-    quasi_static_ratio: float = Field(15.0, gt=0, description="auto speed-up: test time in axial wave transit times")
-    min_steps: int = Field(2000, ge=1, description="auto speed-up: at least this many steps to the expected end")
+    speedup: Union[Literal["auto"], Number] = Field("auto", description="pull speed-up factor; 1 = the real speed")
+    quasi_static_ratio: Number = Field(15.0, ge=1e-3, le=1e6, description="auto speed-up: test time in axial wave transit times")
+    min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the expected end")
     affine_start: bool = Field(True, description="start with the steady affine velocity profile")
     force_speedup: bool = Field(False, description="run an explicit speed-up that leaves fewer than min_steps steps")
-    record_points: int = Field(400, ge=10, le=100_000, description="curve points recorded per test")
-    max_steps: int = Field(200_000_000, gt=0, description="hard cap on steps per test")
-    static_tolerance: float = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")
+    record_points: Integer = Field(400, ge=10, le=100_000, description="curve points recorded per test")
+    max_steps: Integer = Field(200_000_000, gt=0, le=MAX_STEPS, description="hard cap on steps per test")
+    static_tolerance: Number = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")
 
     @field_validator("speedup")
     @classmethod
     def _speedup(cls, v):
-        if v != "auto" and not (v >= 1.0 and math.isfinite(v)):
-            raise ValueError(f"must be 'auto' or a finite number >= 1, got {v}")
+        if v != "auto" and not 1.0 <= v <= 1e12:
+            raise ValueError(f"must be 'auto' or a number from 1 to 1e12, got {v}")
         return v
 
     @field_validator("timestep")
@@ -229,16 +273,16 @@ class Calibrate(_Strict):
         "elongation", description="elongation: one parameter at the measured stress; stress_and_elongation: "
                                   "bond.modulus and bond.tensile_strength with real breakage")
     measured: Measured
-    grid: list[Union[float, str]] | None = Field(None, description="candidate values (grid mode)")
-    bracket: tuple[Union[float, str], Union[float, str]] | None = None
-    tolerance_percent: float = Field(0.1, gt=0, description="solve mode: relative error to reach [%]")
-    candidates_per_round: int = Field(4, ge=1, le=64)
+    grid: list[Union[Number, str]] | None = Field(None, description="candidate values (grid mode)")
+    bracket: tuple[Union[Number, str], Union[Number, str]] | None = None
+    tolerance_percent: Number = Field(0.1, gt=0, description="solve mode: relative error to reach [%]")
+    candidates_per_round: Integer = Field(4, ge=1, le=64)
 
 
 class Scenario(_Strict):
-    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.+-]+$")
+    name: str = Field(max_length=200, description="a file-name-safe slug: results/<name>/")
     description: str = ""
-    seed: int = 0
+    seed: Integer = Field(0, ge=0, le=MAX_SEED)
     fibre: Fibre
     ball: Ball = Ball()
     bond: Bond
@@ -247,6 +291,14 @@ class Scenario(_Strict):
     interface: Interface | None = None
     calibrate: Calibrate | None = None
     sweep: dict[str, Any] | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _slug(cls, name):
+        if not _NAME.fullmatch(name) or ".." in name:
+            raise ValueError(f"must be a file-name-safe name: letters, digits, _, -, + and . (a dot neither "
+                             f"first nor last, no '..'; no '/'), got {name!r}")
+        return name
 
     @model_validator(mode="after")
     def _bundle(self):
@@ -278,14 +330,31 @@ class Scenario(_Strict):
         return validate(raw, source)
 
 
+def _members(annotation) -> list:
+    """The alternatives of a field's type: Union/Optional flattened (Annotated kept)."""
+    if get_origin(annotation) is Union or type(annotation).__name__ == "UnionType":
+        return [m for arg in get_args(annotation) for m in _members(arg)]
+    return [annotation]
+
+
+def _section(annotation, next_key: str | None = None):
+    """The model class inside a field's type (a section, or a distribution), or None."""
+    models = [m for m in _members(annotation) if isinstance(m, type) and issubclass(m, BaseModel)]
+    return next((m for m in models if next_key in m.model_fields), models[0] if models else None)
+
+
 def _model_at(path: list[str]):
-    """The pydantic model class owning the last key of ``path`` (or None)."""
+    """The pydantic model class owning the last key of ``path`` (or None).
+
+    Walks optional sections (``interface``, ``calibrate``, ``fibre.crimp``) and
+    distributions (``fibre.diameter.sd``) too.
+    """
     model: Any = Scenario
-    for key in path[:-1]:
+    for i, key in enumerate(path[:-1]):
         field = model.model_fields.get(key)
-        if field is None or not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+        model = _section(field.annotation, path[i + 1]) if field is not None else None
+        if model is None:
             return None, key
-        model = field.annotation
     return model, path[-1]
 
 
@@ -299,25 +368,113 @@ def set_path(raw: dict, dotted: str, value: Any, source: str) -> None:
         suggestion = f" (did you mean '{hint[0]}'?)" if hint else ""
         raise ScenarioError(source, dotted, f"no such parameter{suggestion}")
     node = raw
-    for k in keys[:-1]:
+    for i, k in enumerate(keys[:-1]):
         child = node.get(k)
-        if not isinstance(child, dict):
-            child = {} if child is None else child
-            node[k] = child
+        if child is None:
+            child = node[k] = {}
+        elif not isinstance(child, dict):
+            parent = ".".join(keys[:i + 1])
+            raise ScenarioError(source, dotted, f"{parent} is {child!r}, not a section of fields; "
+                                                f"set {parent} as a whole (e.g. {parent}={{...}})")
         node = child
     node[keys[-1]] = value
 
 
+def _quantity_kinds(annotation, metadata=()) -> list[str]:
+    kinds = [m.kind for m in metadata if isinstance(m, QuantityKind)]
+    return kinds + [m.kind for arg in _members(annotation) for m in getattr(arg, "__metadata__", ())
+                    if isinstance(m, QuantityKind)]
+
+
+def _unitless_in(value: Any, annotation, metadata, loc: list[str], parameter: Any):
+    """(dotted field, number text, kind) of the first plain number where a quantity belongs, or None."""
+    if isinstance(value, dict):
+        model = _section(annotation)
+        if model is None:
+            return None
+        for key, v in value.items():
+            field = model.model_fields.get(key) if isinstance(key, str) else None
+            if field is None:
+                continue
+            sub = [*loc, key]
+            if model is Calibrate and key in ("grid", "bracket"):
+                param = value.get("parameter", parameter)
+                kind = quantity_kind(param) if isinstance(param, str) else None
+                found = _unitless_in(v, list[_quantity(kind)], (), sub, parameter) if kind else None
+            elif model is Scenario and key == "sweep":
+                found = _unitless_in_sweep(v, sub)
+            else:
+                found = _unitless_in(v, field.annotation, field.metadata, sub, parameter)
+            if found:
+                return found
+        return None
+    if isinstance(value, (list, tuple)):
+        inner = next((get_args(m)[0] for m in _members(annotation) if get_origin(m) is list), None)
+        for i, v in enumerate(value if inner is not None else ()):
+            found = _unitless_in(v, inner, (), [*loc, str(i)], parameter)
+            if found:
+                return found
+        return None
+    kinds = _quantity_kinds(annotation, metadata)
+    text = units.unitless(value) if kinds else None
+    return (".".join(loc), text, kinds[0]) if text is not None else None
+
+
+def _unitless_in_sweep(block: Any, loc: list[str]):
+    vary = block.get("vary") if isinstance(block, dict) else None
+    for path, values in (vary.items() if isinstance(vary, dict) else ()):
+        if isinstance(path, str) and isinstance(values, list):
+            for i, v in enumerate(values):
+                found = _unitless_in(_nest(path, v), Scenario, (), [], "bond.modulus")
+                if found:
+                    return f"{'.'.join(loc)}.vary.{path}[{i}]{found[0][len(path):]}", found[1], found[2]
+    return None
+
+
+def _nest(dotted: str, value: Any) -> dict:
+    for key in reversed(dotted.split(".")):
+        value = {key: value}
+    return value
+
+
+def require_units(raw: Any, source: str, path: str | None = None, parameter: Any = None) -> None:
+    """Refuse a plain number where a dimensional value belongs, in text input (a file, ``--set``, ``--vary``).
+
+    ``raw`` is a whole raw scenario, or the value set at ``path``. A plain
+    number (YAML reads ``25`` as an int, ``1.02e10`` as a string) is SI for the
+    Python API but ambiguous in a file: ``fibre.length: 25`` is an error with
+    the hint ``25 mm?``. ``parameter`` is the calibrated parameter the values
+    of ``calibrate.grid`` and ``calibrate.bracket`` belong to, when ``raw``
+    does not say.
+    """
+    if parameter is None:
+        parameter = "bond.modulus"
+    doc = _nest(path, raw) if path else raw
+    if not isinstance(doc, dict):
+        return
+    found = _unitless_in(doc, Scenario, (), [], parameter)
+    if found:
+        field, text, kind = found
+        raise ScenarioError(source, field, units.missing_unit(text, kind))
+
+
 def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
-    """'bond.modulus=1.05e10 Pa' -> ('bond.modulus', '1.05e10 Pa')."""
+    """'bond.modulus=1.05e10 Pa' -> ('bond.modulus', '1.05e10 Pa').
+
+    The value is read as YAML ('[1 mm, 2 mm]' is a list); one that is not
+    YAML stays the text given.
+    """
     if "=" not in text:
         raise ScenarioError(source, text, "expected PATH=VALUE, e.g. bond.modulus='1.05e10 Pa'")
     path, _, value = text.partition("=")
+    path = path.strip()
     try:
-        parsed = yaml.safe_load(value) if value.strip() else value
+        parsed = load_yaml_text(value) if value.strip() else value
+    except YAMLRefused as exc:
+        raise ScenarioError(source, f"{path}.{exc.field}" if exc.field else path, exc.problem) from None
     except yaml.YAMLError:
         parsed = value
-    return path.strip(), parsed
+    return path, parsed
 
 
 def _clean_loc(err) -> list[str]:
@@ -332,6 +489,10 @@ def _format_error(exc: ValidationError) -> tuple[str, str]:
     # a union ('auto' or a quantity): the quantity's complaint says more than "should be 'auto'"
     if err["type"] == "literal_error":
         err = next((e for e in errors if _clean_loc(e) == loc and e["type"] != "literal_error"), err)
+    # a union given a mapping (a distribution): the model's complaint, not the plain value's
+    if err["type"] == "value_error" and isinstance(err.get("input"), dict):
+        err = next((e for e in errors if _clean_loc(e)[:len(loc)] == loc and len(_clean_loc(e)) > len(loc)), err)
+        loc = _clean_loc(err)
     field = ".".join(loc) or None
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden" and loc:
@@ -356,16 +517,100 @@ def validate(raw: Any, source: str) -> Scenario:
         raise ScenarioError(source, field, msg) from None
 
 
+MAX_FILE_BYTES = 10_000_000   # a scenario is a few hundred bytes; measured value lists fit easily
+MAX_ALIAS_NODES = 100_000     # nodes YAML aliases may add to a document (billion laughs)
+
+
+class YAMLRefused(Exception):
+    """YAML that parses but is refused: a duplicate key, aliases expanding too far."""
+
+    def __init__(self, field: str | None, problem: str):
+        super().__init__(f"{field}: {problem}" if field else problem)
+        self.field, self.problem = field, problem
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing duplicate keys and alias bombs before anything is built."""
+
+    def get_single_node(self):
+        node = super().get_single_node()
+        if node is not None:
+            self._inspect(node)
+        return node
+
+    def _inspect(self, root) -> None:
+        """Duplicate keys (with their dotted path), recursive aliases and the expanded size, on the node graph."""
+        size: dict[int, int] = {}
+        active: set[int] = set()
+        stack = [(root, False, "")]
+        while stack:
+            node, finished, where = stack.pop()
+            nid = id(node)
+            children = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
+                        else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
+            if finished:
+                active.discard(nid)
+                size[nid] = 1 + sum(size[id(c)] for c in children)
+                continue
+            if nid in size:
+                continue
+            if nid in active:
+                raise YAMLRefused(where or None, "a recursive YAML alias (a node containing itself)")
+            active.add(nid)
+            stack.append((node, True, where))
+            if isinstance(node, yaml.MappingNode):
+                seen = set()
+                for key_node, value_node in node.value:
+                    merge = key_node.tag == "tag:yaml.org,2002:merge"  # '<<: *base' may repeat keys
+                    key = self.construct_object(key_node) if isinstance(key_node, yaml.ScalarNode) and not merge else None
+                    name = repr(key) if not isinstance(key, str) or not key.isprintable() else key
+                    label = where if merge else f"{where}.{name}" if where else name
+                    try:
+                        duplicate = key is not None and key in seen
+                        seen.add(key)
+                    except TypeError:
+                        duplicate = False
+                    if duplicate:
+                        mark = key_node.start_mark
+                        raise YAMLRefused(label, f"duplicate key (line {mark.line + 1}, column {mark.column + 1})")
+                    stack.append((key_node, False, label))
+                    stack.append((value_node, False, label))
+            elif isinstance(node, yaml.SequenceNode):
+                stack.extend((c, False, f"{where}.{i}" if where else str(i)) for i, c in enumerate(node.value))
+        if size[id(root)] - len(size) > MAX_ALIAS_NODES:
+            raise YAMLRefused(None, f"YAML aliases would expand the document to {size[id(root)]:.3g} nodes "
+                                    f"(at most {MAX_ALIAS_NODES} more than written); refused before expanding")
+
+
+def load_yaml_text(text: str) -> Any:
+    """``yaml.safe_load`` refusing duplicate keys and alias bombs (``YAMLRefused``)."""
+    loader = _Loader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
 def read_yaml(path: str | Path) -> Any:
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ScenarioError(str(path), None, f"file is over {MAX_FILE_BYTES // 1_000_000} MB; not read")
+        with path.open("rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise ScenarioError(str(path), None, f"file is over {MAX_FILE_BYTES // 1_000_000} MB; not read")
+        text = data.decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError(str(path), None, "file not found") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # a folder, no permission, not UTF-8, a bad path
         raise ScenarioError(str(path), None, f"cannot read: {exc.__class__.__name__}") from None
     try:
-        return yaml.safe_load(text)
+        return load_yaml_text(text)
+    except YAMLRefused as exc:
+        raise ScenarioError(str(path), exc.field, exc.problem) from None
+    except RecursionError:
+        raise ScenarioError(str(path), None, "invalid YAML: nested too deeply") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
@@ -374,13 +619,25 @@ def read_yaml(path: str | Path) -> Any:
 
 
 def load_scenario(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Scenario:
-    """Read, override and validate a scenario file."""
+    """Read, override and validate a scenario file.
+
+    ``overrides`` are ``--set`` strings ('fibre.length=30 mm', text: a
+    dimensional value needs its unit) or a dict of dotted paths to Python
+    values (plain numbers are SI).
+    """
     source = str(path)
     raw = read_yaml(path)
-    if isinstance(raw, dict) and overrides:
-        items = overrides.items() if isinstance(overrides, dict) else (parse_override(o) for o in overrides)
-        for dotted, value in items:
-            set_path(raw, dotted, value, source)
+    if isinstance(raw, dict):
+        require_units(raw, source)
+        if overrides:
+            text = not isinstance(overrides, dict)
+            items = list(overrides.items()) if not text else [parse_override(o) for o in overrides]
+            for dotted, value in items:
+                set_path(raw, dotted, value, source)
+            calibrate = raw.get("calibrate")
+            parameter = calibrate.get("parameter") if isinstance(calibrate, dict) else None
+            for dotted, value in items if text else ():
+                require_units(value, source, dotted, parameter)
     return validate(raw, source)
 
 

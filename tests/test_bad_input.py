@@ -81,7 +81,99 @@ CASES = [
     ("empty-file", "", "mapping"),
     ("yaml-tab-indent", "name: x\nfibre:\n\tlength: 25 mm\n", "invalid YAML"),
     ("yaml-duplicate-colon", "name: x: y\n", "invalid YAML"),
+    # duplicate keys, at any depth (PyYAML would keep the last silently)
+    ("duplicate-key-top", yaml.safe_dump(UNRETTED) + "name: other\n", "name: duplicate key (line"),
+    ("duplicate-key-nested", yaml.safe_dump(UNRETTED).replace("  length: 25 mm\n", "  length: 25 mm\n  length: 30 mm\n"),
+     "fibre.length: duplicate key (line"),
+    ("duplicate-key-flow", "name: x\nfibre: {diameter: {distribution: normal, mean: 1 mm, mean: 2 mm}}\n",
+     "fibre.diameter.mean: duplicate key"),
+    # YAML aliases: refused before expanding
+    ("billion-laughs", "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n"
+     + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 10)), "aliases would expand"),
+    ("recursive-alias", "name: &n [*n]\n", "recursive YAML alias"),
+    # booleans are no numbers
+    ("damping-bool", variant(setitem("solver", "damping", True)), "solver.damping: expected a number, got a boolean"),
+    ("strands-yes", "strands-yes", "fibre.strands: expected a number, got a boolean"),
+    ("record-points-bool", variant(setitem("solver", "record_points", False)), "solver.record_points: expected a number"),
+    ("seed-bool", variant(lambda r: r.update(seed=True)), "seed: expected a number"),
+    # quantities: a dimensionless value, malformed text, magnitudes out of reach
+    ("length-percent", variant(setitem("fibre", "length", "25 percent")), "fibre.length: '25 percent' is dimensionless"),
+    ("length-two-numbers", variant(setitem("fibre", "length", "2 5 mm")), "fibre.length: cannot read '2 5 mm'"),
+    ("length-unit-only", variant(setitem("fibre", "length", "mm")), "fibre.length: cannot read 'mm'"),
+    ("distribution-unknown-key", variant(setitem("fibre", "diameter", {"distribution": "normal", "mean": "0.3 mm",
+                                                                        "sd": "0.01 mm", "sigma": 1})),
+     "fibre.diameter.sigma: unknown key"),
+    ("density-tiny", variant(setitem("fibre", "density", "1e-300 kg/m^3")), "fibre.density: '1e-300 kg/m^3' is outside"),
+    ("modulus-huge", variant(setitem("bond", "modulus", "1e300 Pa")), "bond.modulus: '1e300 Pa' is outside"),
+    ("crimp-amplitude-over-wavelength", variant(setitem("fibre", "crimp", {"amplitude": "2 mm", "wavelength": "1 mm"})),
+     "fibre.crimp: the amplitude (2 mm) must not exceed the wavelength"),
+    ("crimp-wavelength-too-short", variant(setitem("fibre", "crimp", {"amplitude": "1 um", "wavelength": "10 um"})),
+     "fibre.crimp: the wavelength (0.01 mm) must be at least a thousandth"),
+    # plain numbers in range (past them a run divides by zero or overflows)
+    ("interface-stiffness-ratio-tiny", variant(lambda r: r.update(fibre={**r["fibre"], "strands": 2}, interface={
+        "modulus": "2 GPa", "tensile_strength": "40 MPa", "shear_strength": "40 MPa", "stiffness_ratio": 1e-300})),
+     "interface.stiffness_ratio: Input should be greater than or equal to 0.001"),
+    ("ball-stiffness-ratio-huge", variant(setitem("ball", "stiffness_ratio", 1e300)), "ball.stiffness_ratio"),
+    ("friction-huge", variant(setitem("ball", "friction", 1e300)), "ball.friction"),
+    ("bond-radius-multiplier-tiny", variant(setitem("bond", "radius_multiplier", 1e-300)), "bond.radius_multiplier"),
+    ("weibull-modulus-tiny", variant(setitem("bond", "weibull_modulus", 1e-300)), "bond.weibull_modulus"),
+    ("timestep-safety-tiny", variant(setitem("solver", "timestep_safety", 1e-300)), "solver.timestep_safety"),
+    ("quasi-static-ratio-huge", variant(setitem("solver", "quasi_static_ratio", 1e300)), "solver.quasi_static_ratio"),
+    ("speedup-huge", variant(setitem("solver", "speedup", 1e300)), "solver.speedup: must be 'auto' or a number from 1"),
+    ("direction-huge", variant(setitem("fibre", "direction", [1e300, 1e300, 0])), "fibre.direction"),
+    # integers in range: numpy seeds, int32 step counters
+    ("seed-negative", variant(lambda r: r.update(seed=-1)), "seed: Input should be greater than or equal to 0"),
+    ("seed-too-large", variant(lambda r: r.update(seed=2**32)), "seed: Input should be less than or equal to 4294967295"),
+    ("strands-too-many", variant(setitem("fibre", "strands", 20)), "fibre.strands"),
+    ("record-points-too-many", variant(setitem("solver", "record_points", 100_001)), "solver.record_points"),
+    ("min-steps-too-many", variant(setitem("solver", "min_steps", 2_000_000_001)), "solver.min_steps: Input should be less"),
+    ("max-steps-past-int32", variant(setitem("solver", "max_steps", 2**31)), "solver.max_steps: Input should be less"),
+    # dimensional numbers without a unit (plain SI numbers are for the Python API only)
+    ("length-no-unit", variant(setitem("fibre", "length", 25)), "fibre.length: 25 has no unit; a length needs one: 25 mm?"),
+    ("diameter-no-unit-float", variant(setitem("fibre", "diameter", 0.34)), "fibre.diameter: 0.34 has no unit; a length needs one: 0.34 mm?"),
+    ("modulus-no-unit", "modulus-no-unit", "bond.modulus: 1.02e10 has no unit; a pressure needs one: 1.02e10 Pa?"),
+    ("strength-no-unit", variant(setitem("bond", "tensile_strength", 358)), "bond.tensile_strength: 358 has no unit; a pressure needs one: 358 MPa?"),
+    ("velocity-no-unit", variant(setitem("test", "pull_velocity", 2)), "test.pull_velocity: 2 has no unit; a velocity needs one: 2 mm/min?"),
+    ("density-no-unit", variant(setitem("fibre", "density", 1480)), "fibre.density: 1480 has no unit; a density needs one: 1480 kg/m^3?"),
+    ("tip-force-no-unit", variant(lambda r: r["test"].update(kind="cantilever", stop="first_break", tip_force=1e-4)),
+     "test.tip_force: 0.0001 has no unit; a force needs one: 0.0001 N?"),
+    ("end-torque-no-unit", variant(lambda r: r["test"].update(kind="torsion", end_torque="1e-7")),
+     "test.end_torque: 1e-7 has no unit; a torque needs one: 1e-7 N m?"),
+    ("timestep-no-unit", variant(setitem("solver", "timestep", "5e-8")), "solver.timestep: 5e-8 has no unit; a time needs one: 5e-8 s?"),
+    ("distribution-no-unit", variant(setitem("fibre", "diameter", {"distribution": "normal", "mean": "0.34 mm", "sd": 0.07})),
+     "fibre.diameter.sd: 0.07 has no unit; a length needs one: 0.07 mm?"),
+    ("values-no-unit", variant(setitem("fibre", "diameter", {"distribution": "values", "values": ["0.3 mm", 0.4]})),
+     "fibre.diameter.values.1: 0.4 has no unit"),
+    ("crimp-no-unit", variant(setitem("fibre", "crimp", {"amplitude": 0.2, "wavelength": "5 mm"})), "fibre.crimp.amplitude: 0.2 has no unit"),
+    ("interface-no-unit", variant(lambda r: r.update(interface={"modulus": 2e9, "tensile_strength": "40 MPa",
+                                                                 "shear_strength": "40 MPa"})),
+     "interface.modulus: 2000000000.0 has no unit; a pressure needs one: 2000000000.0 Pa?"),
+    ("sweep-no-unit", variant(lambda r: r.update(sweep={"vary": {"fibre.length": ["20 mm", 25]}})),
+     "sweep.vary.fibre.length[1]: 25 has no unit; a length needs one: 25 mm?"),
+    ("calibrate-grid-no-unit", variant(lambda r: r.update(calibrate={
+        "measured": {"max_stress": "358 MPa", "elongation": "0.88 mm"}, "grid": ["9e9 Pa", "1.02e10"]})),
+     "calibrate.grid.1: 1.02e10 has no unit; a pressure needs one: 1.02e10 Pa?"),
+    ("calibrate-bracket-no-unit", variant(lambda r: r.update(calibrate={
+        "parameter": "fibre.diameter", "measured": {"max_stress": "358 MPa", "elongation": "0.88 mm"},
+        "bracket": [0.2, "0.4 mm"]})), "calibrate.bracket.0: 0.2 has no unit; a length needs one: 0.2 mm?"),
+    ("measured-no-unit", variant(lambda r: r.update(calibrate={"measured": {"max_stress": 358, "elongation": "0.88 mm"}})),
+     "calibrate.measured.max_stress: 358 has no unit"),
+    # names: file-name-safe slugs (the results folder is results/<name>/)
+    ("name-dot-dot", variant(lambda r: r.update(name="..")), "name: must be a file-name-safe name"),
+    ("name-dot", variant(lambda r: r.update(name=".")), "name: must be a file-name-safe name"),
+    ("name-hidden", variant(lambda r: r.update(name=".hidden")), "name: must be a file-name-safe name"),
+    ("name-inner-dot-dot", variant(lambda r: r.update(name="a..b")), "name: must be a file-name-safe name"),
+    ("name-trailing-dot", variant(lambda r: r.update(name="x.")), "name: must be a file-name-safe name"),
+    ("name-backslash", variant(lambda r: r.update(name="a\\b")), "name: must be a file-name-safe name"),
+    ("name-too-long", variant(lambda r: r.update(name="x" * 201)), "name"),
 ]
+
+# documents whose text matters (YAML spellings a dict dump would not produce)
+TEXT = {
+    "strands-yes": yaml.safe_dump(UNRETTED).replace("fibre:\n", "fibre:\n  strands: yes\n"),
+    "modulus-no-unit": yaml.safe_dump(UNRETTED).replace("modulus: 1.02e10 Pa", "modulus: 1.02e10"),
+}
+CASES = [(i, TEXT.get(doc, doc) if isinstance(doc, str) else doc, e) for i, doc, e in CASES]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
@@ -115,6 +207,17 @@ def test_corpus_is_large():
     (["--set", "fibre.length=12 kg"], "fibre.length"),
     (["--set", "solver.damping=2"], "solver.damping"),
     (["--threads", "0"], "--threads"),
+    (["--set", "fibre.length=25"], "fibre.length: 25 has no unit; a length needs one: 25 mm?"),
+    (["--set", "bond.modulus=1.05e10"], "bond.modulus: 1.05e10 has no unit; a pressure needs one: 1.05e10 Pa?"),
+    (["--set", "test.pull_velocity=2"], "test.pull_velocity: 2 has no unit; a velocity needs one: 2 mm/min?"),
+    (["--set", "fibre.diameter={distribution: normal, mean: 0.34 mm, sd: 0.07}"], "fibre.diameter.sd: 0.07 has no unit"),
+    (["--set", "calibrate.grid=[9e9]"], "calibrate.grid.0: 9e9 has no unit"),
+    (["--set", "fibre.diameter={mean: 1 mm, mean: 2 mm}"], "fibre.diameter.mean: duplicate key"),
+    (["--set", "name=.."], "name: must be a file-name-safe name"),
+    (["--set", "name=../../x"], "name: must be a file-name-safe name"),
+    (["--set", "fibre.diameter.sd=0.05 mm"], "fibre.diameter is '0.34 mm', not a section of fields"),
+    (["--set", "solver.max_steps=yes"], "solver.max_steps: expected a number, got a boolean"),
+    (["--set", "seed=-1"], "seed: Input should be greater than or equal to 0"),
 ])
 def test_bad_command_lines(args, expected, tmp_path):
     from conftest import SCENARIOS
@@ -134,3 +237,118 @@ def test_bad_override_path(tmp_path):
     assert r.exit_code == 2
     assert "bond.modulos: no such parameter (did you mean 'modulus'?)" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def one_line(r):
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.output, r.output
+    return lines[0]
+
+
+def test_set_name_cannot_reach_outside_the_results_folder(tmp_path, monkeypatch):
+    """--set name=.. used to pass and the default results folder became results/.. (the working folder)."""
+    from conftest import SCENARIOS
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "keep.txt").write_text("mine")
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--set", "name=..", "--force"])
+    assert r.exit_code == 2
+    assert "name: must be a file-name-safe name" in one_line(r)
+    assert (tmp_path / "keep.txt").read_text() == "mine" and not (tmp_path / "results").exists()
+
+
+def test_file_over_10_mb_is_not_read(tmp_path, monkeypatch):
+    import taichi_fibre.scenario as S
+
+    path = tmp_path / "big.yaml"
+    path.write_text(yaml.safe_dump(UNRETTED) + "#" * (S.MAX_FILE_BYTES + 1) + "\n")
+    read = []
+    monkeypatch.setattr(S, "load_yaml_text", lambda text: read.append(text))
+    r = runner.invoke(app, ["show", str(path)])
+    assert r.exit_code == 2
+    assert "file is over 10 MB" in one_line(r)
+    assert read == []
+
+
+def test_a_stream_without_size_is_not_read_past_the_limit(tmp_path, monkeypatch):
+    """A pipe has no size to check first: it is read up to the limit and refused."""
+    import os
+    import threading
+
+    import taichi_fibre.scenario as S
+
+    monkeypatch.setattr(S, "MAX_FILE_BYTES", 1000)
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+
+    def write():
+        try:
+            with open(fifo, "w") as fh:
+                fh.write("# " + "x" * 3000 + "\n")
+        except BrokenPipeError:
+            pass
+
+    writer = threading.Thread(target=write, daemon=True)
+    writer.start()
+    r = runner.invoke(app, ["show", str(fifo)])
+    writer.join(timeout=5)
+    assert r.exit_code == 2
+    assert "file is over" in one_line(r)
+
+
+def test_sweep_vary_needs_units(tmp_path):
+    from conftest import SCENARIOS
+
+    r = runner.invoke(app, ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=20,25",
+                            "--out", str(tmp_path / "s")])
+    assert r.exit_code == 2
+    assert "--vary: fibre.length: 20 has no unit; a length needs one: 20 mm?" in one_line(r)
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("block,expected", [
+    ({"vary": {1: ["1 mm"]}}, "sweep.vary: 1 is not a dotted parameter path"),
+    ({"vary": {"fibre.length": ["1 mm"]}, "zip": "maybe"}, "sweep.zip: must be true or false"),
+    ({"vary": {"fibre.length": ["1 mm"]}, "outputs": 5}, "sweep.outputs: must be a non-empty list"),
+])
+def test_sweep_block_shape(block, expected, tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({**UNRETTED, "sweep": block}))
+    r = runner.invoke(app, ["sweep", str(path), "--out", str(tmp_path / "s")])
+    assert r.exit_code == 2
+    assert expected in one_line(r)
+
+
+def test_calibrate_grid_option_needs_units(tmp_path):
+    from conftest import SCENARIOS
+
+    r = runner.invoke(app, ["calibrate", str(SCENARIOS / "calibrate_unretted.yaml"), "--grid", "9.0e9,1.02e10",
+                            "--out", str(tmp_path / "c")])
+    assert r.exit_code == 2
+    assert "calibrate.grid: 9.0e9 has no unit; a pressure needs one: 9.0e9 Pa?" in one_line(r)
+    assert not (tmp_path / "c").exists()
+
+
+def test_calibrate_grid_from_python_keeps_si_floats():
+    from conftest import SCENARIOS
+    from taichi_fibre import calibration as C
+    from taichi_fibre.scenario import load_scenario
+
+    base = load_scenario(SCENARIOS / "calibrate_unretted.yaml")
+    with pytest.raises(Exception, match="positive"):  # SI floats are read (and checked) as such
+        C.from_spec(base, base.calibrate, [1e10, -1e9])
+
+
+@pytest.mark.parametrize("answers,expected", [
+    ("custom\n../x\n", "fibre init: name: must be a file-name-safe name"),
+    ("custom\n.hidden\n", "fibre init: name: must be a file-name-safe name"),
+    ("unretted\nok\n25\n", "fibre init: fibre.length: 25 has no unit; a length needs one: 25 mm?"),
+    ("unretted\nok\n\n0.3\n", "fibre init: fibre.diameter: 0.3 has no unit; a length needs one: 0.3 mm?"),
+])
+def test_init_refuses_bad_answers_in_one_line(answers, expected, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rest = "\n" * 10  # the remaining prompts take their defaults
+    r = runner.invoke(app, ["init"], input=answers + rest)
+    assert r.exit_code == 2, r.output
+    assert expected in one_line(r)
+    assert not (tmp_path / "scenarios").exists()

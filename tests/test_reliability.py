@@ -105,7 +105,8 @@ def test_ctrl_c_during_run_exits_130_and_writes_nothing(ctrl_c_after, tmp_path):
 
 
 values = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
-                   st.text(max_size=12), st.sampled_from(["25 mm", "0 Pa", "1e10", "-3 mm/min", "nan m", "auto"]))
+                   st.text(max_size=12), st.sampled_from(["25 mm", "0 Pa", "1e10", "-3 mm/min", "nan m", "auto",
+                                                          "25 percent", "2 5 mm", "1e300 mm", "yes", "1e-300 Pa"]))
 documents = st.recursive(values, lambda c: st.one_of(st.lists(c, max_size=3),
                                                      st.dictionaries(st.text(max_size=8), c, max_size=4)), max_leaves=12)
 
@@ -117,13 +118,15 @@ def test_random_documents_never_crash_the_loader(doc, tmp_path_factory):
     path.write_text(yaml.safe_dump(doc))
     try:
         load_scenario(path)
-    except FibreError:
-        pass
+    except FibreError as exc:
+        assert "\n" not in str(exc)
 
 
 fields = st.sampled_from([("fibre", "length"), ("fibre", "diameter"), ("bond", "modulus"),
                           ("bond", "tensile_strength"), ("solver", "damping"), ("test", "pull_velocity"),
-                          ("solver", "timestep"), ("fibre", "direction"), ("test", "stop")])
+                          ("solver", "timestep"), ("fibre", "direction"), ("test", "stop"), ("fibre", "strands"),
+                          ("fibre", "crimp"), ("solver", "max_steps"), ("solver", "record_points"),
+                          ("bond", "weibull_modulus"), ("test", "tip_force")])
 
 
 @settings(max_examples=150, deadline=None)
@@ -137,5 +140,17 @@ def test_random_values_in_a_valid_scenario_never_crash(field, value, tmp_path_fa
     path.write_text(yaml.safe_dump(raw))
     try:
         load_scenario(path)
-    except FibreError:
-        pass
+    except FibreError as exc:
+        assert "\n" not in str(exc)
+
+
+@settings(max_examples=100, deadline=None)
+@given(text=st.text(alphabet="ab:{}[],&*!<'\"- \n0123456789.mx", max_size=60))
+def test_random_yaml_text_never_crashes_the_loader(text, tmp_path_factory):
+    """Aliases, anchors, merge keys and duplicate keys in any arrangement: a scenario or one FibreError."""
+    path = tmp_path_factory.mktemp("fuzz") / "s.yaml"
+    path.write_text(text)
+    try:
+        load_scenario(path, ["name=x"])
+    except FibreError as exc:
+        assert "\n" not in str(exc)

@@ -52,6 +52,9 @@ def guarded(fn):
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
+        from taichi_fibre import signals
+
+        signals.reset()
         from taichi_fibre.engine.runtime import BackendError
         from taichi_fibre.errors import DivergedError, FibreError, Interrupted
 
@@ -63,6 +66,8 @@ def guarded(fn):
             _fail(f"{exc.option}: {exc}" if getattr(exc, "option", None) else str(exc), 2)
         except DivergedError as exc:
             _fail(str(exc), 3)
+        except MemoryError:
+            _fail("out of memory: the request is too large for this machine (fewer fibres, balls or points)", 2)
         except (KeyboardInterrupt, Interrupted) as exc:
             from taichi_fibre import signals
 
@@ -301,7 +306,7 @@ def calibrate(
     """Calibrate a parameter so the simulated elongation matches the measured one (paper Eq. 4)."""
     from taichi_fibre import folders, output
     from taichi_fibre.calibration import CalibrationInterrupted, cache_from_doc, from_spec
-    from taichi_fibre.scenario import load_scenario, resolved, validate
+    from taichi_fibre.scenario import load_scenario, require_units, resolved, validate
 
     scn = load_scenario(scenario, set_ or [])
     src = str(scenario)
@@ -315,10 +320,11 @@ def calibrate(
     measured = dict(raw_spec.get("measured") or {})
     if measured_file is not None:
         measured.update(_measured_group(measured_file, group)[0])
-    if measured_stress is not None:
-        measured["max_stress"] = measured_stress
-    if measured_elongation is not None:
-        measured["elongation"] = measured_elongation
+    for option, key, value in (("--measured-stress", "max_stress", measured_stress),
+                               ("--measured-elongation", "elongation", measured_elongation)):
+        if value is not None:  # text from the command line: it needs its unit
+            require_units(value, option, f"calibrate.measured.{key}")
+            measured[key] = value
     raw_spec["measured"] = measured
     if two_targets:
         raw_spec["targets"] = "stress_and_elongation"
@@ -460,7 +466,7 @@ def sweep(
             output.write_sweep(tmp, sw, scn)
     if as_json:
         _emit_json(output.sweep_doc(sw))
-        return
+        return _unfinished(sw.results, "points")
     cols = [f"{p} [{display(p, 0.0)[1]}]" for p in sw.paths] + sw.outputs
     rows = [[display(p, pt.params[p])[0] if p in pt.params else pt.scenario for p in sw.paths]
             + [r.as_dict()[o] for o in sw.outputs] for pt, r in zip(sw.points, sw.results)]
@@ -581,7 +587,7 @@ def measure(
 def population(
     scenario: ScenarioArg,
     count: Annotated[int, typer.Option("--count", min=1, help="virtual fibres to draw")] = 1000,
-    seed: Annotated[Optional[int], typer.Option("--seed", help="population seed [default: the scenario's seed]")] = None,
+    seed: Annotated[Optional[int], typer.Option("--seed", min=0, max=2**32 - 1, help="population seed [default: the scenario's seed]")] = None,
     batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="fibres per batch (memory)")] = 2048,
     reference: Annotated[Optional[str], typer.Option("--reference", help="Table 1 column to compare with: unretted or retted")] = None,
     scheduler: SchedulerOpt = None,
@@ -607,7 +613,7 @@ def population(
         _fail(f"--reference: must be unretted or retted, got {reference!r}", 2)
     seed = scn.seed if seed is None else seed
     first = draw(scn, 1, seed)[0]  # the work of one drawn fibre, for the wall-time estimate
-    check_wall_time(derive_plans(first, str(scenario)) * count, _max_time(max_time), str(scenario), threads)
+    check_wall_time(derive_plans(first, str(scenario)), _max_time(max_time), str(scenario), threads, copies=count)
     inputs = {"scenario": resolved(scn), "count": count, "seed": seed, "reference": reference}
     folder = folders.check(out or Path("results") / f"{scn.name}-population", "population", inputs, force=force,
                            resume=resume, input_files=[scenario])
@@ -628,7 +634,7 @@ def population(
             output.write_population(tmp, pop)
     if as_json:
         _emit_json(output.population_doc(pop))
-        return
+        return _unfinished(pop.results, "fibres")
     rows = [[k, v["mean"], v["sd"], v["p5"], v["p50"], v["p95"]] for k, v in pop.stats.items()]
     render.console.print(render.rows_table(f"{scn.name}: {count} virtual fibres (seed {seed})",
                                            ["property", "mean", "SD", "p5", "p50", "p95"], rows))
@@ -661,7 +667,7 @@ def init(
     """Write a scenario file, asking for the fibre and the test (Table 2 values as defaults)."""
     import yaml
 
-    from taichi_fibre import reference
+    from taichi_fibre import folders, reference
     from taichi_fibre.results import atomic_write
     from taichi_fibre.scenario import require_units, validate
 
@@ -691,11 +697,30 @@ def init(
     require_units(raw, "fibre init")  # typed text: '25' for a length is refused with the hint '25 mm?'
     scn = validate(raw, "fibre init")  # refuse to write anything invalid (a bad name too: one line, exit 2)
     target = path or Path("scenarios") / f"{scn.name}.yaml"
-    if target.exists() and not force:
-        _fail(f"{target}: exists; use --force to overwrite it", 2)
-    text = f"# written by fibre init ({kind} fibre)\n" + yaml.safe_dump(raw, sort_keys=False)
-    atomic_write(target, text)
+    if target.exists() or target.is_symlink():
+        if not force:
+            _fail(f"{target}: exists; use --force to replace it (if fibre init wrote it)", 2)
+        if not _written_by_init(target):
+            _fail(f"{target}: was not written by fibre init; not replaced (choose another path)", 2)
+    folders.check_writable(target)
+    text = f"{INIT_MARK} ({kind} fibre)\n" + yaml.safe_dump(raw, sort_keys=False)
+    try:
+        atomic_write(target, text)
+    except OSError as exc:
+        _fail(f"{target}: cannot be written: {exc.strerror or exc}", 4)
     render.console.print(f"wrote {target}; run it with: fibre run {target}", highlight=False)
+
+
+INIT_MARK = "# written by fibre init"
+
+
+def _written_by_init(path: Path) -> bool:
+    """Whether ``path`` is a plain file that ``fibre init`` wrote (its first line says so)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            return path.is_file() and not path.is_symlink() and fh.readline(200).startswith(INIT_MARK)
+    except OSError:
+        return False
 
 
 @app.command()
@@ -712,22 +737,29 @@ def animate(
 ):
     """Render a virtual test: the fibre stretching and breaking, bonds coloured by stress."""
     from taichi_fibre import folders
-    from taichi_fibre.animate import Frames, render as render_animation
+    from taichi_fibre.animate import Frames, written_by_animate
+    from taichi_fibre.animate import render as render_animation
     from taichi_fibre.runner import prepare_all, run_batch
     from taichi_fibre.scenario import load_scenario
 
     scn = load_scenario(scenario, set_ or [])
     if out.suffix not in (".gif", ".mp4"):
         _fail(f"{out}: the animation must be a .gif or .mp4 file", 2)
-    if out.exists() and not (force and out.is_file()):
-        _fail(f"{out}: exists; use --force to replace it", 2)
+    if out.exists() or out.is_symlink():
+        if not force:
+            _fail(f"{out}: exists; use --force to replace it (if fibre animate wrote it)", 2)
+        if not written_by_animate(out):
+            _fail(f"{out}: was not written by fibre animate; not replaced (choose another --out)", 2)
     folders.check_writable(out)
     p = prepare_all([scn], [str(scenario)])[0]
     _init(arch, threads)
     shots = Frames(pos0=p.specimen.pos.copy())
     result = run_batch([scn], [str(scenario)], progress=shots, chunk_steps=max(1, p.plan.expected_steps // frames))[0]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    render_animation(shots, p.specimen.axis, scn.bond.tensile_strength, out, magnify=magnify)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        render_animation(shots, p.specimen.axis, scn.bond.tensile_strength, out, magnify=magnify)
+    except OSError as exc:
+        _fail(f"{exc.filename or out}: cannot write the animation: {exc.strerror or exc}", 4)
     render.console.print(f"wrote {out} ({len(shots.positions)} frames; {result.failure_mode} failure at "
                          f"{result.elongation_mm:.4g} mm)", highlight=False)
 

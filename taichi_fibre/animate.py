@@ -1,6 +1,7 @@
 """Animations of a virtual test: bonds coloured by normal stress, displacements magnified."""
 from __future__ import annotations
 
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,8 +88,30 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
         return lines, dots, title
 
     anim = animation.FuncAnimation(fig, draw, frames=len(frames.positions), blit=False)
-    writer = animation.PillowWriter(fps=fps) if path.suffix == ".gif" else animation.FFMpegWriter(fps=fps)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    anim.save(tmp, writer=writer)
-    tmp.replace(path)
-    plt.close(fig)
+    if path.suffix == ".gif":
+        class MarkedGif(animation.PillowWriter):  # the GIF's comment says who wrote it
+            def finish(self):
+                self._frames[0].save(self.outfile, save_all=True, append_images=self._frames[1:],
+                                     duration=int(1000 / self.fps), loop=0, comment=MARK)
+
+        writer = MarkedGif(fps=fps)
+    else:
+        writer = animation.FFMpegWriter(fps=fps, metadata={"comment": MARK})
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        anim.save(tmp, writer=writer)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
+
+
+MARK = "written by fibre animate"
+
+
+def written_by_animate(path: Path) -> bool:
+    """Whether ``path`` is an animation this module wrote (its comment says so): --force may replace it."""
+    try:
+        return path.is_file() and not path.is_symlink() and MARK.encode() in path.read_bytes()
+    except OSError:
+        return False

@@ -16,13 +16,18 @@ The rules, checked before any computation:
 - new files are written into ``.fibre-staging-<pid>/`` inside the folder and
   renamed into place only when all are written; a failure leaves the older
   results as they were, and staging left by a killed command is removed by
-  the next command on that folder.
+  the next command on that folder. While the files are renamed the manifest
+  says ``writing`` and lists old and new files, so a command killed then
+  leaves a folder that ``--force`` can replace whole;
+- a file is never written through a symbolic link, and a checkpoint is
+  used only if it has the checksum recorded when it was written.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import re
 import shutil
 import socket
 import time
@@ -37,7 +42,10 @@ from .errors import FibreError, Interrupted, WriteError
 MANIFEST = "fibre-manifest.json"
 LOCK = ".fibre.lock"
 STAGING = ".fibre-staging-"
+_STAGED = re.compile(r"\.fibre-staging-\d+(\..+\.tmp)?")  # a staging folder, or a file's temporary copy
+_LOCK_TEXT = re.compile(r"(\d+ \S+ \S+\n?)?")  # what fibre writes into its lock file
 TOOL = "taichi-fibre"
+STATES = ("complete", "partial", "writing")
 
 
 def fingerprint(inputs: dict[str, Any]) -> str:
@@ -82,7 +90,7 @@ def read_manifest(folder: Path) -> dict[str, Any] | None:
         return None
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, UnicodeDecodeError):
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
         raise FibreError(f"{path}: not a readable manifest (not JSON); the folder is left as it is, "
                          f"choose another --out") from None
     bad = None
@@ -90,12 +98,15 @@ def read_manifest(folder: Path) -> dict[str, Any] | None:
         bad = "tool"
     elif not isinstance(doc.get("command"), str):
         bad = "command"
-    elif doc.get("state") not in ("complete", "partial"):
+    elif doc.get("state") not in STATES:
         bad = "state"
     elif not isinstance(doc.get("files"), list) or not all(_safe_relative(f) for f in doc["files"]):
         bad = "files"
     elif not isinstance(doc.get("inputs"), dict) or not isinstance(doc.get("fingerprint"), str):
         bad = "inputs"
+    elif not isinstance(doc.get("checksums", {}), dict) or \
+            not all(isinstance(v, str) for v in doc.get("checksums", {}).values()):
+        bad = "checksums"
     if bad:
         raise FibreError(f"{path}: {bad}: not a manifest written by fibre; the folder is left as it is, "
                          f"choose another --out")
@@ -107,14 +118,24 @@ def _safe_relative(name: Any) -> bool:
         return False
     parts = name.split("/")
     return all(p not in ("", ".", "..") for p in parts) and name not in (MANIFEST, LOCK) \
-        and not parts[0].startswith(STAGING)
+        and not _STAGED.fullmatch(parts[0])
+
+
+def _own_lock(path: Path) -> bool:
+    """Whether ``path`` is a lock file as fibre writes it (not a user's file of that name)."""
+    try:
+        return path.is_file() and not path.is_symlink() and path.stat().st_size < 400 and \
+            _LOCK_TEXT.fullmatch(path.read_text(errors="replace")) is not None
+    except OSError:
+        return False
 
 
 def _contents(folder: Path) -> list[str]:
     """Entries of ``folder`` other than the tool's own lock and staging."""
     if not folder.is_dir():
         return []
-    return sorted(e.name for e in folder.iterdir() if e.name != LOCK and not e.name.startswith(STAGING))
+    return sorted(e.name for e in folder.iterdir()
+                  if not (e.name == LOCK and _own_lock(e)) and not _STAGED.fullmatch(e.name))
 
 
 @dataclass
@@ -125,6 +146,7 @@ class Folder:
     command: str
     inputs: dict[str, Any]
     previous: dict[str, Any] | None
+    force: bool
     resume: bool
     notices: list[str] = field(default_factory=list)
     _fd: int | None = None
@@ -141,11 +163,20 @@ class Folder:
         return self.resume and self.previous is not None
 
     def saved(self, name: str) -> Path | None:
-        """A file of the previous run (listed in its manifest), for --resume; None if absent."""
+        """A file of the previous run (listed in its manifest), for --resume; None if absent.
+
+        A file whose checksum the manifest records (a checkpoint) must still have it.
+        """
         if not self.resuming or name not in self.previous["files"]:
             return None
         path = self.path / name
-        return path if path.is_file() else None
+        if not path.is_file() or path.is_symlink():
+            return None
+        expected = self.previous.get("checksums", {}).get(name)
+        if expected is not None and _sha256(path.read_bytes()) != expected:
+            raise FibreError(f"{path}: does not match the checksum fibre recorded when it wrote it; "
+                             f"it cannot be resumed from, use --force to start again")
+        return path
 
     # ------------------------------------------------------------------ lock
     @contextmanager
@@ -160,23 +191,26 @@ class Folder:
     def _lock(self) -> None:
         import fcntl
 
+        lock = self.path / LOCK
         try:
             missing = [p for p in [self.path, *self.path.parents] if not p.exists()]
             self.path.mkdir(parents=True, exist_ok=True)
             self._made = missing
+            if (lock.exists() or lock.is_symlink()) and not _own_lock(lock):
+                raise FibreError(f"{lock}: is not a lock file of fibre; the folder is left as it is, "
+                                 f"choose another --out")
             for _ in range(10):
-                fd = os.open(self.path / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+                fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except BlockingIOError:
                     owner = os.read(fd, 200).decode(errors="replace").split()
                     os.close(fd)
-                    self._remove_made()
                     pid = f" (pid {owner[0]})" if owner else ""
                     raise FibreError(f"{self.path}: another fibre command{pid} is writing this folder; "
                                      f"wait for it to finish or choose another --out") from None
                 try:
-                    same = os.fstat(fd).st_ino == os.stat(self.path / LOCK).st_ino
+                    same = os.fstat(fd).st_ino == os.stat(lock).st_ino
                 except FileNotFoundError:
                     same = False
                 if same:
@@ -184,29 +218,38 @@ class Folder:
                 os.close(fd)  # the file was removed by its last owner in between: take the new one
             else:
                 raise FibreError(f"{self.path}: could not take the folder's lock")
+            self._fd = fd
             before = os.read(fd, 200).decode(errors="replace").split()
             if before and before[0] != str(os.getpid()):
                 self.notices.append(f"took over the lock of fibre (pid {before[0]}), which ended without releasing it")
             os.lseek(fd, 0, os.SEEK_SET)
             os.ftruncate(fd, 0)
             os.write(fd, f"{os.getpid()} {socket.gethostname()} {time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode())
-            self._fd = fd
-        except OSError as exc:
-            self._remove_made()
-            raise FibreError(f"{self.path}: cannot write the results folder: {exc.strerror}") from None
-        for stale in sorted(self.path.glob(STAGING + "*")):
-            shutil.rmtree(stale, ignore_errors=True)
-            self.notices.append(f"removed {stale.name}/, left by an interrupted fibre command")
+            # another command may have written here between check() and now: decide again on what is there
+            fresh = read_manifest(self.path)
+            if fresh != self.previous:
+                _decide(self.path, self.command, self.inputs, fresh, self.force, self.resume)
+                self.previous = fresh
+            for stale in sorted(e for e in self.path.iterdir() if _STAGED.fullmatch(e.name)):
+                if stale.is_dir() and not stale.is_symlink():
+                    shutil.rmtree(stale, ignore_errors=True)
+                else:
+                    stale.unlink()
+                self.notices.append(f"removed {stale.name}, left by an interrupted fibre command")
+        except BaseException as exc:
+            self._unlock()
+            if isinstance(exc, OSError):
+                raise FibreError(f"{self.path}: cannot write the results folder: {exc.strerror}") from None
+            raise
 
     def _unlock(self) -> None:
-        if self._fd is None:
-            return
-        try:
-            os.unlink(self.path / LOCK)
-        except OSError:
-            pass
-        os.close(self._fd)
-        self._fd = None
+        if self._fd is not None:
+            try:
+                os.unlink(self.path / LOCK)
+            except OSError:
+                pass
+            os.close(self._fd)
+            self._fd = None
         self._remove_made()
 
     def _remove_made(self) -> None:
@@ -257,39 +300,69 @@ class Folder:
     def _commit(self, tmp: Path, state: str) -> None:
         new = sorted(p.relative_to(tmp).as_posix() for p in tmp.rglob("*") if p.is_file() or p.is_symlink())
         old = set(self.previous["files"]) if self.previous else set()
-        clash = [f for f in new if f not in old and (self.path / f).exists()]
-        if clash:
-            raise WriteError(f"{self.path / clash[0]}: exists and was not written by fibre; not replaced "
-                             f"(move it away and run again); the folder's earlier contents are kept")
         for name in new:
-            (self.path / name).parent.mkdir(parents=True, exist_ok=True)
-            os.replace(tmp / name, self.path / name)
-        root = self.path.resolve()
-        for name in sorted(old - set(new)):
-            target = self.path / name
-            if target.resolve().parent.is_relative_to(root) and (target.is_file() or target.is_symlink()):
-                target.unlink()
-                _prune(target.parent, self.path)
-        self._manifest(state, new)
+            self._check_target(name, old)
+        # from here until the final manifest the folder may hold old and new files: list them all
+        self._manifest("writing", sorted(old | set(new)))
+        try:
+            for name in new:
+                (self.path / name).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(tmp / name, self.path / name)
+            for name in sorted(old - set(new)):
+                target = self.path / name
+                if self._no_link(target.parent) and (target.is_file() or target.is_symlink()):
+                    target.unlink()
+                    _prune(target.parent, self.path)
+            self._manifest(state, new)
+        except OSError as exc:
+            raise WriteError(f"{exc.filename or self.path}: cannot write the results: {exc.strerror or exc}; "
+                             f"the folder holds part of them (marked 'writing'): use --force to replace "
+                             f"them") from None
+
+    def _no_link(self, folder: Path) -> bool:
+        """Whether no folder below this results folder, down to ``folder`` (a path inside it), is a link."""
+        while folder != self.path:
+            if folder.is_symlink():
+                return False
+            folder = folder.parent
+        return True
+
+    def _check_target(self, name: str, old: set[str]) -> None:
+        """Refuse to write ``name`` through a symbolic link or over a file fibre did not write."""
+        target = self.path / name
+        if not self._no_link(target.parent):
+            raise WriteError(f"{target.parent}: is (or lies under) a symbolic link; nothing is written through "
+                             f"it; the folder's earlier contents are kept")
+        if name not in old and os.path.lexists(target):
+            raise WriteError(f"{target}: exists and was not written by fibre; not replaced (move it away "
+                             f"and run again); the folder's earlier contents are kept")
 
     def keep(self, name: str, data: bytes) -> None:
-        """Write one file of unfinished work (a checkpoint) in place; the folder is marked partial."""
+        """Write one file of unfinished work (a checkpoint) in place, its checksum in the manifest,
+        the folder marked partial."""
         assert self._fd is not None, "lock the folder first"
         old = set(self.previous["files"]) if self.previous else set()
         try:
-            if name not in old and (self.path / name).exists():
-                raise WriteError(f"{self.path / name}: exists and was not written by fibre; not replaced")
-            write_bytes(self.path / name, data)
-            self._manifest("partial", sorted(old | {name}))
+            self._check_target(name, old)
+            sums = {**(self.previous or {}).get("checksums", {}), name: _sha256(data)}
+            self._manifest("partial", sorted(old | {name}), sums)  # first: a file it lists may be missing, never unlisted
+            write_bytes(self.path / name, data, self.path / f"{STAGING}{os.getpid()}.{name}.tmp")
         except OSError as exc:
             raise WriteError(f"{exc.filename or self.path}: cannot write: {exc.strerror or exc}") from None
 
-    def _manifest(self, state: str, files: list[str]) -> None:
+    def _manifest(self, state: str, files: list[str], checksums: dict[str, str] | None = None) -> None:
+        sums = {k: v for k, v in (checksums or {}).items() if k in files}
         self.previous = {"tool": TOOL, "version": __version__, "command": self.command, "state": state,
                          "fingerprint": self.fingerprint, "inputs": self.inputs, "files": files,
+                         **({"checksums": sums} if sums else {}),
                          "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        write_text(self.path / MANIFEST, json.dumps(self.previous, indent=1, default=str) + "\n")
+        write_bytes(self.path / MANIFEST, (json.dumps(self.previous, indent=1, default=str) + "\n").encode(),
+                    self.path / f"{STAGING}{os.getpid()}.{MANIFEST}.tmp")
         self._made = []  # the folder holds results now: keep it
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
 
 
 def _prune(folder: Path, root: Path) -> None:
@@ -308,40 +381,52 @@ def check(out: Path | str, command: str, inputs: dict[str, Any], *, force: bool 
     out = Path(out)
     if force and resume:
         raise FibreError("--force and --resume: choose one (replace the results, or complete them)")
-    where = out.resolve()
-    cwd = Path.cwd().resolve()
-    if _inside(cwd, where):
-        raise FibreError(f"--out {out}: is the current folder or contains it; choose a results folder "
-                         f"such as results/<name>")
-    for f in input_files:
-        if f is not None and _inside(Path(f).resolve(), where):
-            raise FibreError(f"--out {out}: contains the input file {f}; choose another results folder")
-    if out.exists() and not out.is_dir():
-        raise FibreError(f"--out {out}: exists and is not a folder")
-    previous = read_manifest(out) if out.is_dir() else None
-    contents = _contents(out)
-    if contents and previous is None:
-        raise FibreError(f"{out}: is not empty and holds no {MANIFEST}, so fibre did not write it; nothing "
-                         f"there is touched: choose another --out")
-    if previous is not None:
-        if resume:
-            if previous["command"] != command:
-                raise FibreError(f"{out}: cannot resume: it holds the results of 'fibre {previous['command']}', "
-                                 f"not 'fibre {command}'")
-            folder = Folder(out, command, inputs, previous, resume)
-            if previous["fingerprint"] != folder.fingerprint:
-                what = differences(previous.get("inputs", {}), inputs)
-                if previous.get("version") != __version__:
-                    what.insert(0, f"package version (saved {previous.get('version')}, now {__version__})")
-                raise FibreError(f"{out}: cannot resume: the inputs differ from the saved run: "
-                                 f"{'; '.join(what) or 'fingerprint'}; use --force to replace it")
-            return folder
-        if not force:
-            what = "an unfinished" if previous["state"] == "partial" else "the results of an earlier"
-            hint = "--resume to complete it or --force to replace it" if previous["state"] == "partial" \
-                else "--force to replace them (only the files fibre wrote there)"
-            raise FibreError(f"{out}: holds {what} 'fibre {previous['command']}'; use {hint}")
-    return Folder(out, command, inputs, previous, resume)
+    try:
+        where = out.resolve()
+        cwd = Path.cwd().resolve()
+        if _inside(cwd, where):
+            raise FibreError(f"--out {out}: is the current folder or contains it; choose a results folder "
+                             f"such as results/<name>")
+        for f in input_files:
+            if f is not None and _inside(Path(f).resolve(), where):
+                raise FibreError(f"--out {out}: contains the input file {f}; choose another results folder")
+        if out.exists() and not out.is_dir():
+            raise FibreError(f"--out {out}: exists and is not a folder")
+        previous = read_manifest(out) if out.is_dir() else None
+        _decide(out, command, inputs, previous, force, resume)
+    except OSError as exc:
+        raise FibreError(f"--out {out}: cannot be used: {exc.strerror or exc}") from None
+    return Folder(out, command, inputs, previous, force, resume)
+
+
+def _decide(out: Path, command: str, inputs: dict[str, Any], previous: dict[str, Any] | None, force: bool,
+            resume: bool) -> None:
+    """The rules for writing into ``out`` as it is (see the module's doc); raise to refuse."""
+    if previous is None:
+        if _contents(out):
+            raise FibreError(f"{out}: is not empty and holds no {MANIFEST}, so fibre did not write it; nothing "
+                             f"there is touched: choose another --out")
+        return
+    state, what = previous["state"], f"'fibre {previous['command']}'"
+    if resume:
+        if state == "writing":
+            raise FibreError(f"{out}: {what} was stopped while putting its results in place; they cannot be "
+                             f"resumed: use --force to replace them")
+        if previous["command"] != command:
+            raise FibreError(f"{out}: cannot resume: it holds the results of {what}, not 'fibre {command}'")
+        if previous["fingerprint"] != Folder(out, command, inputs, None, False, True).fingerprint:
+            diff = differences(previous.get("inputs", {}), inputs)
+            if previous.get("version") != __version__:
+                diff.insert(0, f"package version (saved {previous.get('version')}, now {__version__})")
+            raise FibreError(f"{out}: cannot resume: the inputs differ from the saved run: "
+                             f"{'; '.join(diff) or 'fingerprint'}; use --force to replace it")
+    elif not force:
+        hint = {"complete": f"the results of an earlier {what}; use --force to replace them (only the files "
+                            f"fibre wrote there)",
+                "partial": f"an unfinished {what}; use --resume to complete it or --force to replace it",
+                "writing": f"the part-written results of {what}, stopped while putting them in place; use "
+                           f"--force to replace them"}[state]
+        raise FibreError(f"{out}: holds {hint}")
 
 
 def write_text(path: Path, text: str) -> None:
@@ -349,10 +434,11 @@ def write_text(path: Path, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
-def write_bytes(path: Path, data: bytes) -> None:
+def write_bytes(path: Path, data: bytes, tmp: Path | None = None) -> None:
+    """Write ``data`` to ``path`` through ``tmp`` (default: a hidden name beside it) and a rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = tmp or path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
         with os.fdopen(fd, "wb") as fh:

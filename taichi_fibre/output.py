@@ -3,7 +3,7 @@ the saved state read back for --resume, and the provenance kept beside every res
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, create_model
@@ -25,9 +25,15 @@ def _result_model():
 
     from .results import Result
 
+    from pydantic import Field
+
+    from .results import STATUS_NAMES
+
     hints = typing.get_type_hints(Result)
     fields = {f.name: (hints[f.name], ... if f.default is dataclasses.MISSING else f.default)
               for f in dataclasses.fields(Result) if f.name not in ("curve", "extra")}
+    fields.update(status=(Literal[tuple(STATUS_NAMES.values())], ...), n_balls=(int, Field(ge=2)),
+                  steps=(int, Field(ge=0)), broken_bonds=(int, Field(ge=0)))
     return create_model("SavedResult", __base__=_Saved, **fields)
 
 
@@ -53,7 +59,7 @@ def read_saved(path: Path, schema: str) -> dict[str, Any]:
     path = Path(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise FibreError(f"{path}: cannot be read to resume from ({exc.__class__.__name__}); "
                          f"use --force to start again") from None
     result = _result_model()
@@ -73,7 +79,7 @@ def read_saved(path: Path, schema: str) -> dict[str, Any]:
     if schema == "population" and any(not 0 <= i < checked.count for i in checked.done):
         raise FibreError(f"{path}: done: fibre index out of range 0..{checked.count - 1}; "
                          f"use --force to start again")
-    return doc
+    return checked.model_dump()
 
 
 CHECKPOINT = "checkpoint.npz"

@@ -41,22 +41,24 @@ def derive_plans(scenarios: Sequence[Scenario], source: str) -> list[Plan]:
     return [prepare(scn, source, build=False)[2] for scn in scenarios]
 
 
-def estimated_wall_time_s(plans: Sequence[Plan], threads: int | None = None) -> float:
-    """The wall time a batch of these plans should take: fibres run in parallel, one thread each."""
+def estimated_wall_time_s(plans: Sequence[Plan], threads: int | None = None, copies: int = 1) -> float:
+    """The wall time a batch of ``copies`` times these plans should take: fibres run in parallel,
+    one thread each."""
     import os
 
     cores = threads or os.cpu_count() or 1
     times = [p.estimated_wall_time_s for p in plans]
-    return max(max(times, default=0.0), sum(times) / cores)
+    return max(max(times, default=0.0), copies * sum(times) / cores)
 
 
-def check_wall_time(plans: Sequence[Plan], max_time_s: float, source: str, threads: int | None = None) -> float:
-    """Refuse, before any work, a batch estimated to run longer than ``max_time_s``."""
+def check_wall_time(plans: Sequence[Plan], max_time_s: float, source: str, threads: int | None = None,
+                    copies: int = 1) -> float:
+    """Refuse, before any work, a batch (of ``copies`` times ``plans``) estimated to run longer than ``max_time_s``."""
     from .errors import FibreError
 
-    estimate = estimated_wall_time_s(plans, threads)
+    estimate = estimated_wall_time_s(plans, threads, copies)
     if estimate > max_time_s:
-        work = sum(p.ball_steps for p in plans)
+        work = copies * sum(p.ball_steps for p in plans)
         raise FibreError(f"{source}: the run would take about {_duration(estimate)} ({work:.3g} ball-steps), "
                          f"more than --max-time {_duration(max_time_s)}; raise --max-time to run it anyway")
     return estimate
@@ -107,7 +109,12 @@ def run_batch(
     prepared = prepare_all(scenarios, sources)
     batch = build_batch(prepared)
     if restore is not None:
-        batch.restore(restore)
+        try:
+            batch.restore(restore)
+        except (ValueError, KeyError) as exc:
+            from .errors import FibreError
+
+            raise FibreError(f"the checkpoint does not fit this scenario ({exc}); use --force to start again") from None
     t0 = time.perf_counter()
 
     def results_of(done):

@@ -4,15 +4,20 @@ The CLI installs the handlers: both raise ``KeyboardInterrupt`` (SIGTERM as
 its subclass ``Terminated``), so every path that keeps finished work on
 Ctrl-C keeps it on SIGTERM too, and the exit code says which it was (130 or
 143). Inside ``deferred()`` (renaming results into place) a signal is
-remembered and raised when the section ends.
+remembered and raised when the section ends. A second signal soon after the
+first is ignored, so that it cannot cut short the saving of finished work.
 """
 from __future__ import annotations
 
 import signal
 import threading
+import time
 from contextlib import contextmanager
 
-_STATE: dict[str, object] = {"signal": None, "defer": 0, "pending": None}
+_STATE: dict[str, object] = {"signal": None, "defer": 0, "pending": None, "first": None}
+# After a first signal, others within this many seconds are ignored: the first one is
+# being handled (finished work saved), and a second must not interrupt the saving.
+GRACE_S = 10.0
 
 
 class Terminated(KeyboardInterrupt):
@@ -24,11 +29,19 @@ def _raise(signum: int) -> None:
 
 
 def _handler(signum, frame) -> None:
-    _STATE["signal"] = signum
+    now = time.monotonic()
+    if _STATE["first"] is not None and now - _STATE["first"] < GRACE_S:
+        return  # the first interruption is being handled
+    _STATE["signal"], _STATE["first"] = signum, now
     if _STATE["defer"]:
         _STATE["pending"] = signum
         return
     _raise(signum)
+
+
+def reset() -> None:
+    """Forget earlier signals (a new command in the same process)."""
+    _STATE.update(signal=None, pending=None, first=None)
 
 
 def install() -> None:

@@ -4,6 +4,7 @@ import errno
 import json
 import os
 import signal
+import shutil
 import subprocess
 import sys
 import time
@@ -366,3 +367,89 @@ def test_a_derived_plan_equals_the_built_one_for_a_straight_fibre():
     assert derived.derived_from_section and not built.derived_from_section
     assert {k: v for k, v in derived.as_dict().items() if k != "derived_from_section"} == \
         {k: v for k, v in built.as_dict().items() if k != "derived_from_section"}
+
+
+# ---------------------------------------------------------------- found by an adversarial review
+def test_nothing_is_written_through_a_symbolic_link(tmp_path):
+    out, outside = tmp_path / "v", tmp_path / "outside"
+    assert invoke("run", UNRETTED, "--out", out, "--vtk", "--vtk-every", "1000").exit_code == 0
+    outside.mkdir()
+    (outside / "balls.pvd").write_text("the user's own")
+    shutil.rmtree(out / "vtk")
+    (out / "vtk").symlink_to(outside)
+    r = invoke("run", UNRETTED, "--out", out, "--vtk", "--vtk-every", "1000", "--force")
+    assert r.exit_code == 4 and "symbolic link" in r.stderr, r.output
+    assert [p.name for p in outside.iterdir()] == ["balls.pvd"] and (outside / "balls.pvd").read_text() == "the user's own"
+
+
+def test_a_checkpoint_is_used_only_with_its_recorded_checksum(interrupt_after, tmp_path):
+    import numpy as np
+
+    out = tmp_path / "c"
+    interrupt_after(3)
+    assert invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500").exit_code == 130
+    interrupt_after(None)
+    with np.load(out / "checkpoint.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["bond_balls"][:] = 10**8  # indices far out of range: the kernel would read wild memory
+    np.savez(out / "checkpoint.npz", **arrays)
+    r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500", "--resume")
+    assert r.exit_code == 2 and "checksum" in r.stderr, r.output
+
+
+def test_a_command_stopped_while_renaming_leaves_a_folder_force_can_replace(tmp_path, monkeypatch):
+    out = tmp_path / "k"
+    assert invoke("run", UNRETTED, "--out", out, "--no-plot").exit_code == 0
+    real, calls = os.replace, {"n": 0}
+
+    def replace(src, dst):
+        if folders.STAGING in str(src) and folders.STAGING not in str(dst):  # a result renamed into place
+            calls["n"] += 1
+            if calls["n"] == 3:  # two are in place, then the process dies
+                raise SystemExit(137)
+        real(src, dst)
+
+    monkeypatch.setattr(folders.os, "replace", replace)
+    invoke("run", UNRETTED, "--out", out, "--force", "--set", "bond.modulus=1.1e10 Pa")
+    monkeypatch.setattr(folders.os, "replace", real)
+    doc = manifest(out)
+    assert doc["state"] == "writing" and {"curve.png", "result.json", "curve.csv"} <= set(doc["files"])
+    for flags in ([], ["--resume"]):
+        r = invoke("run", UNRETTED, "--out", out, *flags)
+        assert r.exit_code == 2 and "putting" in r.stderr, r.output
+    r = invoke("run", UNRETTED, "--out", out, "--force")
+    assert r.exit_code == 0, r.output
+    assert manifest(out)["state"] == "complete"
+    assert sorted(p.name for p in out.iterdir()) == sorted([folders.MANIFEST, *manifest(out)["files"]])
+
+
+def test_the_tools_own_names_are_not_taken_from_a_user(tmp_path):
+    out = tmp_path / "st"
+    (out / ".fibre-staging-backup").mkdir(parents=True)
+    (out / ".fibre-staging-backup" / "thesis.txt").write_text("data")
+    r = invoke("run", UNRETTED, "--out", out)
+    assert r.exit_code == 2 and "fibre did not write it" in r.stderr
+    shutil.rmtree(out / ".fibre-staging-backup")
+    (out / folders.LOCK).write_text("my notes about locks")
+    r = invoke("run", UNRETTED, "--out", out)
+    assert r.exit_code == 2, r.output
+    assert (out / folders.LOCK).read_text() == "my notes about locks"
+
+
+def test_what_another_command_wrote_after_the_check_is_decided_again(tmp_path):
+    out = tmp_path / "race"
+    late = folders.check(out, "run", {})  # checked while the folder is still empty
+    assert invoke("run", UNRETTED, "--out", out).exit_code == 0  # meanwhile another command writes it
+    with pytest.raises(folders.FibreError, match="--force"):
+        with late.locked():
+            pass
+    assert manifest(out)["state"] == "complete" and (out / "result.json").is_file()
+
+
+def test_a_second_signal_does_not_cut_short_the_saving():
+    signals.reset()
+    with pytest.raises(KeyboardInterrupt):
+        signals._handler(signal.SIGINT, None)
+    signals._handler(signal.SIGTERM, None)  # soon after: ignored while the first is handled
+    assert signals.exit_code() == 130
+    signals.reset()

@@ -129,7 +129,7 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
     if plot and result.kind == "tensile":
         from . import plots
 
-        plots.load_extension(result, out / "curve.png", measured=measured)
+        plots.save(plots.curve_figure(result, measured=measured), out / "curve.png")
 
 
 def write_calibration(out: Path, cal, scn: Scenario) -> None:
@@ -152,12 +152,7 @@ def write_calibration(out: Path, cal, scn: Scenario) -> None:
                          row.relative_error_percent])
     atomic_write(out / "calibration.csv", csv_text(cols, rows))
     write_resolved(out, scn)
-    p = cal.parameters[0]
-    xs = [row.values[p] for row in cal.rows]
-    ys = [row.simulated_elongation_m * 1e3 for row in cal.rows]
-    plots.xy_with_fit(xs, ys, out / "calibration.png", xlabel=f"{p} [SI]", ylabel="simulated elongation [mm]",
-                      title=f"{scn.name}: calibration of {p}", marker_y=cal.measured_elongation_m * 1e3,
-                      marker_label="measured elongation")
+    plots.save(plots.calibration_figure(cal, scn.name), out / "calibration.png")
 
 
 def calibration_row(r) -> dict[str, Any]:
@@ -197,7 +192,8 @@ def calibration_doc(cal) -> dict[str, Any]:
 
 
 def write_sweep(out: Path, sweep, scn: Scenario, missing: list[str] | None = None) -> None:
-    """sweep.csv, sweep.json and one plot per output (with the fitted line when there is one).
+    """sweep.csv, sweep.json and one plot per output: against the parameter (with the fitted line when
+    there is one) when one number varies, a heat map over a full grid of two.
 
     With ``missing`` (an interrupted sweep) the files hold the completed points
     and sweep.json says ``partial: true`` and which points are missing.
@@ -216,16 +212,30 @@ def write_sweep(out: Path, sweep, scn: Scenario, missing: list[str] | None = Non
     write_resolved(out, scn)
     if missing or not rows:
         return
-    if len(sweep.paths) == 1 and sweep.paths[0] in sweep.points[0].params:
+    from .style import name as display_name
+    from .style import parameter
+
+    numeric = [p for p in sweep.paths if all(p in pt.params for pt in sweep.points)]
+    if len(sweep.paths) == 1 and numeric:
         path = sweep.paths[0]
-        x = [display(path, pt.params[path])[0] for pt in sweep.points]
-        unit = display(path, 0.0)[1]
+        x = [pt.params[path] for pt in sweep.points]
         for name in sweep.outputs:
             y = [r.as_dict()[name] for r in sweep.results]
             fit = sweep.fits.get(name)
-            plots.xy_with_fit(x, y, out / f"sweep_{name}.png", xlabel=f"{path} [{unit}]", ylabel=name,
-                              title=f"{scn.name}: {name} against {path}",
-                              fit=fit.__dict__ if fit else None)
+            fig = plots.sweep_figure(path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
+                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0])
+            plots.save(fig, out / f"sweep_{name}.png")
+    elif len(sweep.paths) == 2 and len(numeric) == 2:
+        grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]
+        xs, ys = {g[0] for g in grid}, {g[1] for g in grid}
+        if len(set(grid)) == len(grid) == len(xs) * len(ys):  # a full cartesian grid: one heat map per output
+            for name in sweep.outputs:
+                values = {g: r.as_dict()[name] for g, r in zip(grid, sweep.results)}
+                fig = plots.heatmap_figure((numeric[0], numeric[1]), [g[0] for g in grid], [g[1] for g in grid],
+                                           values, name,
+                                           f"{scn.name}: {display_name(name)} over {parameter(numeric[0])[0]} "
+                                           f"and {parameter(numeric[1])[0]}")
+                plots.save(fig, out / f"sweep_{name}.png")
 
 
 def sweep_doc(sweep) -> dict[str, Any]:
@@ -254,15 +264,12 @@ def write_reproduction(out: Path, rep) -> None:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "reproduce.json", to_json({**rep.as_dict(), "provenance": provenance()}))
+    from .style import spread_percent
+
     for fibre in ("unretted", "retted"):
-        s = rep.series[f"table3_{fibre}"]
-        plots.xy_with_fit(s["x"], s["ours"], out / f"table3_{fibre}.png", xlabel="bond modulus E_bar [Pa]",
-                          ylabel="elongation at measured max stress [mm]", title=f"Table 3, {fibre}: ours (points)")
-    for key, label in (("fig8a", "fibre length [mm]"), ("fig8b", "fibre diameter [mm]")):
-        s = rep.series[key]
-        fit = dict(zip(("slope", "intercept", "r2"), s["fit"]))
-        plots.xy_with_fit(s["x"], s["ours"], out / f"{key}.png", xlabel=label, ylabel="elongation [mm]",
-                          title=f"Figure 8{key[-1]}: simulated elongation, unretted", fit=fit)
+        plots.save(plots.table3_figure(fibre, rep.series[f"table3_{fibre}"]), out / f"table3_{fibre}.png")
+    plots.save(plots.fig8a_figure(rep.series["fig8a"]), out / "fig8a.png")
+    plots.save(plots.fig8b_figure(rep.series["fig8b"]), out / "fig8b.png")
     lines = ["# Sadek et al. (2014) reproduced with taichi-fibre", "",
              f"taichi-fibre {__version__}. Paper values from the packaged reference data; ours from the physics.", ""]
     for t in rep.tables:
@@ -275,8 +282,16 @@ def write_reproduction(out: Path, rep) -> None:
         lines.append("")
         lines += [f"_{n}_" for n in t.notes] + [""]
     lines += ["## Checks", ""] + [f"- {k}: {'pass' if v else 'FAIL'}" for k, v in rep.checks.items()] + [""]
-    lines += ["## Figures", "", "![Table 3 unretted](table3_unretted.png) ![Table 3 retted](table3_retted.png)", "",
-              "![Figure 8a](fig8a.png) ![Figure 8b](fig8b.png)", ""]
+    ext = plots.FORMAT
+    spread = spread_percent(rep.series["fig8b"]["ours"])
+    lines += ["## Figures", "",
+              f"![Table 3 unretted](table3_unretted.{ext}) ![Table 3 retted](table3_retted.{ext})", "",
+              "Table 3: simulated elongation at the measured maximum stress and its relative error (Eq. 4) against "
+              "the bond modulus, the paper's values (open squares, hatched bars) beside ours.", "",
+              f"![Figure 8a](fig8a.{ext}) ![Figure 8b](fig8b.{ext})", "",
+              "Figure 8a: elongation against fibre length, with the paper's range and mean strain. "
+              f"Figure 8b: elongation against fibre diameter, flat within {spread:.2g} % (max - min over mean), "
+              "drawn on a range of the mean +- 10 % so that rounding does not look like a trend.", ""]
     atomic_write(out / "report.md", "\n".join(lines))
 
 
@@ -299,7 +314,7 @@ def write_measurement(out: Path, m) -> None:
     atomic_write(out / "summary.csv", csv_text(["group", "property", "mean", "sd", "n", "t", "p", "significant"], srows))
     from . import plots
 
-    plots.group_curves(m.curves, {r.id: r.group for r in m.samples}, out / "curves.png")
+    plots.save(plots.measured_curves_figure(m), out / "curves.png")
 
 
 def population_doc(pop) -> dict[str, Any]:
@@ -327,7 +342,8 @@ def population_rows(drawn, rows: dict[int, dict]) -> tuple[list[str], list[list[
 
 
 def write_population(out: Path, pop) -> None:
-    """population.csv (one row per fibre, drawn parameters and results), population.json, histograms, curves."""
+    """population.csv (one row per fibre, drawn parameters and results), population.json, histograms.png
+    (Table 1's properties), weibull.png (Weibull plot of the strengths), curves.png (curve types, Figure 4)."""
     from . import plots
     from .results import csv_text
 
@@ -337,9 +353,9 @@ def write_population(out: Path, pop) -> None:
     atomic_write(out / "population.csv", csv_text(cols, rows))
     atomic_write(out / "population.json", to_json({**population_doc(pop), "provenance": provenance(pop.seed)}))
     write_resolved(out, pop.scenario)
-    plots.histograms(pop.results, ["max_force_N", "max_stress_MPa", "elongation_mm", "work_of_rupture_mJ"],
-                     out / "histograms.png", title=f"{pop.scenario.name}: {pop.count} virtual fibres")
-    plots.curve_overlay(pop.sample_curves, out / "curves.png", title=f"{pop.scenario.name}: sample of curves")
+    plots.save(plots.histograms_figure(pop), out / "histograms.png")
+    plots.save(plots.weibull_figure(pop), out / "weibull.png")
+    plots.save(plots.curve_types_figure(pop), out / "curves.png")
 
 
 def write_partial_population(out: Path, scn: Scenario, count: int, seed: int, rows, drawn) -> None:

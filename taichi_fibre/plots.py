@@ -37,8 +37,12 @@ def _new(size: str | tuple[float, float] = "single"):
     import matplotlib
     from matplotlib.figure import Figure
 
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     with matplotlib.rc_context(style.rc()):
-        return Figure(figsize=style.SIZE.get(size, size) if isinstance(size, str) else size, layout="constrained")
+        fig = Figure(figsize=style.SIZE.get(size, size) if isinstance(size, str) else size, layout="constrained")
+    FigureCanvasAgg(fig)  # drawable without pyplot (savefig switches to the format's own canvas)
+    return fig
 
 
 def _styled(fn):
@@ -220,11 +224,10 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
                 f"at {style.quantity_text(result.elongation_mm, 'mm')}"
                 + (f" ({style.quantity_text(result.strain_percent, '%')})" if result.strain_percent is not None else ""))
         _mark_maximum(ax, result.elongation_mm, peak, text)
-    if result.failure_mode != "none":
-        title = f"{result.name}: {result.kind} test ({result.failure_mode} failure)"
-    else:
-        title = f"{result.name}: {result.kind} test" + ("" if result.status == "done" else
-                                                        f" (unfinished: {result.status}, no maximum claimed)")
+    title = f"{result.name}: {result.kind} test" + (f" ({result.failure_mode} failure)"
+                                                    if result.failure_mode != "none" else "")
+    if result.status != "done":
+        title += f"\nunfinished ({style.STATUS.get(result.status, result.status)}): no maximum claimed"
     ax.set_title(title)
     _legend_below(fig, ax, ncols=2 if ref is None else 1)
     return fig

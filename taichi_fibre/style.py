@@ -105,6 +105,10 @@ PARAMETERS: dict[str, tuple[str, str, float]] = {
     "solver.quasi_static_ratio": ("quasi-static ratio", "", 1.0),
 }
 
+# A result's status (results.STATUS_NAMES) in words.
+STATUS = {"done": "done", "max_steps": "ended at the step cap before its stop rule", "diverged": "diverged",
+          "running": "still running"}
+
 # Curve types (results.virtual_curve_type, measure.classify) as the paper's Figure 4 names them.
 CURVE_TYPES = {"linear-brittle": ("a", "linear curve and sudden failure"),
                "polynomial-brittle": ("b", "polynomial curve and sudden failure"),

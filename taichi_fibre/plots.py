@@ -86,13 +86,33 @@ def _legend_below(fig, ax_or_axes, ncols: int = 2) -> None:
                 handles.append(h)
                 labels.append(lab)
     if handles:
-        import textwrap
-
         ncols = min(ncols, len(handles))
-        # labels wrapped to the figure's width (about 0.62 em a character, less the handle)
-        width = int(fig.get_figwidth() * 72 / (0.62 * (style.FONT_SIZE - 1)) / ncols) - 8
-        labels = ["\n".join(textwrap.wrap(lab, max(20, width))) for lab in labels]
+        labels = [_wrap(fig, lab, ncols) for lab in labels]
         fig.legend(handles, labels, loc="outside lower center", ncols=ncols)
+
+
+def _wrap(fig, text: str, ncols: int) -> str:
+    """``text`` broken into lines that fit a legend column of a figure ``ncols`` columns wide
+    (measured with the renderer, at the legend's font size)."""
+    from matplotlib.font_manager import FontProperties
+
+    renderer = fig.canvas.get_renderer()
+    prop = FontProperties(size=style.FONT_SIZE - 1)
+    em = prop.get_size_in_points() * fig.dpi / 72.0
+    room = fig.get_figwidth() * fig.dpi / ncols - 4.5 * em  # less the handle and the padding
+
+    def width(t):
+        return renderer.get_text_width_height_descent(t, prop, ismath=False)[0]
+
+    lines, current = [], ""
+    for word in text.split(" "):
+        trial = f"{current} {word}".strip()
+        if current and width(trial) > room:
+            lines.append(current)
+            current = word
+        else:
+            current = trial
+    return "\n".join(lines + [current])
 
 
 def _flat(ax, values: Sequence[float]) -> float | None:
@@ -542,16 +562,22 @@ def histograms_figure(pop, keys: Sequence[str] = POPULATION_KEYS):
     for ax, key in zip(axes, keys):
         v = np.array([r[key] for r in pop.results if r.get(key) is not None], float)
         v = v[np.isfinite(v)]
+        ref = t1.get(TABLE1_KEYS.get(key, ""), None) if t1 else None
         if len(v):
-            ax.hist(v, bins=min(30, max(6, int(round(2 * len(v) ** (1 / 3))))), color=style.OURS, alpha=0.75,
-                    label="virtual fibres")
+            # bins over the range shown (data and Table 1's mean +- SD): a narrow population stays visible
+            lo, hi = float(v.min()), float(v.max())
+            if ref:
+                lo, hi = min(lo, ref["mean"] - ref["sd"]), max(hi, ref["mean"] + ref["sd"])
+            if hi <= lo:
+                lo, hi = lo - 0.5 * (abs(lo) or 1.0), hi + 0.5 * (abs(hi) or 1.0)
+            ax.hist(v, bins=np.linspace(lo, hi, min(30, max(6, int(round(2 * len(v) ** (1 / 3))))) + 1),
+                    color=style.OURS, alpha=0.75, label="virtual fibres")
             ax.axvline(v.mean(), color=style.OURS, ls="--", lw=1.4, label="mean of the virtual fibres")
         else:
             ax.text(0.5, 0.5, "no values", ha="center", transform=ax.transAxes)
-        ref = t1.get(TABLE1_KEYS.get(key, ""), None) if t1 else None
         if ref:
             ax.axvspan(ref["mean"] - ref["sd"], ref["mean"] + ref["sd"], color=style.REFERENCE_FILL, zorder=0,
-                       label=f"Table 1 mean ± SD ({pop.reference}, n = {t1['samples_valid']})")
+                       label=f"Table 1 mean ± SD (n = {t1['samples_valid']})")
             ax.axvline(ref["mean"], color=style.PAPER, lw=1.4, label="Table 1 mean")
         ax.set_xlabel(style.label(key))
         ours = f"ours {style.number(v.mean())} ± {style.number(v.std(ddof=1) if len(v) > 1 else 0.0)}" if len(v) else ""

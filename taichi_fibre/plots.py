@@ -407,7 +407,9 @@ def calibration_figure(cal, name: str):
     top.set_ylabel("simulated elongation at the\nmeasured maximum stress [mm]")
     bottom.plot(x, re, "o-", color=style.OURS, ms=4, lw=0.8)
     bottom.plot([bx], [cal.best.relative_error_percent], "*", color=style.CHOSEN, ms=11, zorder=5)
-    if cal.mode == "solve":
+    if cal.mode != "solve":
+        bottom.set_ylim(bottom=0.0)
+    else:  # the rounds close in on the target: RE spans decades
         bottom.set_yscale("log")
         if cal.tolerance_percent:
             bottom.axhline(cal.tolerance_percent, color="0.3", ls=":", lw=1.0,

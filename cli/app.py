@@ -652,7 +652,7 @@ def population(
         render.console.print(f"Weibull fit of the strengths: m = {w['modulus_m']:.3g} "
                              f"[{w['modulus_ci95'][0]:.3g}, {w['modulus_ci95'][1]:.3g}], scale = {w['scale_MPa']:.4g} MPa "
                              f"[{w['scale_ci95_MPa'][0]:.4g}, {w['scale_ci95_MPa'][1]:.4g}] (95 % bootstrap)", highlight=False)
-    render.console.print(f"wrote {folder.path}/ (population.csv, population.json, histograms.png, curves.png) "
+    render.console.print(f"wrote {folder.path}/ (population.csv, population.json, histograms, weibull and curves figures) "
                          f"in {pop.wall_time_s:.1f} s", highlight=False)
     _unfinished(pop.results, "fibres")
 

@@ -228,6 +228,7 @@ def test_checkpointed_run_resumes_bitwise(interrupt_after, tmp_path):
     r = invoke("run", UNRETTED, "--out", cut, "--no-plot", "--checkpoint-every", "500")
     assert r.exit_code == 130 and "--resume" in r.stderr, r.output
     assert manifest(cut)["state"] == "partial" and "checkpoint.npz" in manifest(cut)["files"]
+    (cut / "lab-notes.txt").write_text("mine")
     interrupt_after(None)
     assert invoke("run", UNRETTED, "--out", cut, "--no-plot").exit_code == 2  # partial: no silent replace
     r = invoke("run", UNRETTED, "--out", cut, "--no-plot", "--checkpoint-every", "500", "--resume")
@@ -235,6 +236,7 @@ def test_checkpointed_run_resumes_bitwise(interrupt_after, tmp_path):
     assert result_numbers(cut) == result_numbers(full)
     assert (cut / "curve.csv").read_bytes() == (full / "curve.csv").read_bytes()
     assert not (cut / "checkpoint.npz").exists() and manifest(cut)["state"] == "complete"
+    assert (cut / "lab-notes.txt").read_text() == "mine"
 
 
 def test_a_killed_command_is_recognised_and_cleaned(tmp_path):
@@ -254,7 +256,7 @@ def test_a_killed_command_is_recognised_and_cleaned(tmp_path):
 HOLDER = """
 import sys, time
 from taichi_fibre import folders
-with folders.check(sys.argv[1], "run", {}).locked():
+with folders.check(sys.argv[1], "run", {}, force=True).locked():
     print("locked", flush=True)
     time.sleep(120)
 """
@@ -262,18 +264,22 @@ with folders.check(sys.argv[1], "run", {}).locked():
 
 def test_one_writer_per_folder_and_a_dead_owner_is_taken_over(tmp_path):
     out = tmp_path / "o"
+    out.mkdir()
+    (out / folders.MANIFEST).write_text(json.dumps({"tool": "taichi-fibre", "command": "run", "state": "complete",
+                                                    "files": [], "inputs": {}, "fingerprint": "0"}))
+    (out / "mine.txt").write_text("mine")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(out)], stdout=subprocess.PIPE, text=True, env=env)
     try:
         assert holder.stdout.readline().strip() == "locked"
-        r = invoke("run", UNRETTED, "--out", out)
+        r = invoke("run", UNRETTED, "--out", out, "--force")
         assert r.exit_code == 2 and f"pid {holder.pid}" in r.stderr, r.output
     finally:
         holder.kill()  # kill -9: the lock file stays, the kernel releases the lock
         holder.wait()
-    r = invoke("run", UNRETTED, "--out", out)
+    r = invoke("run", UNRETTED, "--out", out, "--force")
     assert r.exit_code == 0 and "took over the lock" in r.stderr, r.output
-    assert not (out / folders.LOCK).exists()
+    assert not (out / folders.LOCK).exists() and (out / "mine.txt").read_text() == "mine"
 
 
 # ---------------------------------------------------------------- writing

@@ -163,9 +163,11 @@ def run(
     threads: ThreadsOpt = None,
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="write curve.png")] = True,
     vtk: Annotated[bool, typer.Option("--vtk", help="write balls and bonds as ParaView .pvd time series into OUT/vtk/")] = False,
-    vtk_every: Annotated[Optional[int], typer.Option("--vtk-every", min=1, help="steps between VTK snapshots [default: about 40 snapshots]")] = None,
-    measured: Annotated[Optional[Path], typer.Option("--measured", help="a sample table of 'fibre measure': overlay its curves on curve.png")] = None,
-    group: Annotated[Optional[str], typer.Option("--group", help="with --measured: only this group's curves")] = None,
+    vtk_every: Annotated[Optional[int], typer.Option("--vtk-every", min=1, help="steps between VTK snapshots", show_default="about 40 snapshots")] = None,
+    dump: Annotated[bool, typer.Option("--dump", help="write the balls as a LAMMPS text dump OUT/dump.lammpstrj (OVITO; SI units)")] = False,
+    dump_every: Annotated[Optional[int], typer.Option("--dump-every", min=1, help="steps between dump frames", show_default="about 40 frames, or --vtk-every")] = None,
+    measured: Annotated[Optional[Path], typer.Option("--measured", help="a sample table of 'fibre measure': overlay its curves on curve.png", show_default="none")] = None,
+    group: Annotated[Optional[str], typer.Option("--group", help="with --measured: only this group's curves", show_default="every group")] = None,
 ):
     """Run one virtual test and write result.json, curve.csv, curve.png, scenario.resolved.yaml."""
     from taichi_fibre import folders, output
@@ -178,7 +180,10 @@ def run(
         scn = scn.with_overrides({"solver.force_speedup": True}, str(scenario))
     if vtk and checkpoint_every:
         _fail("--vtk and --checkpoint-every: choose one (a resumed run cannot continue a VTK series)", 2)
+    if dump and checkpoint_every:
+        _fail("--dump and --checkpoint-every: choose one (a resumed run cannot continue a dump)", 2)
     plan = prepare_all([scn], [str(scenario)])[0].plan  # validates time step and the like before any work
+    frames = _frame_steps(plan, vtk, vtk_every, dump, dump_every)
     check_wall_time([plan], _max_time(max_time), str(scenario), threads)
     folder = folders.check(out or Path("results") / scn.name, "run", {"scenario": resolved(scn)}, force=force,
                            resume=resume, input_files=[scenario, measured])
@@ -195,16 +200,28 @@ def run(
     with _locked(folder), folder.staging(protect=False) as tmp:
         saved = folder.saved(output.CHECKPOINT)
         restore = output.read_checkpoint(saved) if saved else None
-        series, chunk = None, checkpoint_every  # None: the runner's default launch size
+        series, trajectory, chunk = None, None, checkpoint_every  # None: the runner's default launch size
         if vtk:
             from taichi_fibre.vtk import VtkSeries
 
             series = VtkSeries(tmp / "vtk")
-            chunk = vtk_every or max(1, plan.expected_steps // 40)
+        if dump:
+            from taichi_fibre.dump import LammpsDump
+
+            trajectory = LammpsDump(tmp / DUMP_FILE)
+        if frames:
+            chunk = min(frames.values())
         with render.progress(not (quiet or as_json), 1, scn.name) as update:
+            from taichi_fibre.engine import layout as L
+
+            def due(every, batch):  # a frame every ``every`` steps, and the last one
+                return batch.fi[0, L.FI_STEP] % every == 0 or not batch.running[0]
+
             def on_chunk(batch):
-                if series is not None:
+                if series is not None and due(frames["vtk"], batch):
                     series.snapshot(batch)
+                if trajectory is not None and due(frames["dump"], batch):
+                    trajectory.snapshot(batch)
                 if checkpoint_every and batch.running.any():
                     folder.keep(output.CHECKPOINT, output.checkpoint_bytes(batch))
                 if update is not None:
@@ -220,6 +237,8 @@ def run(
         folder.finishing()
         if series is not None:
             series.close()
+        if trajectory is not None:
+            trajectory.close()
         output.write_run(tmp, result, scn, plan, plot=plot, measured=overlay)
     if as_json:
         _emit_json(result.as_dict())
@@ -227,8 +246,25 @@ def run(
         render.console.print(render.result_table(result))
         render.console.print(f"wrote {folder.path}/ (result.json, curve.csv, scenario.resolved.yaml"
                              f"{', curve.png' if plot and result.kind == 'tensile' else ''}"
-                             f"{', vtk/balls.pvd, vtk/bonds.pvd' if vtk else ''})", highlight=False)
+                             f"{', vtk/balls.pvd, vtk/bonds.pvd' if vtk else ''}{', ' + DUMP_FILE if dump else ''})",
+                             highlight=False)
     _unfinished([result], "test")
+
+
+DUMP_FILE = "dump.lammpstrj"
+
+
+def _frame_steps(plan, vtk: bool, vtk_every: int | None, dump: bool, dump_every: int | None) -> dict[str, int]:
+    """Steps between the frames of --vtk and --dump (they share the kernel launches): about 40 frames
+    by default, one option's interval for both when only it is given; two given must divide one another."""
+    default = max(1, plan.expected_steps // 40)
+    given = vtk_every or dump_every or default
+    steps = {"vtk": vtk_every or given, "dump": dump_every or given}
+    steps = {k: v for k, v in steps.items() if {"vtk": vtk, "dump": dump}[k]}
+    if len(steps) == 2 and max(steps.values()) % min(steps.values()):
+        _fail(f"--vtk-every {steps['vtk']} and --dump-every {steps['dump']}: one must be a multiple of the other "
+              f"(the frames are taken between the same kernel launches)", 2)
+    return steps
 
 
 @app.command()

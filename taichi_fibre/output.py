@@ -111,12 +111,138 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def provenance(seed: int | None = None) -> dict[str, Any]:
+    """Where a result comes from, kept beside it in every JSON document and report.
+
+    The command line (``sys.argv``), the date (ISO 8601, local time with its
+    offset), this package's version and, for a git checkout, its commit (and
+    whether the working tree had changes), the versions of Python, NumPy and
+    Taichi (read from the installed metadata: Taichi is not imported), the
+    platform, the Taichi backend, precision, kernels and CPU threads of this
+    process's runtime (None before ``init``), and the seed.
+    """
+    import datetime
+    import os
+    import platform
+    import sys
+
+    import numpy as np
+
     from .engine import runtime
 
     rt = runtime.current()
-    return {"package": "taichi-fibre", "version": __version__, "seed": seed,
+    threads = None
+    if rt is not None and rt.arch in ("x64", "arm64"):  # the CPU: the cap asked for, else every core
+        threads = rt.threads or os.cpu_count()
+    return {"package": "taichi-fibre", "version": __version__, "git": git_revision(),
+            "command": list(sys.argv),
+            "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "python": platform.python_version(), "numpy": np.__version__, "taichi": _installed_version("taichi"),
+            "platform": platform.platform(), "seed": seed,
             "backend": rt.arch if rt else None, "precision": rt.precision if rt else None,
-            "kernels": rt.backend if rt else None}  # "aot": the saved module via the C API, "jit": Taichi's front end
+            "kernels": rt.backend if rt else None,  # "aot": the saved module via the C API, "jit": Taichi's front end
+            "threads": threads}
+
+
+def provenance_markdown(prov: dict[str, Any]) -> list[str]:
+    """A report's "Provenance" section: ``provenance()`` as a Markdown list."""
+    import shlex
+
+    git = prov.get("git")
+    rows = [("command", f"`{shlex.join(prov['command'])}`" if prov.get("command") else None),
+            ("date", prov.get("date")),
+            ("taichi-fibre", prov.get("version")),
+            ("git commit", (git["commit"] + (" (with local changes)" if git.get("dirty") else "")) if git else None),
+            ("Python, NumPy, Taichi", f"{prov.get('python')}, {prov.get('numpy')}, {prov.get('taichi')}"),
+            ("platform", prov.get("platform")),
+            ("backend", f"{prov.get('backend')} ({prov.get('kernels')} kernels, {prov.get('precision')}), "
+                        f"{prov.get('threads') or '-'} threads" if prov.get("backend") else None),
+            ("seed", prov.get("seed"))]
+    return ["## Provenance", ""] + [f"- {k}: {v}" for k, v in rows if v is not None] + [""]
+
+
+def _installed_version(dist: str) -> str | None:
+    from importlib import metadata
+
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+_GIT: dict[str, Any] = {}
+
+
+def git_revision() -> dict[str, Any] | None:
+    """``{"commit": sha, "dirty": bool}`` when this package runs from a git checkout, else None.
+
+    Only a ``.git`` beside the package's folder counts (an installed copy in a
+    site-packages inside some other repository has none). Asks ``git`` (2 s at
+    most); without git, reads ``.git/HEAD`` and the refs it names (``dirty``
+    is then None). Never fails: anything unexpected gives None. Cached per process.
+    """
+    if "value" not in _GIT:
+        try:
+            _GIT["value"] = _git_revision(Path(__file__).resolve().parents[1])
+        except Exception:  # provenance must never stop a command
+            _GIT["value"] = None
+    return _GIT["value"]
+
+
+def _git_revision(root: Path) -> dict[str, Any] | None:
+    import os
+    import re
+    import subprocess
+
+    if not (root / ".git").exists():
+        return None
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}  # this checkout, not the caller's
+    try:
+        def git(*args):
+            return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=2,
+                                  env=env, stdin=subprocess.DEVNULL)
+
+        head = git("rev-parse", "HEAD")
+        if head.returncode == 0 and re.fullmatch(r"[0-9a-f]{40,64}", head.stdout.strip()):
+            status = git("status", "--porcelain", "--untracked-files=no")
+            return {"commit": head.stdout.strip(),
+                    "dirty": bool(status.stdout.strip()) if status.returncode == 0 else None}
+    except (OSError, subprocess.SubprocessError):
+        pass
+    commit = _read_head(root / ".git")
+    return {"commit": commit, "dirty": None} if commit else None
+
+
+def _read_head(dotgit: Path) -> str | None:
+    """The commit of HEAD read from the files: ``.git`` a folder or a ``gitdir:`` file (a worktree)."""
+    import re
+
+    if dotgit.is_file():
+        text = dotgit.read_text(encoding="utf-8", errors="replace").strip()
+        if not text.startswith("gitdir:"):
+            return None
+        gitdir = Path(text[len("gitdir:"):].strip())
+        dotgit = gitdir if gitdir.is_absolute() else dotgit.parent / gitdir
+    head = (dotgit / "HEAD").read_text(encoding="utf-8", errors="replace").strip()
+    sha = re.compile(r"[0-9a-f]{40,64}")
+    if sha.fullmatch(head):
+        return head
+    if not head.startswith("ref:"):
+        return None
+    ref = head[len("ref:"):].strip()
+    common = dotgit
+    if (dotgit / "commondir").is_file():  # a worktree: its refs live in the main repository
+        common = (dotgit / (dotgit / "commondir").read_text(encoding="utf-8").strip()).resolve()
+    for base in (dotgit, common):
+        if (base / ref).is_file():
+            value = (base / ref).read_text(encoding="utf-8", errors="replace").strip()
+            return value if sha.fullmatch(value) else None
+    packed = common / "packed-refs"
+    if packed.is_file():
+        for line in packed.read_text(encoding="utf-8", errors="replace").splitlines():
+            parts = line.split()
+            if len(parts) == 2 and parts[1] == ref and sha.fullmatch(parts[0]):
+                return parts[0]
+    return None
 
 
 def write_resolved(out: Path, scn: Scenario, name: str = "scenario.resolved.yaml") -> None:
@@ -269,7 +395,8 @@ def write_reproduction(out: Path, rep) -> None:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / "reproduce.json", to_json({**rep.as_dict(), "provenance": provenance()}))
+    prov = provenance()
+    atomic_write(out / "reproduce.json", to_json({**rep.as_dict(), "provenance": prov}))
     from .style import spread_percent
 
     for fibre in ("unretted", "retted"):
@@ -298,6 +425,7 @@ def write_reproduction(out: Path, rep) -> None:
               "Figure 8a: elongation against fibre length, with the paper's range and mean strain. "
               f"Figure 8b: elongation against fibre diameter, flat within {spread:.2g} % (max - min over mean), "
               "drawn on a range of the mean +- 10 % so that rounding does not look like a trend.", ""]
+    lines += provenance_markdown(prov)
     atomic_write(out / "report.md", "\n".join(lines))
 
 

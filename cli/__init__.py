@@ -46,6 +46,9 @@ def _run(args: list[str]) -> int:
     utils = sys.modules[typer.echo.__module__]
     no_args = getattr(errors, "NoArgsIsHelpError", ())
     command = typer.main.get_command(app)
+    # Shell completion (the script of --show-completion/--install-completion sets _FIBRE_COMPLETE and
+    # calls fibre): answered here, as click's own main() would, then exit
+    command._main_shell_completion(ctx_args={}, prog_name="fibre", complete_var=None)
     try:
         with command.make_context("fibre", list(args)) as ctx:
             command.invoke(ctx)
@@ -121,7 +124,7 @@ def _preload(args: list[str]) -> None:
     """
     names = [a.split("=")[0] for a in args]
     words = [a for a in args if not a.startswith("-")]
-    if not words or words[0] not in ENGINE_COMMANDS or "--help" in names or "--threads" in names:
+    if not words or words[0] not in ENGINE_COMMANDS or {"--help", "-h", "--threads"} & set(names):
         return
     if "--arch" in names:
         k = names.index("--arch")

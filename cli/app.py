@@ -14,24 +14,40 @@ import typer
 
 from . import render
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode="rich",
+                  context_settings={"help_option_names": ["-h", "--help"], "show_default": True},
                   help="Virtual tensile tests of natural fibres with the discrete element method.")
 
 ScenarioArg = Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False)]
-SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a value: PATH=VALUE, e.g. bond.modulus='1.05e10 Pa'")]
-OutOpt = Annotated[Optional[Path], typer.Option("--out", help="results folder [default: results/<name>/]")]
+SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a value: PATH=VALUE, e.g. bond.modulus='1.05e10 Pa'; repeatable", show_default="none")]
+OutOpt = Annotated[Optional[Path], typer.Option("--out", help="results folder", show_default="results/<name>/")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="print only JSON on stdout")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="overwrite an existing results folder")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")]
 ArchOpt = Annotated[str, typer.Option("--arch", help="Taichi backend: cpu, cuda, vulkan, metal, gpu")]
-ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, help="CPU threads [default: all cores]")]
-SchedulerOpt = Annotated[Optional[str], typer.Option("--scheduler", help="Dask scheduler address (tcp://HOST:PORT): run the batches on its workers")]
+ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, help="CPU threads", show_default="all cores")]
+SchedulerOpt = Annotated[Optional[str], typer.Option("--scheduler", help="Dask scheduler address (tcp://HOST:PORT): run the batches on its workers", show_default="in this process")]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="complete an interrupted run in --out, keeping its finished points")]
+
+
+def _version(value: bool) -> None:
+    """``fibre --version``: the package version, and the git commit of a checkout."""
+    if not value:
+        return
+    from taichi_fibre import __version__
+    from taichi_fibre.output import git_revision
+
+    git = git_revision()
+    commit = f" (git {git['commit'][:12]}{', modified' if git.get('dirty') else ''})" if git else ""
+    typer.echo(f"fibre (taichi-fibre) {__version__}{commit}")
+    raise typer.Exit(0)
 
 
 @app.callback()
 def _options(
     plot_format: Annotated[str, typer.Option("--plot-format", help="figures as png, svg or pdf")] = "png",
+    version: Annotated[Optional[bool], typer.Option("--version", "-V", is_eager=True, callback=_version,
+                                                    help="print the version and exit")] = None,
 ):
     """Virtual tensile tests of natural fibres with the discrete element method."""
     if plot_format not in ("png", "svg", "pdf"):
@@ -155,7 +171,7 @@ def run(
     as_json: JsonOpt = False,
     force: ForceOpt = False,
     resume: Annotated[bool, typer.Option("--resume", help="continue from the checkpoint in --out (see --checkpoint-every)")] = False,
-    checkpoint_every: Annotated[Optional[int], typer.Option("--checkpoint-every", min=1, help="save the whole state every N steps into OUT/checkpoint.npz")] = None,
+    checkpoint_every: Annotated[Optional[int], typer.Option("--checkpoint-every", min=1, help="save the whole state every N steps into OUT/checkpoint.npz", show_default="no checkpoint")] = None,
     max_time: MaxTimeOpt = "24 h",
     force_speedup: ForceSpeedupOpt = False,
     quiet: QuietOpt = False,
@@ -283,7 +299,9 @@ def show(scenario: ScenarioArg, set_: SetOpt = None, as_json: JsonOpt = False):
         _emit_json({"scenario": resolved(scn), "derived": plan.as_dict()})
         refuse_unfinishable(plan, scn, str(scenario))
         return
-    render.console.print(yaml.safe_dump(resolved(scn), sort_keys=False), highlight=False)
+    # the YAML exactly as dumped, never wrapped at the terminal's width: it parses as it is printed
+    render.console.print(yaml.safe_dump(resolved(scn), sort_keys=False, width=float("inf")), markup=False,
+                         highlight=False, soft_wrap=True)
     p = plan
     rows = [
         ("balls n = floor(l/D) + 1", p.n_balls),
@@ -316,19 +334,19 @@ def show(scenario: ScenarioArg, set_: SetOpt = None, as_json: JsonOpt = False):
 @guarded
 def calibrate(
     scenario: ScenarioArg,
-    parameter: Annotated[Optional[str], typer.Option("--parameter", help="dotted path to calibrate [default: bond.modulus]")] = None,
-    grid: Annotated[Optional[str], typer.Option("--grid", help="comma-separated candidates: grid mode, e.g. 9.0e9,9.5e9,1.02e10")] = None,
+    parameter: Annotated[Optional[str], typer.Option("--parameter", help="dotted path to calibrate", show_default="the scenario's calibrate.parameter, else bond.modulus")] = None,
+    grid: Annotated[Optional[str], typer.Option("--grid", help="comma-separated candidates: grid mode, e.g. 9.0e9,9.5e9,1.02e10", show_default="the scenario's calibrate.grid, else solve mode")] = None,
     solve: Annotated[bool, typer.Option("--solve", help="solve mode even if the scenario lists a grid")] = False,
-    measured_stress: Annotated[Optional[str], typer.Option("--measured-stress", help="measured maximum stress, e.g. '358 MPa'")] = None,
-    measured_elongation: Annotated[Optional[str], typer.Option("--measured-elongation", help="measured elongation, e.g. '0.88 mm'")] = None,
-    tolerance: Annotated[Optional[float], typer.Option("--tolerance", help="solve mode: relative error to reach [%]")] = None,
+    measured_stress: Annotated[Optional[str], typer.Option("--measured-stress", help="measured maximum stress, e.g. '358 MPa'", show_default="the scenario's calibrate.measured")] = None,
+    measured_elongation: Annotated[Optional[str], typer.Option("--measured-elongation", help="measured elongation, e.g. '0.88 mm'", show_default="the scenario's calibrate.measured")] = None,
+    tolerance: Annotated[Optional[float], typer.Option("--tolerance", help="solve mode: relative error to reach [%]", show_default="the scenario's, else 0.1")] = None,
     two_targets: Annotated[bool, typer.Option("--two-targets", help="bond.modulus and bond.tensile_strength from stress and elongation, with breakage")] = False,
-    measured_file: Annotated[Optional[Path], typer.Option("--measured", help="summary.json of 'fibre measure': take the targets from it")] = None,
-    group: Annotated[Optional[str], typer.Option("--group", help="the group of --measured to calibrate against")] = None,
+    measured_file: Annotated[Optional[Path], typer.Option("--measured", help="summary.json of 'fibre measure': take the targets from it", show_default="none")] = None,
+    group: Annotated[Optional[str], typer.Option("--group", help="the group of --measured to calibrate against", show_default="none")] = None,
     population: Annotated[bool, typer.Option("--population", help="fit a population's Weibull strengths, bond modulus and diameter SD to Table 1 means and SDs")] = False,
     count: Annotated[int, typer.Option("--count", min=10, help="--population: fibres per evaluation")] = 150,
     max_evaluations: Annotated[int, typer.Option("--max-evaluations", min=5, help="--population: populations to try")] = 150,
-    reference: Annotated[Optional[str], typer.Option("--reference", help="--population: Table 1 column, unretted or retted")] = None,
+    reference: Annotated[Optional[str], typer.Option("--reference", help="--population: Table 1 column, unretted or retted", show_default="from the scenario's name")] = None,
     scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
     out: OutOpt = None,
@@ -449,9 +467,9 @@ def _calibrate_population(scn, scenario, count, max_evaluations, reference, meas
 @guarded
 def sweep(
     scenario: ScenarioArg,
-    vary: Annotated[Optional[list[str]], typer.Option("--vary", help="PATH=V1,V2,... e.g. fibre.length=20mm,25mm,30mm")] = None,
+    vary: Annotated[Optional[list[str]], typer.Option("--vary", help="PATH=V1,V2,... e.g. fibre.length=20mm,25mm,30mm; repeatable", show_default="the scenario's sweep block")] = None,
     zip_: Annotated[bool, typer.Option("--zip", help="pair the --vary lists instead of their cartesian product")] = False,
-    outputs: Annotated[Optional[str], typer.Option("--outputs", help="comma-separated result keys to tabulate and fit")] = None,
+    outputs: Annotated[Optional[str], typer.Option("--outputs", help="comma-separated result keys to tabulate and fit", show_default="the sweep block's, else elongation_mm,strain_percent,max_force_N,max_stress_MPa,work_of_rupture_mJ")] = None,
     scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
     out: OutOpt = None,
@@ -554,14 +572,14 @@ def reproduce(
 @guarded
 def measure(
     samples: Annotated[Path, typer.Argument(help="sample table (CSV): id, group, mass and length with units")],
-    curves: Annotated[Optional[list[Path]], typer.Argument(help="load-extension files [default: <id>.csv/.txt beside the table]")] = None,
+    curves: Annotated[Optional[list[Path]], typer.Argument(help="load-extension files", show_default="<id>.csv or <id>.txt beside the table")] = None,
     gauge_length: Annotated[str, typer.Option("--gauge-length", help="gauge length when the table has none, with its unit")] = "25 mm",
     density: Annotated[str, typer.Option("--density", help="fibre density for Eq. 1, with its unit")] = "1480 kg/m^3",
-    extension_column: Annotated[Optional[str], typer.Option("--extension-column", help="curve files: the extension (or strain) column, by name or 1-based number [default: found by name]")] = None,
-    load_column: Annotated[Optional[str], typer.Option("--load-column", help="curve files: the load column, by name or 1-based number [default: found by name]")] = None,
-    delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="curve files: column separator ',', ';', tab or space [default: detected]")] = None,
+    extension_column: Annotated[Optional[str], typer.Option("--extension-column", help="curve files: the extension (or strain) column, by name or 1-based number", show_default="found by name")] = None,
+    load_column: Annotated[Optional[str], typer.Option("--load-column", help="curve files: the load column, by name or 1-based number", show_default="found by name")] = None,
+    delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="curve files: column separator ',', ';', tab or space", show_default="detected")] = None,
     skip_rows: Annotated[int, typer.Option("--skip-rows", min=0, help="curve files: lines to skip at the top before the header")] = 0,
-    out: Annotated[Optional[Path], typer.Option("--out", help="results folder [default: results/measure/]")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="results folder", show_default="results/measure/")] = None,
     as_json: JsonOpt = False,
     force: ForceOpt = False,
 ):
@@ -623,9 +641,9 @@ def measure(
 def population(
     scenario: ScenarioArg,
     count: Annotated[int, typer.Option("--count", min=1, help="virtual fibres to draw")] = 1000,
-    seed: Annotated[Optional[int], typer.Option("--seed", min=0, max=2**32 - 1, help="population seed [default: the scenario's seed]")] = None,
+    seed: Annotated[Optional[int], typer.Option("--seed", min=0, max=2**32 - 1, help="population seed", show_default="the scenario's seed")] = None,
     batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="fibres per batch (memory)")] = 2048,
-    reference: Annotated[Optional[str], typer.Option("--reference", help="Table 1 column to compare with: unretted or retted")] = None,
+    reference: Annotated[Optional[str], typer.Option("--reference", help="Table 1 column to compare with: unretted or retted", show_default="from the scenario's name")] = None,
     scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
     out: OutOpt = None,
@@ -696,14 +714,23 @@ def population(
 @app.command()
 @guarded
 def init(
-    path: Annotated[Optional[Path], typer.Argument(help="scenario file to write [default: scenarios/<name>.yaml]")] = None,
+    path: Annotated[Optional[Path], typer.Argument(help="scenario file to write", show_default="scenarios/<name>.yaml")] = None,
     defaults: Annotated[bool, typer.Option("--defaults", help="no prompts: the unretted fibre of the paper")] = False,
     force: ForceOpt = False,
 ):
-    """Write a scenario file, asking for the fibre and the test (Table 2 values as defaults)."""
+    """Write a scenario file, asking for the fibre and the test (Table 2 values as defaults).
+
+    A bad answer (an unknown fibre type, a name that is no slug, a value without
+    its unit or out of range, a file name already taken) is said on stderr and
+    asked again; with --defaults, or when the input ends, it is one line, exit 2.
+    """
+    import copy
+
     import yaml
+    from rich.markup import escape
 
     from taichi_fibre import folders, reference
+    from taichi_fibre.errors import ScenarioError
     from taichi_fibre.results import atomic_write
     from taichi_fibre.scenario import require_units, validate
 
@@ -714,30 +741,67 @@ def init(
         raw["bond"]["modulus"] = f"{t3['selected_E_bar_Pa']:.4g} Pa"
         presets[fibre] = raw
 
-    def ask(text, default, kind=str):
-        return default if defaults else typer.prompt(text, default=default, type=kind)
+    def taken(target: Path) -> str | None:
+        """Why ``target`` cannot be written (None: it can)."""
+        if target.exists() or target.is_symlink():
+            if not force:
+                return f"{target}: exists; use --force to replace it (if fibre init wrote it)"
+            if not _written_by_init(target):
+                return f"{target}: was not written by fibre init; not replaced (choose another path)"
+        return None
 
-    kind = ask("fibre type (unretted, retted, custom)", "unretted")
-    if kind not in ("unretted", "retted", "custom"):
-        _fail(f"fibre type: choose unretted, retted or custom, not {kind!r}", 2)
-    raw = presets["unretted" if kind == "custom" else kind]
-    raw["name"] = ask("scenario name", kind if kind != "custom" else "custom")
-    raw["fibre"]["length"] = ask("fibre length", raw["fibre"]["length"])
-    raw["fibre"]["diameter"] = ask("fibre diameter", raw["fibre"]["diameter"])
+    def ask(text: str, default: str, check) -> str:
+        """The answer (``default`` with --defaults) once ``check`` finds nothing wrong with it."""
+        while True:
+            answer = default if defaults else _prompt(text, default).strip()
+            why = check(answer)
+            if why is None:
+                return answer
+            if defaults:
+                _fail(why, 2)
+            render.err_console.print(f"[bold red]error:[/] {escape(why)}; try again", highlight=False,
+                                     soft_wrap=True)
+
+    def valid(path: str):
+        """A check that puts the answer at ``path`` (section.key) and validates the whole scenario."""
+        def check(answer: str) -> str | None:
+            trial = copy.deepcopy(raw)
+            *section, key = path.split(".")
+            (trial[section[0]] if section else trial)[key] = answer
+            try:
+                require_units(trial, "fibre init")  # typed text: '25' for a length gets the hint '25 mm?'
+                validate(trial, "fibre init")
+            except ScenarioError as exc:
+                return f"{exc.field}: {exc.problem}" if exc.field else exc.problem
+            (raw[section[0]] if section else raw)[key] = answer
+            return None
+
+        return check
+
+    if path is not None and taken(path):
+        _fail(taken(path), 2)  # before any question
+    kinds = ("unretted", "retted", "custom")
+    kind = ask("fibre type (unretted, retted, custom)", "unretted",
+               lambda a: None if a in kinds else f"fibre type: choose unretted, retted or custom, not {a!r}")
+    raw = copy.deepcopy(presets["unretted" if kind == "custom" else kind])
+    name_ok = valid("name")
+    ask("scenario name", kind, lambda a: name_ok(a) or (taken(Path("scenarios") / f"{a}.yaml") if path is None else None))
+    ask("fibre length", raw["fibre"]["length"], valid("fibre.length"))
+    ask("fibre diameter", raw["fibre"]["diameter"], valid("fibre.diameter"))
     if kind == "custom":
         for key, text in (("modulus", "bond modulus"), ("tensile_strength", "bond tensile strength"),
                           ("shear_strength", "bond shear strength")):
-            raw["bond"][key] = ask(text, raw["bond"][key])
-    raw["test"]["pull_velocity"] = ask("pull velocity", raw["test"]["pull_velocity"])
-    raw["test"]["stop"] = ask("stop rule (first_break, load_drop)", "first_break")
-    require_units(raw, "fibre init")  # typed text: '25' for a length is refused with the hint '25 mm?'
-    scn = validate(raw, "fibre init")  # refuse to write anything invalid (a bad name too: one line, exit 2)
+            ask(text, raw["bond"][key], valid(f"bond.{key}"))
+    ask("pull velocity", raw["test"]["pull_velocity"], valid("test.pull_velocity"))
+    stop_ok = valid("test.stop")
+    ask("stop rule (first_break, load_drop)", "first_break",
+        lambda a: stop_ok(a) if a in ("first_break", "load_drop") else
+        f"stop rule: choose first_break or load_drop, not {a!r}")
+    require_units(raw, "fibre init")
+    scn = validate(raw, "fibre init")  # every answer was checked; nothing invalid is ever written
     target = path or Path("scenarios") / f"{scn.name}.yaml"
-    if target.exists() or target.is_symlink():
-        if not force:
-            _fail(f"{target}: exists; use --force to replace it (if fibre init wrote it)", 2)
-        if not _written_by_init(target):
-            _fail(f"{target}: was not written by fibre init; not replaced (choose another path)", 2)
+    if taken(target):
+        _fail(taken(target), 2)
     folders.check_writable(target)
     text = f"{INIT_MARK} ({kind} fibre)\n" + yaml.safe_dump(raw, sort_keys=False)
     try:
@@ -745,6 +809,16 @@ def init(
     except OSError as exc:
         _fail(f"{target}: cannot be written: {exc.strerror or exc}", 4)
     render.console.print(f"wrote {target}; run it with: fibre run {target}", highlight=False)
+
+
+def _prompt(text: str, default: str) -> str:
+    """One question on the terminal; the end of the input is one line, exit 2 (Ctrl-C stays an interrupt)."""
+    try:
+        return typer.prompt(text, default=default)
+    except typer.Abort as exc:
+        if isinstance(exc.__context__, EOFError):
+            _fail("no answer: the input ended at a prompt", 2)
+        raise
 
 
 INIT_MARK = "# written by fibre init"
@@ -768,6 +842,7 @@ def animate(
     magnify: Annotated[float, typer.Option("--magnify", min=1.0, help="displacement magnification")] = 10.0,
     set_: SetOpt = None,
     force: ForceOpt = False,
+    quiet: QuietOpt = False,
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
 ):
@@ -790,7 +865,14 @@ def animate(
     p = prepare_all([scn], [str(scenario)])[0]
     _init(arch, threads)
     shots = Frames(pos0=p.specimen.pos.copy())
-    result = run_batch([scn], [str(scenario)], progress=shots, chunk_steps=max(1, p.plan.expected_steps // frames))[0]
+    with render.progress(not quiet, 1, f"{scn.name} animation") as update:
+        def on_chunk(batch):
+            shots(batch)
+            if update is not None:
+                update(batch)
+
+        result = run_batch([scn], [str(scenario)], progress=on_chunk,
+                           chunk_steps=max(1, p.plan.expected_steps // frames))[0]
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         render_animation(shots, p.specimen.axis, scn.bond.tensile_strength, out, magnify=magnify)

@@ -83,19 +83,55 @@ def rows_table(title: str, columns: list[str], rows: list[list], highlight: int 
     return t
 
 
+def rate_text(steps_per_s: float) -> str:
+    """Fibre-steps per second, short: ``812 steps/s``, ``12.3k steps/s``, ``4.56M steps/s``."""
+    for prefix, size in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
+        if steps_per_s >= size:
+            return f"{steps_per_s / size:.3g}{prefix} steps/s"
+    return f"{steps_per_s:.0f} steps/s"
+
+
+def progress_columns(width: int, label: str, total: int | None) -> list:
+    """The progress display's columns for a line of ``width`` characters.
+
+    The elapsed and remaining times always fit (they are what one waits for):
+    the bar takes what is left up to 40 characters, the label is shortened
+    with an ellipsis, and on a narrow terminal the rate is left out first.
+    """
+    from rich.progress import BarColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.table import Column
+
+    count = len(f"{total}/{total} fibres" if total is not None else "999999 fibres")
+    rate, times, bar_min, label_min = len("99.9M steps/s"), 2 * len("0:00:00"), 8, 12
+    line = width - 1  # a character spare: writing the terminal's last column may wrap the line
+    fixed = count + times + 4  # the count and the times, and a space between each two of the 5 columns
+    show_rate = line - fixed - rate - 1 - bar_min >= label_min  # the rate goes first on a narrow terminal
+    if show_rate:
+        fixed += rate + 1
+    room = max(line - fixed - bar_min, 4)
+    text = label if len(label) <= room else label[:room - 1] + "…"
+    bar = max(1, min(40, line - fixed - len(text)))
+    fmt = "{task.completed}/{task.total} fibres" if total is not None else "{task.completed} fibres"
+    cols = [TextColumn(escape(text), table_column=Column(no_wrap=True)), BarColumn(bar_width=bar),
+            TextColumn(fmt, table_column=Column(no_wrap=True))]
+    if show_rate:
+        cols.append(TextColumn("{task.fields[rate]}", table_column=Column(no_wrap=True)))
+    cols += [TimeElapsedColumn(table_column=Column(no_wrap=True)), TimeRemainingColumn(table_column=Column(no_wrap=True))]
+    return cols
+
+
 @contextmanager
-def progress(enabled: bool, total: int | None, label: str):
-    """A rich progress display over fibres done, steps per second and time left; a no-op when
+def progress(enabled: bool, total: int | None, label: str, console: Console | None = None):
+    """A rich progress display over fibres done, fibre-steps per second and time left; a no-op when
     not on a terminal. ``total`` None: an open count (calibrations, whose rounds are not known).
-    Counts add up over the successive batches of one command."""
-    if not enabled or not sys.stderr.isatty():
+    Counts add up over the successive batches of one command. ``console``: err_console."""
+    console = console or err_console
+    if not enabled or not (console.is_terminal if console is not err_console else sys.stderr.isatty()):
         yield None
         return
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import Progress
 
-    with Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed} fibres done"),
-                  TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                  console=err_console, transient=True) as bar:
+    with Progress(*progress_columns(console.width, label, total), console=console, transient=True) as bar:
         task = bar.add_task(label, total=total, rate="")
         start = time.perf_counter()
         seen = {"batch": None, "offset": 0, "done": 0, "steps": 0, "steps_offset": 0}
@@ -110,6 +146,6 @@ def progress(enabled: bool, total: int | None, label: str):
             seen["done"] = int((~batch.running).sum())
             seen["steps"] = int(batch.fi[:, L.FI_STEP].sum())
             rate = (seen["steps_offset"] + seen["steps"]) / max(time.perf_counter() - start, 1e-9)
-            bar.update(task, completed=seen["offset"] + seen["done"], rate=f"{rate:,.0f} fibre-steps/s")
+            bar.update(task, completed=seen["offset"] + seen["done"], rate=rate_text(rate))
 
         yield update

@@ -49,6 +49,11 @@ class Calibration:
     def calibrated(self) -> dict[str, float]:
         return dict(self.best.values)
 
+    def __repr__(self) -> str:
+        from .results import calibration_summary
+
+        return calibration_summary(self)
+
 
 def _stress_target(base: Scenario, max_stress: float) -> Scenario:
     return base.with_overrides({"test.kind": "tensile", "test.stop": "target_stress", "test.target_stress": max_stress})

@@ -36,6 +36,36 @@ class Population:
     reference: str | None = None
     wall_time_s: float = 0.0
 
+    def to_frame(self):
+        """One row per fibre as a pandas DataFrame, the columns of population.csv: the drawn
+        parameters (SI, units in the names) then the results (``pip install 'taichi-fibre[pandas]'``)."""
+        from .output import population_rows
+        from .results import pandas
+
+        pd = pandas()
+        cols, rows = population_rows(self.drawn, dict(enumerate(self.results)))
+        return pd.DataFrame(rows, columns=cols)
+
+    def __repr__(self) -> str:
+        from .results import _g
+
+        ref = f", Table 1 reference {self.reference}" if self.reference else ""
+        lines = [f"Population {self.scenario.name!r}: {self.count} virtual fibres, seed {self.seed}{ref}, "
+                 f"{_g(self.wall_time_s, 3)} s wall"]
+        if self.stats:
+            lines.append(f"  {'property':<20} {'mean':>10} {'SD':>10} {'p5':>10} {'p95':>10} {'n':>6}")
+            for k, v in self.stats.items():
+                lines.append(f"  {k:<20} {_g(v['mean']):>10} {_g(v['sd']):>10} {_g(v['p5']):>10} "
+                             f"{_g(v['p95']):>10} {v['n']:>6}")
+        if self.curve_fractions:
+            lines.append("  curve types: " + ", ".join(f"{t} {f:.0%}" for t, f in self.curve_fractions.items()))
+        if self.weibull:
+            w = self.weibull
+            lines.append(f"  Weibull strength: modulus m {_g(w['modulus_m'], 3)}, scale {_g(w['scale_MPa'])} MPa "
+                         f"(n = {w['n']})")
+        lines.append("  .to_frame(): one row per fibre (pandas), as population.csv")
+        return "\n".join(lines)
+
 
 def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dict[str, float]]]:
     """``count`` concrete scenarios, reproducibly from ``seed``."""

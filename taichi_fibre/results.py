@@ -42,6 +42,26 @@ class Curve:
     def table(self) -> np.ndarray:
         return np.column_stack([getattr(self, c) for c in CURVE_COLUMNS])
 
+    def to_frame(self):
+        """The curve as a pandas DataFrame, one row per record, the columns of curve.csv
+        (``pip install 'taichi-fibre[pandas]'``)."""
+        pd = pandas()
+        return pd.DataFrame({c: np.asarray(getattr(self, c)) for c in CURVE_COLUMNS})
+
+    def __repr__(self) -> str:
+        n = len(self.step)
+        if n == 0:
+            return "Curve: no records"
+        k = int(np.argmax(self.force_N))
+        return "\n".join([
+            f"Curve: {n} records, steps {int(self.step[0])}..{int(self.step[-1])}, "
+            f"time {_g(self.time_s[0])}..{_g(self.time_s[-1])} s",
+            f"  extension {_g(self.extension_mm.min())}..{_g(self.extension_mm.max())} mm; maximum force "
+            f"{_g(self.force_N[k])} N ({_g(self.stress_MPa[k])} MPa) at {_g(self.extension_mm[k])} mm",
+            f"  columns: {', '.join(CURVE_COLUMNS[:6])},",
+            f"           {', '.join(CURVE_COLUMNS[6:])}",
+            "  .table(): NumPy array; .to_frame(): pandas DataFrame"])
+
 
 @dataclass
 class Result:
@@ -77,6 +97,9 @@ class Result:
     extra: dict[str, Any] = field(default_factory=dict)
     curve: Curve | None = field(default=None, repr=False)
 
+    def __repr__(self) -> str:
+        return result_summary(self)
+
     def as_dict(self) -> dict[str, Any]:
         out = {k: v for k, v in asdict(self).items() if k not in ("curve", "extra")}
         out.update(self.extra)
@@ -90,6 +113,101 @@ class Result:
         names = {f.name for f in fields(cls)} - {"curve", "extra"}
         return cls(**{k: v for k, v in d.items() if k in names},
                    extra={k: v for k, v in d.items() if k not in names})
+
+
+# ---------------------------------------------------------------- summaries (repr) and DataFrames
+def pandas():
+    """pandas, or an ImportError that says how to get it (an optional dependency)."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ImportError("to_frame() needs pandas, an optional dependency: "
+                          "pip install 'taichi-fibre[pandas]' (or pip install pandas)") from None
+    return pd
+
+
+def _g(value, digits: int = 4) -> str:
+    """A number for a summary line: 4 significant digits, '-' for None (not measured)."""
+    if value is None:
+        return "-"
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.{digits}g}"
+    return str(value)
+
+
+def result_summary(r: "Result") -> str:
+    """A few lines about a Result, every number with its unit (its ``repr``)."""
+    ended = {"done": "done", "max_steps": "ended at solver.max_steps (no result)", "diverged": "diverged",
+             "running": "running"}.get(r.status, r.status)
+    lines = [f"Result {r.name!r}: {r.kind} test, {ended}",
+             f"  fibre       {_g(r.length_mm)} mm long, {_g(r.diameter_mm)} mm diameter, {r.n_balls} balls "
+             f"(gauge length (n-1)D {_g(r.gauge_length_mm)} mm)"]
+    if r.kind == "tensile":
+        failure = "no bond broke" if r.failed_bond is None else \
+            f"{r.failure_mode} failure of bond {r.failed_bond} (0 at the fixed end), {r.broken_bonds} broken"
+        lines += [f"  maximum     {_g(r.max_force_N)} N, {_g(r.max_stress_MPa)} MPa",
+                  f"  elongation  {_g(r.elongation_mm)} mm at maximum force ({_g(r.strain_percent)} % strain); "
+                  f"extension at break {_g(r.extension_at_break_mm)} mm",
+                  f"  modulus     {_g(r.modulus_GPa)} GPa ({_g(r.modulus_cN_per_tex)} cN/tex); "
+                  f"work of rupture {_g(r.work_of_rupture_mJ)} mJ",
+                  f"  failure     {failure}; curve type {r.extra.get('curve_type') or '-'}"]
+    elif r.kind == "cantilever":
+        lines.append(f"  tip         {_g(r.extra.get('tip_deflection_mm'))} mm deflection "
+                     f"(beam theory {_g(r.extra.get('theory_tip_deflection_mm'))} mm)")
+    else:
+        lines.append(f"  twist       {_g(r.extra.get('twist_rad'))} rad (theory T l/(G J) "
+                     f"{_g(r.extra.get('theory_twist_rad'))} rad)")
+    lines.append(f"  run         {r.steps} steps of {_g(r.timestep_s)} s = {_g(r.simulated_time_s)} s simulated "
+                 f"(speed-up {_g(r.speedup)}), {_g(r.wall_time_s, 3)} s wall")
+    lines.append(f"  curve       {len(r.curve.step)} records in .curve" if r.curve is not None else "  curve       none (a saved result)")
+    return "\n".join(lines)
+
+
+def _values(values, limit: int = 8) -> str:
+    items = [_g(v) for v in values]
+    return ", ".join(items if len(items) <= limit else [*items[:3], "...", *items[-3:]])
+
+
+def sweep_summary(sw) -> str:
+    """A few lines about a SweepResult (its ``repr``): the points in their display units, each output, the fits."""
+    from .sweep import display
+
+    lines = [f"SweepResult: {len(sw.points)} points over {', '.join(sw.paths)}"]
+    for p in sw.paths:
+        if all(p in pt.params for pt in sw.points):
+            unit = display(p, 0.0)[1]
+            lines.append(f"  {p} [{unit}]: {_values(display(p, pt.params[p])[0] for pt in sw.points)}"
+                         if unit else f"  {p}: {_values(pt.params[p] for pt in sw.points)}")
+    for name in sw.outputs:
+        fit = sw.fits.get(name)
+        line = f"  {name}: {_values(r.as_dict().get(name) for r in sw.results)}"
+        if fit is not None:
+            line += f"  (line: slope {_g(fit.slope)}, intercept {_g(fit.intercept)}, R^2 {_g(fit.r2)})"
+        lines.append(line)
+    lines.append("  .rows(): one dict per point; .results: the Results")
+    return "\n".join(lines)
+
+
+def calibration_summary(cal) -> str:
+    """A few lines about a Calibration (its ``repr``): the calibrated values in their units, the error, the targets."""
+    from .scenario import quantity_kind
+    from .units import KINDS
+
+    def value(path, v):  # in SI, as the calibration's files write it
+        unit = KINDS.get(quantity_kind(path), ("",))[0].replace("*", " ")
+        return f"{path} = {_g(v, 6)} {unit}".rstrip()
+
+    best = cal.best
+    rounds = f", {len(cal.rounds)} rounds" if cal.mode == "solve" else ""
+    stress = f", stress {_g(best.stress_error_percent, 3)} %" if best.stress_error_percent is not None else ""
+    tolerance = f" (tolerance {_g(cal.tolerance_percent, 3)} %)" if cal.mode != "grid" else ""
+    return "\n".join([
+        f"Calibration ({cal.mode}{rounds}, {len(cal.rows)} runs): " + "; ".join(value(p, v) for p, v in cal.calibrated.items()),
+        f"  relative error (Eq. 4) {_g(best.relative_error_percent, 3)} % on the elongation{stress}{tolerance}",
+        f"  measured: elongation {_g(cal.measured_elongation_m * 1e3)} mm, maximum stress "
+        f"{_g(cal.measured_max_stress_Pa * 1e-6)} MPa; simulated: {_g(best.simulated_elongation_m * 1e3)} mm, "
+        f"{_g(best.simulated_max_stress_Pa * 1e-6)} MPa",
+        "  .rows: every candidate; .best: the chosen one"])
 
 
 def _finite_or_none(x: float) -> float | None:

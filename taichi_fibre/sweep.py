@@ -71,6 +71,11 @@ class SweepResult:
             out.append(row)
         return out
 
+    def __repr__(self) -> str:
+        from .results import sweep_summary
+
+        return sweep_summary(self)
+
 
 def expand(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = False,
            source: str = "--vary") -> list[Point]:

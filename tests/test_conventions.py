@@ -106,7 +106,7 @@ def test_result_json_carries_provenance(tmp_path):
 
     from taichi_fibre import __version__
 
-    r = invoke("run", RETTED, "--out", tmp_path / "o", "--no-plot", "--threads", "1")
+    r = invoke("run", RETTED, "--out", tmp_path / "o", "--no-plot")
     assert r.exit_code == 0, r.output
     prov = json.loads((tmp_path / "o" / "result.json").read_text())["provenance"]
     assert prov["command"] == sys.argv  # the command line as the process got it
@@ -114,7 +114,7 @@ def test_result_json_carries_provenance(tmp_path):
     assert date.tzinfo is not None and abs((datetime.datetime.now(datetime.timezone.utc) - date).total_seconds()) < 600
     assert prov["version"] == __version__ and prov["taichi"] == metadata.version("taichi")
     assert prov["numpy"] == np.__version__ and prov["python"] == ".".join(map(str, sys.version_info[:3]))
-    assert prov["backend"] == "x64" and prov["threads"] == 1 and prov["kernels"] in ("aot", "jit")
+    assert prov["backend"] == "x64" and prov["threads"] == os.cpu_count() and prov["kernels"] in ("aot", "jit")
     assert prov["seed"] == 0
     resolved = yaml.safe_load((tmp_path / "o" / "scenario.resolved.yaml").read_text())["provenance"]
     assert resolved["version"] == __version__ and resolved["date"]
@@ -325,7 +325,10 @@ def test_sweep_and_calibration_reprs(retted_result):
 
 # ------------------------------------------------------------------ licence and citation
 def test_license_and_citation_match_the_package():
-    import tomllib
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        tomllib = pytest.importorskip("tomli")
 
     from taichi_fibre import __version__
 
@@ -447,3 +450,14 @@ def test_animate_shows_progress_unless_quiet(tmp_path, monkeypatch):
         assert r.exit_code == 0, r.output
     assert [c["enabled"] for c in calls] == [True, False] and calls[0]["updates"] >= 3
     assert calls[0]["label"] == "unretted animation"
+
+
+def test_provenance_threads_follow_the_runtime(monkeypatch):
+    from taichi_fibre.engine import runtime
+    from taichi_fibre.output import provenance
+
+    for rt, threads in ((runtime.Runtime("x64", "f64", 3, "jit"), 3), (runtime.Runtime("x64", "f64", None, "aot"), os.cpu_count()),
+                        (runtime.Runtime("cuda", "f64", None, "jit"), None), (None, None)):
+        monkeypatch.setattr(runtime, "current", lambda rt=rt: rt)
+        p = provenance()
+        assert p["threads"] == threads and p["backend"] == (rt.arch if rt else None)

@@ -22,7 +22,7 @@ ScenarioArg = Annotated[Path, typer.Argument(help="scenario YAML file", show_def
 SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a value: PATH=VALUE, e.g. bond.modulus='1.05e10 Pa'; repeatable", show_default="none")]
 OutOpt = Annotated[Optional[Path], typer.Option("--out", help="results folder", show_default="results/<name>/")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="print only JSON on stdout")]
-ForceOpt = Annotated[bool, typer.Option("--force", help="overwrite an existing results folder")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="replace the results an earlier fibre command wrote in --out (only the files its manifest lists)")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")]
 ArchOpt = Annotated[str, typer.Option("--arch", help="Taichi backend: cpu, cuda, vulkan, metal, gpu")]
 ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, help="CPU threads", show_default="all cores")]

@@ -7,6 +7,7 @@ from typer.testing import CliRunner
 
 from cli.app import app
 from conftest import UNRETTED
+from taichi_fibre.scenario import load_scenario
 
 runner = CliRunner()
 
@@ -340,15 +341,21 @@ def test_calibrate_grid_from_python_keeps_si_floats():
 
 
 @pytest.mark.parametrize("answers,expected", [
-    ("custom\n../x\n", "fibre init: name: must be a file-name-safe name"),
-    ("custom\n.hidden\n", "fibre init: name: must be a file-name-safe name"),
-    ("unretted\nok\n25\n", "fibre init: fibre.length: 25 has no unit; a length needs one: 25 mm?"),
-    ("unretted\nok\n\n0.3\n", "fibre init: fibre.diameter: 0.3 has no unit; a length needs one: 0.3 mm?"),
+    ("custom\n../x\n", "name: must be a file-name-safe name"),
+    ("custom\n.hidden\n", "name: must be a file-name-safe name"),
+    ("unretted\nok\n25\n", "fibre.length: 25 has no unit; a length needs one: 25 mm?"),
+    ("unretted\nok\n\n0.3\n", "fibre.diameter: 0.3 has no unit; a length needs one: 0.3 mm?"),
 ])
 def test_init_refuses_bad_answers_in_one_line(answers, expected, tmp_path, monkeypatch):
+    """A bad answer is said in one line and asked again; at the end of the input it is exit 2, nothing written."""
     monkeypatch.chdir(tmp_path)
-    rest = "\n" * 10  # the remaining prompts take their defaults
-    r = runner.invoke(app, ["init"], input=answers + rest)
+    r = runner.invoke(app, ["init"], input=answers)
     assert r.exit_code == 2, r.output
-    assert expected in one_line(r)
+    lines = r.stderr.strip().splitlines()
+    assert expected in lines[0] and lines[0].endswith("try again") and "input ended" in lines[-1]
     assert not (tmp_path / "scenarios").exists()
+    rest = "\n" * 12  # asked again, the default is taken: a valid scenario is written
+    r = runner.invoke(app, ["init"], input=answers + rest)
+    assert r.exit_code == 0, r.output
+    written = next((tmp_path / "scenarios").glob("*.yaml"))
+    assert load_scenario(written).name in ("ok", "custom")

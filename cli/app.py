@@ -25,7 +25,7 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="print only JSON on stdout
 ForceOpt = Annotated[bool, typer.Option("--force", help="replace the results an earlier fibre command wrote in --out (only the files its manifest lists)")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")]
 ArchOpt = Annotated[str, typer.Option("--arch", help="Taichi backend: cpu, cuda, vulkan, metal, gpu")]
-ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, help="CPU threads", show_default="all cores")]
+ThreadsOpt = Annotated[Optional[int], typer.Option("--threads", min=1, max=1024, help="CPU threads", show_default="all cores")]
 SchedulerOpt = Annotated[Optional[str], typer.Option("--scheduler", help="Dask scheduler address (tcp://HOST:PORT): run the batches on its workers", show_default="in this process")]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="complete an interrupted run in --out, keeping its finished points")]
 
@@ -109,6 +109,12 @@ def _max_time(text: str) -> float:
     from taichi_fibre import units
 
     try:
+        float(text)
+    except ValueError:
+        pass
+    else:  # a bare number: seconds or hours? refused, never assumed
+        _fail(f"--max-time: {text!r} has no unit; e.g. '{text} h' or '{text} s'", 2)
+    try:
         value = units.to_si(text, "time")
     except units.UnitError as exc:
         _fail(f"--max-time: {exc}", 2)
@@ -133,12 +139,19 @@ def _interrupted(message: str) -> None:
 
 
 def _unfinished(results, what: str) -> None:
-    """Exit 4 when a test ended before its stop rule (status max_steps): its numbers are no result."""
-    status = [r["status"] if isinstance(r, dict) else r.status for r in results]
+    """Exit 4 (3 when one diverged) when a test did not reach its stop rule: its numbers are no result."""
+    from taichi_fibre.results import UNFINISHED
+
+    rows = [r if isinstance(r, dict) else r.as_dict() for r in results]
+    fast = [r for r in rows if r.get("quasi_static") is False]
+    if fast:
+        _fail(f"{len(fast)} of {len(results)} {what} ran with a forced speed-up below solver.min_steps: "
+              f"not quasi-static, so the numbers are outside the model's validity", 4)
+    status = [r["status"] for r in rows]
     bad = [x for x in status if x != "done"]
     if bad:
-        _fail(f"{len(bad)} of {len(results)} {what} ended at the step cap before the stop rule "
-              f"(status {bad[0]}): no derived properties for them; raise solver.max_steps", 4)
+        _fail(f"{len(bad)} of {len(results)} {what} {UNFINISHED.get(bad[0], bad[0])} (status {bad[0]}): "
+              f"no derived properties for {'it' if len(results) == 1 else 'them'}", 3 if "diverged" in bad else 4)
 
 
 def _plain(value):
@@ -486,7 +499,8 @@ def sweep(
     from taichi_fibre.results import Result
     from taichi_fibre.runner import check_wall_time, derive_plans
     from taichi_fibre.scenario import get_path, load_scenario, resolved
-    from taichi_fibre.sweep import SweepInterrupted, display, expand, parse_vary, run_sweep, spec_from_scenario
+    from taichi_fibre.sweep import (SweepInterrupted, check_outputs, display, expand, parse_vary, run_sweep,
+                                    spec_from_scenario)
 
     scn = load_scenario(scenario, set_ or [])
     src = str(scenario)
@@ -494,6 +508,7 @@ def sweep(
     pairs = [parse_vary(v) for v in vary] if vary else block_vary
     chosen = [o.strip() for o in outputs.split(",")] if outputs else block_outputs
     points = expand(scn, pairs, zip_ or block_zip, src)  # validates every point before any work
+    check_outputs(chosen, src)
     check_wall_time(derive_plans([pt.scenario for pt in points], src), _max_time(max_time), src, threads)
     paths = [p for p, _ in pairs]
     inputs = {"scenario": resolved(scn), "zip": zip_ or block_zip, "outputs": chosen,

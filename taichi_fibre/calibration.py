@@ -116,8 +116,10 @@ class Evaluator:
             if r is None:
                 continue
             if r.status != "done":
-                raise Unfinished(f"{self.source}: the candidate {values} ended at the step cap before its stop rule "
-                                 f"(status {r.status}); raise solver.max_steps")
+                from .results import UNFINISHED
+
+                raise Unfinished(f"{self.source}: the candidate {values} {UNFINISHED.get(r.status, r.status)} "
+                                 f"(status {r.status}): it cannot be calibrated")
             e_s = r.elongation_mm * 1e-3
             s_s = r.max_stress_MPa * 1e6
             stress_err = relative_error(self.s_m, s_s) if len(values) > 1 else None

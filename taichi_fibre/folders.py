@@ -42,7 +42,7 @@ from .errors import FibreError, Interrupted, WriteError
 MANIFEST = "fibre-manifest.json"
 LOCK = ".fibre.lock"
 STAGING = ".fibre-staging-"
-_STAGED = re.compile(r"\.fibre-staging-\d+(\..+\.tmp)?")  # a staging folder, or a file's temporary copy
+_STAGED = re.compile(r"\.fibre-staging-(\d+)(\..+\.tmp)?")  # a staging folder, or a file's temporary copy
 _LOCK_TEXT = re.compile(r"(\d+ \S+ \S+\n?)?")  # what fibre writes into its lock file
 TOOL = "taichi-fibre"
 STATES = ("complete", "partial", "writing")
@@ -104,8 +104,8 @@ def read_manifest(folder: Path) -> dict[str, Any] | None:
         bad = "files"
     elif not isinstance(doc.get("inputs"), dict) or not isinstance(doc.get("fingerprint"), str):
         bad = "inputs"
-    elif not isinstance(doc.get("checksums", {}), dict) or \
-            not all(isinstance(v, str) for v in doc.get("checksums", {}).values()):
+    elif not isinstance(doc.get("checksums", {}), dict) or not all(
+            isinstance(v, list) and all(isinstance(x, str) for x in v) for v in doc.get("checksums", {}).values()):
         bad = "checksums"
     if bad:
         raise FibreError(f"{path}: {bad}: not a manifest written by fibre; the folder is left as it is, "
@@ -130,12 +130,28 @@ def _own_lock(path: Path) -> bool:
         return False
 
 
+def _lock_owner(folder: Path) -> str | None:
+    """The pid written in ``folder``'s lock file by the last command that held it, if any."""
+    lock = folder / LOCK
+    if not _own_lock(lock):
+        return None
+    words = lock.read_text(errors="replace").split()
+    return words[0] if words else None
+
+
+def _staged_by(name: str, pid: str | None) -> bool:
+    """Whether ``name`` is the staging (or a temporary file) of the fibre command with ``pid``."""
+    m = _STAGED.fullmatch(name)
+    return m is not None and pid is not None and m.group(1) == pid
+
+
 def _contents(folder: Path) -> list[str]:
-    """Entries of ``folder`` other than the tool's own lock and staging."""
+    """Entries of ``folder`` other than the tool's own lock and the staging of its last holder."""
     if not folder.is_dir():
         return []
+    owner = _lock_owner(folder)
     return sorted(e.name for e in folder.iterdir()
-                  if not (e.name == LOCK and _own_lock(e)) and not _STAGED.fullmatch(e.name))
+                  if not (e.name == LOCK and _own_lock(e)) and not _staged_by(e.name, owner))
 
 
 @dataclass
@@ -173,7 +189,7 @@ class Folder:
         if not path.is_file() or path.is_symlink():
             return None
         expected = self.previous.get("checksums", {}).get(name)
-        if expected is not None and _sha256(path.read_bytes()) != expected:
+        if expected is not None and _sha256(path.read_bytes()) not in expected:
             raise FibreError(f"{path}: does not match the checksum fibre recorded when it wrote it; "
                              f"it cannot be resumed from, use --force to start again")
         return path
@@ -220,6 +236,7 @@ class Folder:
                 raise FibreError(f"{self.path}: could not take the folder's lock")
             self._fd = fd
             before = os.read(fd, 200).decode(errors="replace").split()
+            dead = before[0] if before and before[0] != str(os.getpid()) else None
             if before and before[0] != str(os.getpid()):
                 self.notices.append(f"took over the lock of fibre (pid {before[0]}), which ended without releasing it")
             os.lseek(fd, 0, os.SEEK_SET)
@@ -230,7 +247,7 @@ class Folder:
             if fresh != self.previous:
                 _decide(self.path, self.command, self.inputs, fresh, self.force, self.resume)
                 self.previous = fresh
-            for stale in sorted(e for e in self.path.iterdir() if _STAGED.fullmatch(e.name)):
+            for stale in sorted(e for e in self.path.iterdir() if _staged_by(e.name, dead)):
                 if stale.is_dir() and not stale.is_symlink():
                     shutil.rmtree(stale, ignore_errors=True)
                 else:
@@ -344,13 +361,15 @@ class Folder:
         old = set(self.previous["files"]) if self.previous else set()
         try:
             self._check_target(name, old)
-            sums = {**(self.previous or {}).get("checksums", {}), name: _sha256(data)}
+            # the file on disk until the rename below may still be the one before: both are fibre's
+            before = (self.previous or {}).get("checksums", {}).get(name, [])[:1]
+            sums = {**(self.previous or {}).get("checksums", {}), name: [_sha256(data), *before]}
             self._manifest("partial", sorted(old | {name}), sums)  # first: a file it lists may be missing, never unlisted
             write_bytes(self.path / name, data, self.path / f"{STAGING}{os.getpid()}.{name}.tmp")
         except OSError as exc:
             raise WriteError(f"{exc.filename or self.path}: cannot write: {exc.strerror or exc}") from None
 
-    def _manifest(self, state: str, files: list[str], checksums: dict[str, str] | None = None) -> None:
+    def _manifest(self, state: str, files: list[str], checksums: dict[str, list[str]] | None = None) -> None:
         sums = {k: v for k, v in (checksums or {}).items() if k in files}
         self.previous = {"tool": TOOL, "version": __version__, "command": self.command, "state": state,
                          "fingerprint": self.fingerprint, "inputs": self.inputs, "files": files,

@@ -230,7 +230,7 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
         period = 2.0 * math.pi / omega
         record_every = max(1, int(period / dt / 20))
         expected_steps = int(20 * period / dt)
-        max_steps = solver.max_steps
+        max_steps = min(solver.max_steps, 10 * expected_steps)  # 200 periods: a damped beam is static long before
         control = Control(dt=dt, damping=solver.damping, stop=L.STOP_STATIC, max_steps=max_steps,
                           record_every=record_every, tdir=tdir, area=area,
                           static_tol=solver.static_tolerance, measure=measure)

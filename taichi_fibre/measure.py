@@ -398,7 +398,10 @@ def read_curve(path: Path, fmt: CurveFormat | None = None, gauge_length_m: float
             cell = cells[col] if col < len(cells) else ""
             if not cell:
                 raise CurveError(f"{path}: line {n}: no {what} value (column {col + 1})")
-            values.append(float(cell.replace(",", ".")))
+            value = float(cell.replace(",", "."))
+            if not math.isfinite(value):
+                raise CurveError(f"{path}: line {n}: {what} {cell!r} is not a finite number")
+            values.append(value)
         return np.array(values)
 
     ext = column(ext_col, "extension")
@@ -417,6 +420,14 @@ def read_curve(path: Path, fmt: CurveFormat | None = None, gauge_length_m: float
         raise CurveError(f"{path}: the load never rises above zero")
     if load.min() < -0.05 * load.max():
         raise CurveError(f"{path}: negative loads down to {load.min():.4g} N (more than 5 % of the maximum)")
+    i_max = int(np.argmax(load))
+    if not ext[i_max] > ext[0]:
+        raise CurveError(f"{path}: the extension does not grow up to the maximum load ({ext[0] * 1e3:.4g} -> "
+                         f"{ext[i_max] * 1e3:.4g} mm): a compression sign convention or a reversed column? "
+                         f"(see --extension-column)")
+    if not (np.isfinite(ext).all() and np.isfinite(load).all()) or np.ptp(ext) > 1e3 or load.max() > 1e9:
+        raise CurveError(f"{path}: extension or load out of any tester's range (extension span "
+                         f"{np.ptp(ext):.3g} m, maximum load {load.max():.3g} N)")
     return Curve(ext, load, notes)
 
 
@@ -742,10 +753,17 @@ def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float
             errors.append(f"{s.id}: no curve file found (looked for {s.id}.csv/.txt/.tsv/.dat)")
             continue
         try:
-            loaded[s.id] = read_curve(path, fmt, s.gauge_length_m)
-            measured.append(properties(s, loaded[s.id], density))
-            warnings += [f"{s.id}: {path.name}: {note}" for note in loaded[s.id].notes]
-        except CurveError as exc:
+            curve = read_curve(path, fmt, s.gauge_length_m)
+            with np.errstate(all="ignore"):
+                props = properties(s, curve, density)
+            bad = [k for k, v in asdict(props).items() if isinstance(v, float) and not math.isfinite(v)]
+            if bad:  # e.g. a mass so small that the stress overflows
+                raise CurveError(f"{path}: {bad[0]} is not a finite number (mass, length and loads of this "
+                                 f"sample are out of any real fibre's range)")
+            loaded[s.id] = curve
+            measured.append(props)
+            warnings += [f"{s.id}: {path.name}: {note}" for note in curve.notes]
+        except (CurveError, np.linalg.LinAlgError) as exc:
             errors.append(f"{s.id}: {exc}")
     ids = {s.id for s in samples}
     warnings += [f"{c}: no sample {Path(c).stem!r} in {samples_path}; not used" for c in curves if Path(c).stem not in ids]
@@ -863,7 +881,7 @@ def load_summary(path: Path) -> dict[str, Any]:
         raise FibreError(f"{path}: not a text (UTF-8) file; expected the summary.json of 'fibre measure'") from None
     except json.JSONDecodeError as exc:
         raise FibreError(f"{path}: not JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
-    except OSError as exc:
+    except (OSError, ValueError, RecursionError) as exc:  # nested too deeply, a number of too many digits
         raise FibreError(f"{path}: cannot read ({exc.__class__.__name__})") from None
     if not isinstance(doc, dict):
         raise FibreError(f"{path}: a JSON {type(doc).__name__}, not the object of a summary.json of 'fibre measure'")

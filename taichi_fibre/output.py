@@ -27,12 +27,12 @@ def _result_model():
 
     from pydantic import Field
 
-    from .results import STATUS_NAMES
+    from .results import STATUSES
 
     hints = typing.get_type_hints(Result)
     fields = {f.name: (hints[f.name], ... if f.default is dataclasses.MISSING else f.default)
               for f in dataclasses.fields(Result) if f.name not in ("curve", "extra")}
-    fields.update(status=(Literal[tuple(STATUS_NAMES.values())], ...), n_balls=(int, Field(ge=2)),
+    fields.update(status=(Literal[STATUSES], ...), n_balls=(int, Field(ge=2)),
                   steps=(int, Field(ge=0)), broken_bonds=(int, Field(ge=0)))
     return create_model("SavedResult", __base__=_Saved, **fields)
 
@@ -348,10 +348,13 @@ def write_sweep(out: Path, sweep, scn: Scenario, missing: list[str] | None = Non
     from .style import parameter
 
     numeric = [p for p in sweep.paths if all(p in pt.params for pt in sweep.points)]
+    plotted = [o for o in sweep.outputs  # text outputs (failure_mode, curve_type) are tabulated only
+               if all(v is None or isinstance(v, (int, float)) and not isinstance(v, bool)
+                      for v in (r.as_dict().get(o) for r in sweep.results))]
     if len(sweep.paths) == 1 and numeric:
         path = sweep.paths[0]
         x = [pt.params[path] for pt in sweep.points]
-        for name in sweep.outputs:
+        for name in plotted:
             y = [r.as_dict()[name] for r in sweep.results]
             fit = sweep.fits.get(name)
             fig = plots.sweep_figure(path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
@@ -361,7 +364,7 @@ def write_sweep(out: Path, sweep, scn: Scenario, missing: list[str] | None = Non
         grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]
         xs, ys = {g[0] for g in grid}, {g[1] for g in grid}
         if len(set(grid)) == len(grid) == len(xs) * len(ys):  # a full cartesian grid: one heat map per output
-            for name in sweep.outputs:
+            for name in plotted:
                 values = {g: r.as_dict()[name] for g, r in zip(grid, sweep.results)}
                 fig = plots.heatmap_figure((numeric[0], numeric[1]), [g[0] for g in grid], [g[1] for g in grid],
                                            values, name,

@@ -153,7 +153,8 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
     for start in range(0, len(todo), batch_size):
         idx = todo[start:start + batch_size]
         try:
-            batch = run_batch([scenarios[i] for i in idx], [scn.name] * len(idx), progress=progress)
+            batch = run_batch([scenarios[i] for i in idx], [scn.name] * len(idx), progress=progress,
+                              raise_on_divergence=False)  # a diverged fibre is kept, marked
         except Interrupted as exc:
             for i, r in zip(idx, exc.results):
                 if r is not None:

@@ -18,6 +18,14 @@ import numpy as np
 from .engine import layout as L
 
 STATUS_NAMES = {L.DONE: "done", L.MAX_STEPS: "max_steps", L.DIVERGED: "diverged", L.RUNNING: "running"}
+# Outcomes that are no result, beside the kernel's: what each means, for messages.
+UNFINISHED = {
+    "max_steps": "ended at the step cap before its stop rule",
+    "diverged": "diverged (non-finite forces or energy)",
+    "broken": "broke before it reached a static state, so there is no static measure",
+    "broken_before_target": "broke before it reached the target stress",
+}
+STATUSES = ("done", "running", *UNFINISHED)
 MODE_NAMES = {L.MODE_NONE: "none", L.MODE_TENSION: "tension", L.MODE_SHEAR: "shear"}
 
 CURVE_COLUMNS = ["step", "time_s", "extension_mm", "force_N", "reaction_N", "stress_MPa", "strain_percent",
@@ -210,6 +218,18 @@ def calibration_summary(cal) -> str:
         "  .rows: every candidate; .best: the chosen one"])
 
 
+# The keys a result may carry beside the Result fields (``extract`` sets them by kind).
+EXTRA_KEYS = ("break_step", "break_time_s", "curve_type", "quasi_static", "target_stress_MPa", "theory_elongation_mm",
+              "tip_deflection_mm", "theory_tip_deflection_mm", "twist_rad", "theory_twist_rad")
+
+
+def result_keys() -> list[str]:
+    """Every key of ``Result.as_dict()`` any test kind can give."""
+    from dataclasses import fields
+
+    return [f.name for f in fields(Result) if f.name not in ("curve", "extra")] + list(EXTRA_KEYS)
+
+
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -250,8 +270,15 @@ def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_
         extra["break_time_s"] = int(fi[L.FI_BREAK_STEP]) * plan.timestep_s
     if scn.test.kind == "tensile":
         extra["curve_type"] = virtual_curve_type(batch, f, curve, rise) if nrec > 2 else None
+        if scn.solver.speedup != "auto" and plan.expected_steps < scn.solver.min_steps:  # --force-speedup
+            extra["quasi_static"] = False
     imbalance = abs(peak - ff[L.FF_FORCE_FIXED_PEAK]) / peak if peak > 0 and scn.test.kind == "tensile" else None
     status = STATUS_NAMES[int(fi[L.FI_STATUS])]
+    if status in ("done", "max_steps") and scn.test.kind != "tensile" and n_broken:
+        status = "broken"  # a beam that broke: the fragment is no static deflection or twist
+    if status == "done" and scn.test.kind == "tensile" and scn.test.stop == "target_stress" \
+            and not ff[L.FF_EXT_TARGET] > 0.0:
+        status = "broken_before_target"
     plain = scn.fibre.strands == 1 and scn.fibre.crimp is None and not scn.bond.weibull_modulus
     if scn.test.kind == "tensile" and plain:  # the closed form holds for a straight, uniform chain
         extra["theory_elongation_mm"] = theory["elongation_m"] * 1e3
@@ -292,8 +319,8 @@ DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_
 
 
 def unfinished(result: Result) -> Result:
-    """The result of a test that ended before its stop rule (``status`` max_steps): its curve and
-    counts, no derived properties."""
+    """The result of a test that did not reach its stop rule (``status`` in UNFINISHED): its curve
+    and counts, no derived properties."""
     for key in DERIVED:
         setattr(result, key, None)
     for key in DERIVED_EXTRA:

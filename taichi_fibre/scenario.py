@@ -100,6 +100,9 @@ def _distribution(kind: str, quantity):
                     raise ValueError("'values' needs a non-empty list of positive values")
             elif self.mean is None or self.sd is None:
                 raise ValueError(f"a {self.distribution} distribution needs mean and sd")
+            elif self.distribution == "normal" and self.min is not None and self.min > self.mean + 3.0 * self.sd:
+                raise ValueError(f"min ({self.min:g}) is more than 3 SD above the mean ({self.mean:g}): "
+                                 f"the truncated normal distribution would hardly ever reach it")
             return self
 
         @property
@@ -491,7 +494,7 @@ def _format_error(exc: ValidationError) -> tuple[str, str]:
         err = next((e for e in errors if _clean_loc(e) == loc and e["type"] != "literal_error"), err)
     # a union given a mapping (a distribution): the model's complaint, not the plain value's
     if err["type"] == "value_error" and isinstance(err.get("input"), dict):
-        err = next((e for e in errors if _clean_loc(e)[:len(loc)] == loc and len(_clean_loc(e)) > len(loc)), err)
+        err = next((e for e in errors if e is not err and _clean_loc(e)[:len(loc)] == loc), err)
         loc = _clean_loc(err)
     field = ".".join(loc) or None
     msg = err["msg"].removeprefix("Value error, ")

@@ -2,6 +2,7 @@
 run as one batch, with a least-squares line when one number varies."""
 from __future__ import annotations
 
+import difflib
 import itertools
 import re
 from dataclasses import dataclass, field
@@ -132,6 +133,18 @@ def linear_fit(x: np.ndarray, y: np.ndarray) -> Fit | None:
     return Fit(float(slope), float(intercept), r2)
 
 
+def check_outputs(outputs: Sequence[str] | None, source: str) -> None:
+    """Refuse, before any work, an output that no result has."""
+    from .results import result_keys
+
+    keys = result_keys()
+    for name in outputs or ():
+        if name not in keys:
+            hint = difflib.get_close_matches(name, keys, n=1)
+            raise FibreError(f"{source}: unknown output {name!r}" + (f" (did you mean {hint[0]!r}?)" if hint else "")
+                             + f"; choose from {', '.join(keys)}")
+
+
 class SweepInterrupted(Exception):
     """Ctrl-C during a sweep: ``partial`` holds the points completed so far."""
 
@@ -151,6 +164,7 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
     from .runner import run_batch
 
     points = expand(base, vary, zip_, source)
+    check_outputs(outputs, source)
     done = dict(done or {})
     todo = [p for p in points if p.scenario.name not in done]
     outputs = list(outputs or DEFAULT_OUTPUTS)
@@ -162,16 +176,14 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
             fresh = run_batches([p.scenario for p in todo], [source] * len(todo), scheduler,
                                 batch_size=max(1, -(-len(todo) // 8)))
         else:
-            fresh = run_batch([p.scenario for p in todo], [source] * len(todo), progress=progress) if todo else []
+            fresh = run_batch([p.scenario for p in todo], [source] * len(todo), progress=progress,
+                              raise_on_divergence=False) if todo else []  # a diverged point is kept, marked
     except Interrupted as exc:
         done.update({p.scenario.name: r for p, r in zip(todo, exc.results) if r is not None})
         kept = [p for p in points if p.scenario.name in done]
         raise SweepInterrupted(SweepResult(paths, kept, [done[p.scenario.name] for p in kept], outputs=outputs)) from None
     done.update({p.scenario.name: r for p, r in zip(todo, fresh)})
     results = [done[p.scenario.name] for p in points]
-    for name in outputs:
-        if name not in results[0].as_dict():
-            raise FibreError(f"{source}: unknown output {name!r}; choose from {', '.join(results[0].as_dict())}")
     sr = SweepResult(paths, points, results, outputs=outputs)
     numeric = [p for p in sr.paths if all(p in pt.params for pt in points)]
     if len(sr.paths) == 1 and numeric:
@@ -179,7 +191,10 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
         x = np.array([display(path, pt.params[path])[0] for pt in points])
         try:  # Ctrl-C while fitting keeps every point
             for name in outputs:
-                y = np.array([r.as_dict()[name] if r.as_dict()[name] is not None else np.nan for r in results], float)
+                values = [r.as_dict().get(name) for r in results]
+                if not all(v is None or isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+                    continue  # a text output (failure_mode, curve_type) is tabulated, not fitted
+                y = np.array([np.nan if v is None else v for v in values], float)
                 fit = linear_fit(x, y)
                 if fit is not None:
                     sr.fits[name] = fit

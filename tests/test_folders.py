@@ -347,8 +347,9 @@ def test_a_speedup_too_fast_to_be_quasi_static_needs_force_speedup(tmp_path):
     r = invoke("run", UNRETTED, "--out", tmp_path / "o", "--set", "solver.speedup=1e12")
     assert r.exit_code == 2 and "solver.min_steps" in r.stderr and "--force-speedup" in r.stderr
     r = invoke("run", UNRETTED, "--out", tmp_path / "o", "--set", "solver.speedup=1e7", "--force-speedup", "--json")
-    assert r.exit_code == 0, r.output
-    assert json.loads(r.stdout)["steps"] < 2000
+    assert r.exit_code == 4 and "not quasi-static" in r.stderr, r.output  # run as asked, and said so
+    doc = json.loads(r.stdout)
+    assert doc["steps"] < 2000 and doc["quasi_static"] is False
 
 
 def test_the_wall_time_is_estimated_before_running(tmp_path):
@@ -436,6 +437,11 @@ def test_the_tools_own_names_are_not_taken_from_a_user(tmp_path):
     r = invoke("run", UNRETTED, "--out", out)
     assert r.exit_code == 2 and "fibre did not write it" in r.stderr
     shutil.rmtree(out / ".fibre-staging-backup")
+    (out / ".fibre-staging-12345").mkdir()  # the tool's own pattern, but no lock of a fibre with that pid
+    (out / ".fibre-staging-12345" / "thesis.tex").write_text("data")
+    r = invoke("run", UNRETTED, "--out", out)
+    assert r.exit_code == 2 and (out / ".fibre-staging-12345" / "thesis.tex").read_text() == "data"
+    shutil.rmtree(out / ".fibre-staging-12345")
     (out / folders.LOCK).write_text("my notes about locks")
     r = invoke("run", UNRETTED, "--out", out)
     assert r.exit_code == 2, r.output

@@ -465,3 +465,61 @@ def test_a_second_signal_does_not_cut_short_the_saving():
     signals._handler(signal.SIGTERM, None)  # soon after: ignored while the first is handled
     assert signals.exit_code() == 130
     signals.reset()
+
+
+# ---------------------------------------------------------------- found by a second adversarial review
+def test_a_beam_that_breaks_is_no_result(tmp_path):
+    r = invoke("run", UNRETTED, "--set", "fibre.length=3 mm", "--set", "test.kind=cantilever",
+               "--set", "test.tip_force=1 N", "--out", tmp_path / "c", "--json")
+    assert r.exit_code == 4 and "broke" in r.stderr, r.output
+    doc = json.loads(r.stdout)
+    assert doc["status"] == "broken" and doc["tip_deflection_mm"] is None and doc["broken_bonds"] >= 1
+
+
+def test_a_target_stress_above_the_strength_is_never_reached(tmp_path):
+    r = invoke("run", UNRETTED, "--set", "test.stop=target_stress", "--set", "test.target_stress=1000 MPa",
+               "--out", tmp_path / "t", "--json")
+    assert r.exit_code == 4 and "target stress" in r.stderr, r.output
+    doc = json.loads(r.stdout)
+    assert doc["status"] == "broken_before_target" and doc["elongation_mm"] is None
+
+
+def test_a_diverged_point_does_not_discard_the_sweep(tmp_path):
+    out = tmp_path / "s"
+    r = invoke("sweep", UNRETTED, "--set", "fibre.length=3 mm", "--set", "test.kind=cantilever",
+               "--set", "test.tip_force=1e-4 N", "--vary", "test.tip_force=1e-4 N,1e9 N", "--out", out)
+    assert r.exit_code == 3 and "diverged" in r.stderr, r.output
+    points = json.loads((out / "sweep.json").read_text())["points"]
+    assert [p["status"] for p in points] == ["done", "diverged"] and points[0]["tip_deflection_mm"] > 0
+
+
+def test_sweep_outputs_are_checked_first_and_text_ones_tabulated(tmp_path):
+    import taichi_fibre.runner as runner_module
+
+    args = ["sweep", UNRETTED, "--vary", "fibre.length=3 mm,4 mm"]
+    r = invoke(*args, "--outputs", "elongaton_mm", "--out", tmp_path / "a")
+    assert r.exit_code == 2 and "did you mean 'elongation_mm'" in r.stderr and not (tmp_path / "a").exists()
+    r = invoke(*args, "--outputs", "failure_mode,curve_type,elongation_mm", "--out", tmp_path / "b", "--json")
+    assert r.exit_code == 0, r.output
+    assert [p["failure_mode"] for p in json.loads(r.stdout)["points"]] == ["tension", "tension"]
+    assert not (tmp_path / "b" / "sweep_failure_mode.png").exists()
+
+
+def test_a_checkpoint_interrupted_while_saved_falls_back_to_the_one_before(interrupt_after, tmp_path, monkeypatch):
+    out = tmp_path / "c"
+    real, calls = folders.os.replace, {"n": 0}
+
+    def replace(src, dst):
+        if str(dst).endswith("checkpoint.npz"):
+            calls["n"] += 1
+            if calls["n"] == 3:  # the manifest names the new checkpoint, the process dies before its rename
+                raise SystemExit(137)
+        real(src, dst)
+
+    monkeypatch.setattr(folders.os, "replace", replace)
+    invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500")
+    monkeypatch.setattr(folders.os, "replace", real)
+    r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500", "--resume")
+    assert r.exit_code == 0, r.output
+    assert invoke("run", UNRETTED, "--out", tmp_path / "full", "--no-plot").exit_code == 0
+    assert result_numbers(out) == result_numbers(tmp_path / "full")

@@ -191,3 +191,16 @@ def test_empty_cells_in_a_column_not_used_are_fine_in_a_column_used_refused(tmp_
     gap = "Extension (mm);Note;Load (N)\n" + rows("{e};;{f}").replace(";;7.5\n", ";;\n", 1)
     with pytest.raises(M.CurveError, match=r"line \d+: no load value"):
         read(tmp_path, gap)
+
+
+# ---- values no tester writes
+@pytest.mark.parametrize("change,expected", [
+    (lambda t: t.replace("0.4,15\n", "0.4,1e999\n"), "not a finite number"),
+    (lambda t: t.replace("0.4,15\n", "1e999,15\n"), "not a finite number"),
+    (lambda t: "Extension (mm),Load (N)\n" + rows(e=-E), "does not grow"),
+    (lambda t: "Extension (mm),Load (N)\n" + rows(e=E[::-1]), "does not grow"),
+])
+def test_non_physical_curves_are_refused(tmp_path, change, expected):
+    text = change("Extension (mm),Load (N)\n" + rows())
+    with pytest.raises(M.CurveError, match=expected):
+        read(tmp_path, text)

@@ -241,10 +241,8 @@ def run(
         if frames:
             chunk = min(frames.values())
         with render.progress(not (quiet or as_json), 1, scn.name) as update:
-            from taichi_fibre.engine import layout as L
-
             def due(every, batch):  # a frame every ``every`` steps, and the last one
-                return batch.fi[0, L.FI_STEP] % every == 0 or not batch.running[0]
+                return batch.steps[0] % every == 0 or not batch.running[0]
 
             def on_chunk(batch):
                 if series is not None and due(frames["vtk"], batch):

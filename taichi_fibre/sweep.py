@@ -84,6 +84,9 @@ def expand(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = F
     if not vary:
         raise ScenarioError(source, None, "nothing to vary: give --vary PATH=V1,V2,... or a sweep: block")
     paths = [p for p, _ in vary]
+    twice = next((p for i, p in enumerate(paths) if p in paths[:i]), None)
+    if twice is not None:
+        raise ScenarioError(source, twice, "varied twice; give all its values in one --vary PATH=V1,V2,...")
     lists = [vs for _, vs in vary]
     if zip_:
         if len({len(v) for v in lists}) != 1:

@@ -6,7 +6,7 @@ import yaml
 from typer.testing import CliRunner
 
 from cli.app import app
-from conftest import UNRETTED
+from conftest import SCENARIOS, UNRETTED
 from taichi_fibre.scenario import load_scenario
 
 runner = CliRunner()
@@ -359,3 +359,10 @@ def test_init_refuses_bad_answers_in_one_line(answers, expected, tmp_path, monke
     assert r.exit_code == 0, r.output
     written = next((tmp_path / "scenarios").glob("*.yaml"))
     assert load_scenario(written).name in ("ok", "custom")
+
+
+def test_a_parameter_varied_twice_is_refused(tmp_path):
+    r = runner.invoke(app, ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=20 mm",
+                            "--vary", "fibre.length=30 mm", "--out", str(tmp_path / "s")])
+    assert r.exit_code == 2 and "fibre.length: varied twice" in r.stderr
+    assert not (tmp_path / "s").exists()

@@ -146,6 +146,11 @@ class Batch:
         return len(self.fi)
 
     @property
+    def steps(self) -> np.ndarray:
+        """(F,) steps each fibre has advanced."""
+        return self.fi[:, L.FI_STEP]
+
+    @property
     def running(self) -> np.ndarray:
         return self.fi[:, L.FI_STATUS] == L.RUNNING
 

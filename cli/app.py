@@ -5,6 +5,7 @@ the answer; nothing here computes physics.
 """
 from __future__ import annotations
 
+import math
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -105,22 +106,27 @@ MaxTimeOpt = Annotated[str, typer.Option("--max-time", help="refuse a run estima
 ForceSpeedupOpt = Annotated[bool, typer.Option("--force-speedup", help="run an explicit solver.speedup that leaves fewer than solver.min_steps steps")]
 
 
-def _max_time(text: str) -> float:
+def _quantity(option: str, text: str, kind: str, example: str) -> float:
+    """A positive quantity given on the command line, with its unit (a bare number is refused, never assumed)."""
     from taichi_fibre import units
 
     try:
         float(text)
     except ValueError:
         pass
-    else:  # a bare number: seconds or hours? refused, never assumed
-        _fail(f"--max-time: {text!r} has no unit; e.g. '{text} h' or '{text} s'", 2)
+    else:
+        _fail(f"{option}: {text!r} has no unit (e.g. '{example}')", 2)
     try:
-        value = units.to_si(text, "time")
+        value = units.to_si(text, kind)
     except units.UnitError as exc:
-        _fail(f"--max-time: {exc}", 2)
-    if not value > 0:
-        _fail(f"--max-time: must be positive, got {text!r}", 2)
+        _fail(f"{option}: {exc}", 2)
+    if not (math.isfinite(value) and value > 0):
+        _fail(f"{option}: must be positive, got {text!r}", 2)
     return value
+
+
+def _max_time(text: str) -> float:
+    return _quantity("--max-time", text, "time", "24 h")
 
 
 @contextmanager
@@ -597,28 +603,11 @@ def measure(
     force: ForceOpt = False,
 ):
     """Table 1 from lab files: per-sample properties, group means and SDs, Student's t-tests."""
-    import math
-
-    from taichi_fibre import folders, output, units
+    from taichi_fibre import folders, output
     from taichi_fibre import measure as M
 
-    def quantity(option: str, text: str, kind: str, example: str) -> float:
-        try:
-            float(text)
-        except ValueError:
-            pass
-        else:  # a bare number would be read as SI (25 -> 25 m): refused, never assumed
-            _fail(f"{option}: {text!r} has no unit (e.g. '{example}')", 2)
-        try:
-            value = units.to_si(text, kind)
-        except units.UnitError as exc:
-            _fail(f"{option}: {exc}", 2)
-        if not (math.isfinite(value) and value > 0):
-            _fail(f"{option}: must be positive, got {text!r}", 2)
-        return value
-
-    gl = quantity("--gauge-length", gauge_length, "length", "25 mm")
-    rho = quantity("--density", density, "density", "1480 kg/m^3")
+    gl = _quantity("--gauge-length", gauge_length, "length", "25 mm")
+    rho = _quantity("--density", density, "density", "1480 kg/m^3")
     fmt = M.CurveFormat(extension_column=extension_column, load_column=load_column, delimiter=delimiter,
                         skip_rows=skip_rows)
     inputs = {"samples": str(samples), "curves": [str(c) for c in curves or []], "gauge_length_m": gl,

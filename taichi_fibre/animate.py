@@ -98,6 +98,7 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
     else:
         writer = animation.FFMpegWriter(fps=fps, metadata={"comment": MARK})
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # a new file, never a user's
     try:
         anim.save(tmp, writer=writer)
         tmp.replace(path)

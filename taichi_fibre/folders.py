@@ -83,16 +83,25 @@ def differences(saved: dict[str, Any], now: dict[str, Any], most: int = 3) -> li
     return out
 
 
+def read_json(path: Path, remedy: str) -> Any:
+    """A JSON file read whole; if it cannot be, a FibreError naming the file and why, then ``remedy``."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        why = f"not JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+    except UnicodeDecodeError:
+        why = "not a text (UTF-8) file"
+    except (OSError, ValueError, RecursionError) as exc:  # unreadable, nested too deeply, a number too long
+        why = f"cannot be read ({exc.__class__.__name__})"
+    raise FibreError(f"{path}: {why}; {remedy}")
+
+
 def read_manifest(folder: Path) -> dict[str, Any] | None:
     """The manifest of ``folder``, checked; None if there is none."""
     path = Path(folder) / MANIFEST
     if not path.is_file():
         return None
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
-        raise FibreError(f"{path}: not a readable manifest (not JSON); the folder is left as it is, "
-                         f"choose another --out") from None
+    doc = read_json(path, "not a manifest fibre can read: the folder is left as it is, choose another --out")
     bad = None
     if not isinstance(doc, dict) or doc.get("tool") != TOOL:
         bad = "tool"
@@ -291,9 +300,10 @@ class Folder:
         assert self._fd is not None, "lock the folder first"
         tmp = self.path / f"{STAGING}{os.getpid()}"
         self._defer = ExitStack()
-        committed = False
+        committed = made = False
         try:
-            tmp.mkdir()
+            tmp.mkdir()  # fails on anything already there: nothing of it is removed below
+            made = True
             with self._defer:
                 if protect:
                     self.finishing()
@@ -308,7 +318,8 @@ class Folder:
             raise WriteError(f"{exc.filename or self.path}: cannot write the results: "
                              f"{exc.strerror or exc}; the folder's earlier contents are kept") from None
         finally:
-            shutil.rmtree(tmp, ignore_errors=True)
+            if made:
+                shutil.rmtree(tmp, ignore_errors=True)
 
     def finishing(self) -> None:
         """Inside ``staging``: from here until the results are in place, SIGINT and SIGTERM wait."""
@@ -458,8 +469,8 @@ def write_bytes(path: Path, data: bytes, tmp: Path | None = None) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp or path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # a new file (never a user's), mode per umask
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)  # the umask applies
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         os.replace(tmp, path)

@@ -868,21 +868,14 @@ def load_summary(path: Path) -> dict[str, Any]:
     with each Table 1 property's mean (finite, positive), SD (finite, >= 0) and n consistent with
     them; t-tests and curve-type fractions well formed. Anything else is a FibreError naming the
     file and the field. Returns the document as read."""
-    import json
-
     from pydantic import ValidationError
+
+    from .folders import read_json
 
     path = Path(path)
     if not path.is_file():
         raise FibreError(f"{path}: file not found" if not path.exists() else f"{path}: not a file")
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise FibreError(f"{path}: not a text (UTF-8) file; expected the summary.json of 'fibre measure'") from None
-    except json.JSONDecodeError as exc:
-        raise FibreError(f"{path}: not JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
-    except (OSError, ValueError, RecursionError) as exc:  # nested too deeply, a number of too many digits
-        raise FibreError(f"{path}: cannot read ({exc.__class__.__name__})") from None
+    doc = read_json(path, "expected the summary.json of 'fibre measure'")
     if not isinstance(doc, dict):
         raise FibreError(f"{path}: a JSON {type(doc).__name__}, not the object of a summary.json of 'fibre measure'")
     try:

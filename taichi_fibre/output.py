@@ -52,16 +52,12 @@ def read_saved(path: Path, schema: str) -> dict[str, Any]:
     "population" (count, seed, done: saved results by fibre index). A file that is not JSON or
     does not fit is a FibreError naming the file and the field, never used as it is.
     """
-    import json
-
     from pydantic import ValidationError
 
+    from .folders import read_json
+
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, UnicodeDecodeError, RecursionError) as exc:
-        raise FibreError(f"{path}: cannot be read to resume from ({exc.__class__.__name__}); "
-                         f"use --force to start again") from None
+    doc = read_json(path, "it cannot be resumed from, use --force to start again")
     result = _result_model()
     models = {
         "sweep": create_model("SavedSweep", __base__=_Saved, points=(list[result], ...)),

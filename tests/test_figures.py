@@ -8,7 +8,6 @@ import re
 import numpy as np
 import pytest
 from matplotlib.container import ErrorbarContainer
-from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from conftest import SCENARIOS, scenario

@@ -494,8 +494,6 @@ def test_a_diverged_point_does_not_discard_the_sweep(tmp_path):
 
 
 def test_sweep_outputs_are_checked_first_and_text_ones_tabulated(tmp_path):
-    import taichi_fibre.runner as runner_module
-
     args = ["sweep", UNRETTED, "--vary", "fibre.length=3 mm,4 mm"]
     r = invoke(*args, "--outputs", "elongaton_mm", "--out", tmp_path / "a")
     assert r.exit_code == 2 and "did you mean 'elongation_mm'" in r.stderr and not (tmp_path / "a").exists()
@@ -523,3 +521,14 @@ def test_a_checkpoint_interrupted_while_saved_falls_back_to_the_one_before(inter
     assert r.exit_code == 0, r.output
     assert invoke("run", UNRETTED, "--out", tmp_path / "full", "--no-plot").exit_code == 0
     assert result_numbers(out) == result_numbers(tmp_path / "full")
+
+
+def test_a_folder_with_the_staging_name_of_this_process_is_left_alone(tmp_path):
+    out = tmp_path / "o"
+    assert invoke("run", UNRETTED, "--out", out).exit_code == 0
+    taken = out / f"{folders.STAGING}{os.getpid()}"  # the name this (test) process would stage in
+    taken.mkdir()
+    (taken / "thesis.tex").write_text("data")
+    r = invoke("run", UNRETTED, "--out", out, "--force")
+    assert r.exit_code == 4, r.output
+    assert (taken / "thesis.tex").read_text() == "data" and manifest(out)["state"] == "complete"

@@ -190,6 +190,9 @@ def test_a_killed_build_is_cleaned_up_and_the_module_built(tmp_path, monkeypatch
     mine = parent / "notes"  # not the tool's
     mine.mkdir()
     os.utime(mine, (time.time() - 2 * aot.STALE_BUILD_S,) * 2)
+    lookalike = parent / f"{aot.BUILD_PREFIX}backup"  # the prefix, but not a name the tool gives
+    lookalike.mkdir()
+    os.utime(lookalike, (time.time() - 2 * aot.STALE_BUILD_S,) * 2)
     err = subprocess.run([sys.executable, "-c", "from taichi_fibre.engine import aot; aot.ensure_built()"],
                          env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True, timeout=600)
     assert err.returncode == 0, err.stderr
@@ -197,7 +200,7 @@ def test_a_killed_build_is_cleaned_up_and_the_module_built(tmp_path, monkeypatch
                                   "rebuilt")
     assert aot.verify(parent / key)[0] is None
     assert not stray.exists() and not old.exists()
-    assert young.exists() and mine.exists()
+    assert young.exists() and mine.exists() and lookalike.exists()
     assert not [p for p in parent.iterdir() if p.name.startswith(aot.BUILD_PREFIX) and key in p.name]
 
 

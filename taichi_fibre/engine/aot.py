@@ -22,6 +22,7 @@ import importlib.metadata
 import importlib.util
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -96,6 +97,7 @@ def cache_dir() -> Path:
 
 MANIFEST = "manifest.json"  # written last by ``build``: every other file's size and sha256
 BUILD_PREFIX = ".build-"     # temporary folders of builds in progress, beside the modules
+_BUILD_NAME = re.compile(r"\.build-[0-9a-f]{16}-.+")  # the names this module gives them: .build-<key>-...
 STALE_BUILD_S = 3600.0       # a build folder this old is a killed build's, whatever its key
 _MISSING = "missing"
 
@@ -236,7 +238,7 @@ def _sweep(parent: Path, key: str, own_are_dead: bool) -> list[str]:
     except OSError:
         return removed
     for e in entries:
-        if not e.name.startswith(BUILD_PREFIX) or not e.is_dir(follow_symlinks=False):
+        if not _BUILD_NAME.fullmatch(e.name) or not e.is_dir(follow_symlinks=False):
             continue
         try:
             stale = now - e.stat(follow_symlinks=False).st_mtime > STALE_BUILD_S

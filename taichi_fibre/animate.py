@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .engine import layout as L
 from .errors import FibreError
 
 
@@ -24,14 +23,13 @@ class Frames:
     force: list[float] = field(default_factory=list)
 
     def __call__(self, batch) -> None:
-        bs, ks = batch.ball_slice(0), batch.bond_slice(0)
+        balls, bonds = batch.balls(0), batch.bonds(0)
         if self.pairs is None:
-            self.pairs = batch.bond_balls[ks] - batch.fi[0, L.FI_BALL0]
-        self.positions.append(batch.pos[bs].copy())
-        s = batch.bond_scal[ks, L.BS_NORMAL] / batch.bond_table[batch.bond_type[ks], L.BD_AREA]
-        self.stress.append(np.where(batch.bond_broken[ks] != 0, np.nan, s))
-        self.time.append(float(batch.fi[0, L.FI_STEP] * batch.ff[0, L.FF_DT]))
-        self.force.append(float(batch.ff[0, L.FF_FORCE]))
+            self.pairs = bonds.pairs
+        self.positions.append(balls.pos.copy())
+        self.stress.append(np.where(bonds.broken, np.nan, bonds.normal_force / bonds.area))
+        self.time.append(balls.time_s)
+        self.force.append(batch.reading(0).force_N)
 
 
 def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnify: float = 10.0, fps: int = 12) -> None:

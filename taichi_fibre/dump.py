@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .engine import layout as L
 
 COLUMNS = ("id", "type", "x", "y", "z", "vx", "vy", "vz", "fx", "fy", "fz", "radius")
 FREE, HELD = 1, 2
@@ -41,18 +40,16 @@ class LammpsDump:
 
     def snapshot(self, batch) -> None:
         """Append the current state as one frame (none when the step has not moved since the last)."""
-        f = self.fibre
-        step = int(batch.fi[f, L.FI_STEP])
+        balls = batch.balls(self.fibre)
+        step = balls.step
         if step == self.last_step:
             return
-        bs = batch.ball_slice(f)
-        pos, vel, force = batch.pos[bs], batch.vel[bs], batch.force[bs]
-        radius = batch.ball_table[batch.ball_type[bs], L.BP_RADIUS]
+        pos, vel, force, radius = balls.pos, balls.vel, balls.force, balls.radius
         n = len(pos)
-        kind = np.where(batch.ball_load[bs] >= 0, HELD, FREE)
+        kind = np.where(balls.held, HELD, FREE)
         lo, hi = (pos - radius[:, None]).min(axis=0), (pos + radius[:, None]).max(axis=0)
         head = [] if self.count else ["ITEM: UNITS", "si"]
-        head += ["ITEM: TIME", f"{step * float(batch.ff[f, L.FF_DT]):.16g}", "ITEM: TIMESTEP", str(step),
+        head += ["ITEM: TIME", f"{balls.time_s:.16g}", "ITEM: TIMESTEP", str(step),
                  "ITEM: NUMBER OF ATOMS", str(n), "ITEM: BOX BOUNDS ff ff ff",
                  *(f"{a:.16e} {b:.16e}" for a, b in zip(lo, hi)), "ITEM: ATOMS " + " ".join(COLUMNS)]
         self._fh.write("\n".join(head) + "\n")

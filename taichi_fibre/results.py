@@ -15,9 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from .engine import layout as L
-
-STATUS_NAMES = {L.DONE: "done", L.MAX_STEPS: "max_steps", L.DIVERGED: "diverged", L.RUNNING: "running"}
 # Outcomes that are no result, beside the kernel's: what each means, for messages.
 UNFINISHED = {
     "max_steps": "ended at the step cap before its stop rule",
@@ -26,7 +23,6 @@ UNFINISHED = {
     "broken_before_target": "broke before it reached the target stress",
 }
 STATUSES = ("done", "running", *UNFINISHED)
-MODE_NAMES = {L.MODE_NONE: "none", L.MODE_TENSION: "tension", L.MODE_SHEAR: "shear"}
 
 CURVE_COLUMNS = ["step", "time_s", "extension_mm", "force_N", "reaction_N", "stress_MPa", "strain_percent",
                  "tip_deflection_mm", "twist_rad", "kinetic_energy_J"]
@@ -150,21 +146,9 @@ def result_summary(r: "Result") -> str:
     lines = [f"Result {r.name!r}: {r.kind} test, {ended}",
              f"  fibre       {_g(r.length_mm)} mm long, {_g(r.diameter_mm)} mm diameter, {r.n_balls} balls "
              f"(gauge length (n-1)D {_g(r.gauge_length_mm)} mm)"]
-    if r.kind == "tensile":
-        failure = "no bond broke" if r.failed_bond is None else \
-            f"{r.failure_mode} failure of bond {r.failed_bond} (0 at the fixed end), {r.broken_bonds} broken"
-        lines += [f"  maximum     {_g(r.max_force_N)} N, {_g(r.max_stress_MPa)} MPa",
-                  f"  elongation  {_g(r.elongation_mm)} mm at maximum force ({_g(r.strain_percent)} % strain); "
-                  f"extension at break {_g(r.extension_at_break_mm)} mm",
-                  f"  modulus     {_g(r.modulus_GPa)} GPa ({_g(r.modulus_cN_per_tex)} cN/tex); "
-                  f"work of rupture {_g(r.work_of_rupture_mJ)} mJ",
-                  f"  failure     {failure}; curve type {r.extra.get('curve_type') or '-'}"]
-    elif r.kind == "cantilever":
-        lines.append(f"  tip         {_g(r.extra.get('tip_deflection_mm'))} mm deflection "
-                     f"(beam theory {_g(r.extra.get('theory_tip_deflection_mm'))} mm)")
-    else:
-        lines.append(f"  twist       {_g(r.extra.get('twist_rad'))} rad (theory T l/(G J) "
-                     f"{_g(r.extra.get('theory_twist_rad'))} rad)")
+    from . import kinds
+
+    lines += kinds.get(r.kind).summary_lines(r)
     lines.append(f"  run         {r.steps} steps of {_g(r.timestep_s)} s = {_g(r.simulated_time_s)} s simulated "
                  f"(speed-up {_g(r.speedup)}), {_g(r.wall_time_s, 3)} s wall")
     lines.append(f"  curve       {len(r.curve.step)} records in .curve" if r.curve is not None else "  curve       none (a saved result)")
@@ -218,104 +202,69 @@ def calibration_summary(cal) -> str:
         "  .rows: every candidate; .best: the chosen one"])
 
 
-# The keys a result may carry beside the Result fields (``extract`` sets them by kind).
-EXTRA_KEYS = ("break_step", "break_time_s", "curve_type", "quasi_static", "target_stress_MPa", "theory_elongation_mm",
-              "tip_deflection_mm", "theory_tip_deflection_mm", "twist_rad", "theory_twist_rad")
-
-
 def result_keys() -> list[str]:
     """Every key of ``Result.as_dict()`` any test kind can give."""
     from dataclasses import fields
 
-    return [f.name for f in fields(Result) if f.name not in ("curve", "extra")] + list(EXTRA_KEYS)
+    from . import kinds
+
+    extra = dict.fromkeys(k for kind in kinds.KINDS.values() for k in kind.extra_keys)
+    return [f.name for f in fields(Result) if f.name not in ("curve", "extra")] + list(extra)
 
 
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
+def extract(batch, f: int, prepared, wall_time: float) -> Result:
+    """Read fibre ``f`` of a finished batch into a Result: what every test reports, and what its kind adds.
 
-
-def extract(batch, f: int, name: str, scn, plan, theory: dict[str, float], wall_time: float) -> Result:
-    """Read fibre ``f`` of a finished batch into a Result.
-
-    The initial modulus follows the rule of ``fibre measure`` (measure.initial_slope)
-    on the recorded curve up to the maximum force.
+    ``prepared``: the runner's Prepared of this fibre (scenario, plan, theory).
     """
-    from .measure import initial_slope
+    from .specimen import fibre_area
+    from .units import display
 
-    fi, ff = batch.fi[f], batch.ff[f]
-    nrec = int(min(fi[L.FI_REC_COUNT], batch.records.shape[1]))
-    rec = batch.records[f, :nrec]
-    area = plan.strands * math.pi * plan.diameter_m**2 / 4.0  # all strands carry the load
-    ext = rec[:, L.RC_EXT]
-    force = rec[:, L.RC_FORCE]
-    stress = force / area
-    strain = ext / plan.length_m
+    scn, plan = prepared.scenario, prepared.plan
+    rd = batch.reading(f)
+    rec = batch.records(f)
+    area = fibre_area(plan.diameter_m, plan.strands)  # all strands carry the load
+    ext, force = rec["extension"], rec["force"]
     curve = Curve(
-        step=rec[:, L.RC_STEP].astype(np.int64), time_s=rec[:, L.RC_STEP] * ff[L.FF_DT], extension_mm=ext * 1e3,
-        force_N=force, reaction_N=rec[:, L.RC_FORCE_FIXED], stress_MPa=stress * 1e-6,
-        strain_percent=strain * 100.0, tip_deflection_mm=rec[:, L.RC_TIP] * 1e3,
-        twist_rad=rec[:, L.RC_TWIST], kinetic_energy_J=rec[:, L.RC_KINETIC],
+        step=rec["step"].astype(np.int64), time_s=rec["step"] * rd.timestep_s, extension_mm=display(ext, "length"),
+        force_N=force, reaction_N=rec["reaction"], stress_MPa=display(force / area, "pressure"),
+        strain_percent=display(ext / plan.length_m, "strain"), tip_deflection_mm=display(rec["tip"], "length"),
+        twist_rad=rec["twist"], kinetic_energy_J=rec["kinetic"],
     )
-    peak = float(ff[L.FF_PEAK_FORCE]) if math.isfinite(ff[L.FF_PEAK_FORCE]) else 0.0
-    elong = ff[L.FF_EXT_PEAK]
+    out = prepared.kind.outcome(batch, f, prepared, rd, rec, curve)
+    peak = rd.peak_force_N if rd.peak_force_N is not None else 0.0
+    elong = out.elongation_m
     extra: dict[str, Any] = {}
-    if scn.test.kind == "tensile" and scn.test.stop == "target_stress":
-        elong = ff[L.FF_EXT_TARGET]
-        extra["target_stress_MPa"] = scn.test.target_stress * 1e-6
-    rise = rec[:, L.RC_STEP] <= fi[L.FI_PEAK_STEP]  # the curve up to the maximum force
-    modulus = initial_slope(strain[rise], stress[rise], force[rise]) if scn.test.kind == "tensile" else None
-    n_broken = int(fi[L.FI_N_BROKEN])
-    if n_broken:
-        extra["break_step"] = int(fi[L.FI_BREAK_STEP])
-        extra["break_time_s"] = int(fi[L.FI_BREAK_STEP]) * plan.timestep_s
-    if scn.test.kind == "tensile":
-        extra["curve_type"] = virtual_curve_type(batch, f, curve, rise) if nrec > 2 else None
-        if scn.solver.speedup != "auto" and plan.expected_steps < scn.solver.min_steps:  # --force-speedup
-            extra["quasi_static"] = False
-    imbalance = abs(peak - ff[L.FF_FORCE_FIXED_PEAK]) / peak if peak > 0 and scn.test.kind == "tensile" else None
-    status = STATUS_NAMES[int(fi[L.FI_STATUS])]
-    if status in ("done", "max_steps") and scn.test.kind != "tensile" and n_broken:
-        status = "broken"  # a beam that broke: the fragment is no static deflection or twist
-    if status == "done" and scn.test.kind == "tensile" and scn.test.stop == "target_stress" \
-            and not ff[L.FF_EXT_TARGET] > 0.0:
-        status = "broken_before_target"
-    plain = scn.fibre.strands == 1 and scn.fibre.crimp is None and not scn.bond.weibull_modulus
-    if scn.test.kind == "tensile" and plain:  # the closed form holds for a straight, uniform chain
-        extra["theory_elongation_mm"] = theory["elongation_m"] * 1e3
-    elif scn.test.kind == "tensile":
-        pass
-    elif scn.test.kind == "cantilever":
-        extra["tip_deflection_mm"] = float(rec[-1, L.RC_TIP]) * 1e3 if nrec else None
-        extra["theory_tip_deflection_mm"] = theory["tip_deflection_m"] * 1e3
-    else:
-        extra["twist_rad"] = float(rec[-1, L.RC_TWIST]) if nrec else None
-        extra["theory_twist_rad"] = theory["twist_rad"]
+    if rd.broken_bonds:
+        extra["break_step"] = rd.break_step
+        extra["break_time_s"] = rd.break_step * plan.timestep_s
+    extra.update(out.extra)
     result = Result(
-        name=name, kind=scn.test.kind, status=status, n_balls=plan.n_balls,
-        length_mm=plan.length_m * 1e3, gauge_length_mm=plan.gauge_length_m * 1e3, diameter_mm=plan.diameter_m * 1e3,
-        max_force_N=peak, max_stress_MPa=peak / area * 1e-6, elongation_mm=float(elong) * 1e3,
-        extension_at_break_mm=float(ff[L.FF_EXT_BREAK]) * 1e3 if n_broken else None,
-        strain_percent=float(elong) / plan.length_m * 100.0,
-        gauge_strain_percent=float(elong) / plan.gauge_length_m * 100.0,
-        work_of_rupture_mJ=float(ff[L.FF_WORK_PEAK]) * 1e3,
-        modulus_GPa=modulus * 1e-9 if modulus is not None else None,
-        modulus_cN_per_tex=modulus / scn.fibre.density / 1e4 if modulus is not None else None,
-        failure_mode=MODE_NAMES[int(fi[L.FI_BREAK_MODE])],
-        failed_bond=int(fi[L.FI_BROKEN_BOND]) if n_broken else None,
-        broken_bonds=n_broken, steps=int(fi[L.FI_STEP]), simulated_time_s=float(fi[L.FI_STEP] * ff[L.FF_DT]),
+        name=scn.name, kind=plan.kind, status=out.status, n_balls=plan.n_balls,
+        length_mm=display(plan.length_m, "length"), gauge_length_mm=display(plan.gauge_length_m, "length"),
+        diameter_mm=display(plan.diameter_m, "length"),
+        max_force_N=peak, max_stress_MPa=display(peak / area, "pressure"), elongation_mm=display(float(elong), "length"),
+        extension_at_break_mm=display(rd.extension_at_break_m, "length") if rd.broken_bonds else None,
+        strain_percent=display(float(elong) / plan.length_m, "strain"),
+        gauge_strain_percent=display(float(elong) / plan.gauge_length_m, "strain"),
+        work_of_rupture_mJ=display(rd.work_at_peak_J, "energy"),
+        modulus_GPa=display(out.modulus_Pa, "modulus") if out.modulus_Pa is not None else None,
+        modulus_cN_per_tex=display(out.modulus_Pa / scn.fibre.density, "specific_modulus")
+        if out.modulus_Pa is not None else None,
+        failure_mode=rd.failure_mode, failed_bond=rd.first_broken_bond, broken_bonds=rd.broken_bonds,
+        steps=rd.steps, simulated_time_s=float(rd.steps * rd.timestep_s),
         timestep_s=plan.timestep_s, speedup=plan.speedup,
-        pull_velocity_mm_per_min=plan.pull_velocity_m_per_s * 6e4,
+        pull_velocity_mm_per_min=display(plan.pull_velocity_m_per_s, "velocity"),
         simulated_pull_velocity_m_per_s=plan.simulated_pull_velocity_m_per_s,
-        quasi_static_imbalance=_finite_or_none(imbalance) if imbalance is not None else None,
-        wall_time_s=wall_time, extra=extra, curve=curve,
+        quasi_static_imbalance=out.imbalance, wall_time_s=wall_time, extra=extra, curve=curve,
     )
-    return result if status == "done" else unfinished(result)
+    return result if result.status == "done" else unfinished(result)
 
 
 # What a test that did not reach its stop rule cannot claim: the properties derived from its curve.
 DERIVED = ("max_force_N", "max_stress_MPa", "elongation_mm", "extension_at_break_mm", "strain_percent",
            "gauge_strain_percent", "work_of_rupture_mJ", "modulus_GPa", "modulus_cN_per_tex")
-DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_MPa")
+DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_MPa", "cycles")
 
 
 def unfinished(result: Result) -> Result:
@@ -327,43 +276,6 @@ def unfinished(result: Result) -> Result:
         if key in result.extra:
             result.extra[key] = None
     return result
-
-
-def load_path_survives_first_break(batch, f: int) -> bool | None:
-    """Whether the clamps are still joined by intact bonds with only the first broken bond removed."""
-    first = int(batch.fi[f, L.FI_BROKEN_BOND])
-    if first < 0:
-        return None
-    if batch.fi[f, L.FI_NGRIP] == 1:
-        return False  # a single strand: every bond is on the only load path
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    bs = batch.bond_slice(f)
-    pairs = batch.bond_balls[bs] - batch.fi[f, L.FI_BALL0]
-    keep = np.ones(len(pairs), dtype=bool)
-    keep[first] = False
-    n = int(batch.fi[f, L.FI_NBALL])
-    k = int(batch.fi[f, L.FI_NGRIP])
-    g = coo_matrix((np.ones(keep.sum()), (pairs[keep, 0], pairs[keep, 1])), shape=(n, n))
-    _, label = connected_components(g, directed=False)
-    return bool(set(label[:k]) & set(label[-k:]))
-
-
-def virtual_curve_type(batch, f: int, curve: Curve, rise: np.ndarray) -> str:
-    """The paper's three curve types for a virtual fibre.
-
-    gradual when the first break leaves the clamps joined (another strand
-    still carries load), else brittle, linear or polynomial by the shape of
-    the rise (measure.rise_shape). The load path decides rather than the
-    curve after the break: there local damping acts on fragments in motion
-    and the dynamic aftermath is no quasi-static measurement.
-    """
-    from .measure import rise_shape
-
-    if load_path_survives_first_break(batch, f):
-        return "gradual"
-    return f"{rise_shape(curve.extension_mm[rise], curve.force_N[rise])}-brittle"
 
 
 # ---------------------------------------------------------------- writers

@@ -1,11 +1,11 @@
-"""Run scenarios as one batch: prepare, advance, extract."""
+"""Run scenarios as one batch: plan -> batch -> run (the kinds' controllers between launches) -> results."""
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from .engine import layout as L
+from . import kinds
 from .engine.state import Batch
 from .errors import DivergedError, Interrupted
 from .loading import SECTION_ABOVE_BALLS, Plan, check_size, prepare, theory
@@ -15,18 +15,25 @@ from .scenario import Scenario
 
 @dataclass
 class Prepared:
+    """One scenario ready to run: its plan, its specimen with loads, its kind's loading and theory."""
+
     scenario: Scenario
     plan: Plan
     specimen: object
-    control: object
+    loading: kinds.Loading
+    theory: dict
+
+    @property
+    def kind(self) -> kinds.TestKind:
+        return kinds.get(self.plan.kind)
 
 
 def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = None) -> list[Prepared]:
     sources = sources or [s.name for s in scenarios]
     out = []
     for scn, src in zip(scenarios, sources):
-        spec, control, plan = prepare(scn, src)
-        out.append(Prepared(scn, plan, spec, control))
+        spec, loading, plan = prepare(scn, src)
+        out.append(Prepared(scn, plan, spec, loading, theory(scn, plan)))
     return out
 
 
@@ -71,19 +78,9 @@ def _duration(seconds: float) -> str:
     return f"{seconds:.3g} s"
 
 
-def record_capacity(p: Prepared) -> int:
-    """Curve records to allocate: the expected ones with a margin (the kernel keeps the last slot for the end)."""
-    plan, scn = p.plan, p.scenario
-    ceiling = plan.max_steps // plan.record_every + 2
-    if plan.kind == "tensile" and scn.test.stop != "load_drop":
-        expected = plan.expected_steps // plan.record_every
-        return int(min(ceiling, 1.25 * expected + 16))
-    return int(min(ceiling, 5 * scn.solver.record_points + 16))
-
-
 def build_batch(prepared: Sequence[Prepared]) -> Batch:
-    capacity = max(record_capacity(p) for p in prepared)
-    return Batch([p.specimen for p in prepared], [p.control for p in prepared], record_capacity=capacity)
+    capacity = max(p.kind.record_capacity(p.scenario, p.plan) for p in prepared)
+    return Batch([p.specimen for p in prepared], [p.loading.control for p in prepared], record_capacity=capacity)
 
 
 def run_batch(
@@ -119,14 +116,17 @@ def run_batch(
 
     def results_of(done):
         wall = time.perf_counter() - t0
-        return [extract(batch, f, p.scenario.name, p.scenario, p.plan, theory(p.scenario, p.plan), wall)
-                if done[f] else None for f, p in enumerate(prepared)]
+        return [extract(batch, f, p, wall) if done[f] else None for f, p in enumerate(prepared)]
+
+    def on_pause(batch, f):  # the fibre's kind turns its test round, or ends it
+        prepared[f].kind.on_pause(batch, f, prepared[f])
 
     try:
-        batch.run(chunk_steps=chunk_steps, progress=progress)
+        batch.run(chunk_steps=chunk_steps, progress=progress, on_pause=on_pause)
     except KeyboardInterrupt:
         # kernels return between launches: every fibre that had stopped is complete
-        partial = [r if r is None or r.status != "diverged" else None for r in results_of(~batch.running)]
+        partial = [r if r is None or r.status != "diverged" else None
+                   for r in results_of(~(batch.running | batch.paused))]
         raise Interrupted(partial) from None
     results = results_of([True] * len(prepared))
     if raise_on_divergence:
@@ -137,7 +137,7 @@ def run_batch(
 
 
 def diagnose(batch: Batch, f: int, p: Prepared) -> str:
-    step = int(batch.fi[f, L.FI_STEP])
+    step = int(batch.steps[f])
     cause = "the time step override is above what the model tolerates" if p.scenario.solver.timestep != "auto" \
         else "unstable loading or material values"
     return (f"{p.scenario.name}: the run diverged (non-finite force or energy) at step {step} of fibre {f}; "

@@ -26,61 +26,8 @@ from . import units
 from .errors import ScenarioError
 
 
-@dataclass(frozen=True)
-class QuantityKind:
-    """Marks a float field as a quantity of this kind (see ``units.KINDS``)."""
-
-    kind: str
-
-
-# Magnitudes a quantity may have (SI, zero aside), many decades beyond any fibre test: past
-# them the derived masses, stiffnesses and steps leave floating point (1/mass overflows ...).
-RANGES = {"length": (1e-9, 1e6), "velocity": (1e-15, 1e4), "pressure": (1e-3, 1e15), "density": (1e-3, 1e6),
-          "force": (1e-18, 1e9), "torque": (1e-27, 1e9), "time": (1e-18, 1e6)}
-
-
-def _quantity(kind: str):
-    lo, hi = RANGES[kind]
-
-    def parse(value: Any) -> float:
-        try:
-            v = units.to_si(value, kind)
-        except units.UnitError as exc:
-            raise ValueError(str(exc)) from None
-        if v != 0 and not lo <= abs(v) <= hi:
-            raise ValueError(f"{value!r} is outside the magnitudes this model takes for a {kind} "
-                             f"({lo:g} to {hi:g} {units.KINDS[kind][0]})")
-        return v
-
-    return Annotated[float, BeforeValidator(parse), QuantityKind(kind)]
-
-
-Length = _quantity("length")
-Velocity = _quantity("velocity")
-Pressure = _quantity("pressure")
-Density = _quantity("density")
-Force = _quantity("force")
-Torque = _quantity("torque")
-Time = _quantity("time")
-
-
-def _not_bool(value: Any) -> Any:
-    if isinstance(value, bool):
-        raise ValueError(f"expected a number, got a boolean ({value})")
-    return value
-
-
-# Plain numbers: YAML's true/yes are no numbers (pydantic would read them as 1).
-Number = Annotated[float, BeforeValidator(_not_bool)]
-Integer = Annotated[int, BeforeValidator(_not_bool)]
-
-MAX_STEPS = 2_000_000_000  # step counts: the kernels count steps in int32
-MAX_SEED = 2**32 - 1       # numpy seeds: 0 .. 2**32 - 1
-_NAME = re.compile(r"[A-Za-z0-9_+-]([A-Za-z0-9_.+-]*[A-Za-z0-9_+-])?")
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True, allow_inf_nan=False)
+from .quantities import (MAX_SEED, MAX_STEPS, RANGES, _NAME, Density, Force, Integer, Length, Number,  # noqa: F401
+                         Pressure, QuantityKind, Time, Torque, Velocity, _quantity, _Strict)
 
 
 def _distribution(kind: str, quantity):
@@ -208,31 +155,36 @@ class Bond(_Strict):
         return v
 
 
-class Test(_Strict):
-    kind: Literal["tensile", "cantilever", "torsion"] = "tensile"
-    pull_velocity: Velocity = Field(2.0e-3 / 60.0, gt=0, description="grip velocity [m/s]")
-    stop: Literal["first_break", "target_stress", "load_drop"] = "first_break"
-    target_stress: Pressure | None = Field(None, gt=0, description="stress that ends a target_stress test [Pa]")
-    load_drop: Number = Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")
-    tip_force: Force | None = Field(None, description="cantilever: transverse force at the free end [N]")
-    end_torque: Torque | None = Field(None, description="torsion: torque about the axis at the free end [N m]")
+def _test_model():
+    """The test: block: ``kind`` and the fields every kind declares (``kinds/``), each kind's checks.
 
-    @model_validator(mode="after")
-    def _check(self):
-        if self.kind == "tensile":
-            if self.stop == "target_stress" and self.target_stress is None:
-                raise ValueError("stop is target_stress but test.target_stress is not given")
-            if self.stop != "target_stress" and self.target_stress is not None:
-                raise ValueError(f"target_stress is given but stop is {self.stop!r}; use stop: target_stress")
-            if self.tip_force is not None or self.end_torque is not None:
-                raise ValueError("tip_force and end_torque belong to cantilever and torsion tests")
-        elif self.kind == "cantilever":
-            if not self.tip_force:
-                raise ValueError("a cantilever test needs a non-zero test.tip_force (e.g. '1e-4 N')")
-        elif self.kind == "torsion":
-            if not self.end_torque:
-                raise ValueError("a torsion test needs a non-zero test.end_torque (e.g. '1e-7 N m')")
+    A field of another kind that has no default (a quantity only that kind reads) is refused.
+    """
+    from pydantic import create_model
+
+    from . import kinds
+
+    fields: dict = {}
+    owners: dict[str, list[str]] = {}
+    for kind in kinds.KINDS.values():
+        for name, spec in kind.fields.items():
+            fields.setdefault(name, spec)
+        for name in kind.uses:
+            owners.setdefault(name, []).append(kind.name)
+
+    def check(self):
+        kind = kinds.get(self.kind)
+        for name, users in owners.items():
+            if self.kind not in users and getattr(self, name) is not None and type(self).model_fields[name].default is None:
+                raise ValueError(f"{name} belongs to {' and '.join(users)} tests, not {self.kind}")
+        kind.check(self)
         return self
+
+    return create_model("Test", __base__=_Strict, __validators__={"_check": model_validator(mode="after")(check)},
+                        kind=(Literal[kinds.names()], "tensile"), **fields)
+
+
+Test = _test_model()
 
 
 class Solver(_Strict):
@@ -307,8 +259,11 @@ class Scenario(_Strict):
     def _bundle(self):
         if self.fibre.strands > 1 and self.interface is None:
             raise ValueError("fibre.strands > 1 needs an interface: block (modulus, tensile_strength, shear_strength)")
-        if self.fibre.strands > 1 and self.test.kind != "tensile":
-            raise ValueError("bundles (fibre.strands > 1) support tensile tests only")
+        from . import kinds
+
+        if self.fibre.strands > 1 and not kinds.get(self.test.kind).bundles:
+            bundled = [k.name for k in kinds.KINDS.values() if k.bundles]
+            raise ValueError(f"bundles (fibre.strands > 1) support {' and '.join(bundled)} tests only")
         return self
 
     def distributions(self) -> dict[str, Any]:

@@ -12,41 +12,81 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .engine import layout as L
 from .scenario import Scenario
 
 
 @dataclass
 class Specimen:
-    """One fibre, engine-agnostic. Indices are local to the specimen."""
+    """One fibre, engine-agnostic. Indices are local to the specimen; SI units."""
 
     pos: np.ndarray          # (n, 3) ball centres [m]
     radius: np.ndarray       # (n,) [m]
     mass: np.ndarray         # (n,) [kg]
     inertia: np.ndarray      # (n,) [kg m^2]
     bonds: np.ndarray        # (m, 2) ball pairs
-    bond_prop: np.ndarray    # (m, N_BOND_PROP), see engine.layout
+    bond_prop: dict          # name -> (m,) array, the names of engine.state.BOND_INPUTS
     contacts: np.ndarray     # (c, 2) candidate pairs for the ball contact law
-    contact_prop: np.ndarray  # (c, N_CONTACT_PROP)
+    contact_prop: dict       # name -> (c,) array, the names of engine.state.CONTACT_INPUTS
     axis: np.ndarray         # (3,) unit fibre axis
     strands: int = 1         # the first and the last ``strands`` balls are the two ends
-    # boundary conditions, filled by the loading controller
-    bc: np.ndarray = field(default=None)        # (n,) bit mask
-    ext: np.ndarray = field(default=None)       # (n, 4, 3)
+    # boundary conditions and loads, set by the test kind (kinds/)
+    fix_translation: np.ndarray = field(default=None)  # (n,) bool: velocity prescribed
+    fix_rotation: np.ndarray = field(default=None)     # (n,) bool: spin prescribed
+    velocity: np.ndarray = field(default=None)  # (n, 3) prescribed velocity [m/s]
+    spin: np.ndarray = field(default=None)      # (n, 3) prescribed spin [rad/s]
+    force: np.ndarray = field(default=None)     # (n, 3) external force [N]
+    moment: np.ndarray = field(default=None)    # (n, 3) external moment [N m]
     vel0: np.ndarray = field(default=None)      # (n, 3) initial velocity [m/s]
 
     def __post_init__(self):
         n = len(self.radius)
-        if self.bc is None:
-            self.bc = np.zeros(n, dtype=np.int32)
-        if self.ext is None:
-            self.ext = np.zeros((n, L.N_EXT, 3))
-        if self.vel0 is None:
-            self.vel0 = np.zeros((n, 3))
+        for name in ("fix_translation", "fix_rotation"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros(n, dtype=bool))
+        for name in ("velocity", "spin", "force", "moment", "vel0"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros((n, 3)))
 
     @property
     def n_balls(self) -> int:
         return len(self.radius)
+
+    def clamp(self, balls) -> None:
+        """Fix ``balls`` (an index or slice) in translation and rotation, at rest."""
+        self.fix_translation[balls] = True
+        self.fix_rotation[balls] = True
+
+
+# ---- the one home of each section and stiffness formula ------------------
+def fibre_area(diameter: float, strands: int = 1) -> float:
+    """Cross-section of a fibre of ``strands`` strands of this diameter, which all carry the load [m^2]."""
+    return strands * math.pi * diameter**2 / 4.0
+
+
+@dataclass(frozen=True)
+class BondSection:
+    """The section of a parallel bond of radius ``radius`` = lambda min(Ra, Rb) (P&C 2004)."""
+
+    radius: float
+    area: float      # pi R^2
+    inertia: float   # pi R^4 / 4
+    polar: float     # pi R^4 / 2
+
+
+def bond_section(radius_multiplier: float, radius_a: float, radius_b: float) -> BondSection:
+    rb = radius_multiplier * min(radius_a, radius_b)
+    return BondSection(radius=rb, area=math.pi * rb**2, inertia=math.pi * rb**4 / 4.0, polar=math.pi * rb**4 / 2.0)
+
+
+def bond_stiffness(modulus: float, length0: float, stiffness_ratio: float) -> tuple[float, float]:
+    """(kn_bar, ks_bar) per area [Pa/m]: kn_bar = E_bar / L (paper Eq. 3b), ks_bar = kn_bar / ratio."""
+    kn_bar = modulus / length0
+    return kn_bar, kn_bar / stiffness_ratio
+
+
+def ball_contact_stiffness(radius, modulus: float):
+    """A ball's contact stiffness kn = 4 R E_c (paper Eq. 3a) [N/m]."""
+    return 4.0 * radius * modulus
 
 
 def ball_count(length: float, diameter: float) -> int:
@@ -67,42 +107,27 @@ def perpendicular(axis: np.ndarray) -> np.ndarray:
     return t / np.linalg.norm(t)
 
 
-def bond_properties(bond, radius_a: float, radius_b: float, length0: float) -> np.ndarray:
-    """One row of parallel-bond properties (P&C 2004; paper Eq. 3b) for a ``Bond`` or ``Interface`` spec."""
-    rb = bond.radius_multiplier * min(radius_a, radius_b)
-    area = math.pi * rb**2
-    inertia = math.pi * rb**4 / 4.0
-    polar = math.pi * rb**4 / 2.0
-    kn_bar = bond.modulus / length0
-    ks_bar = kn_bar / bond.stiffness_ratio
-    row = np.zeros(L.N_BOND_PROP)
-    row[L.BD_KNA] = kn_bar * area
-    row[L.BD_KSA] = ks_bar * area
-    row[L.BD_KSJ] = ks_bar * polar
-    row[L.BD_KNI] = kn_bar * inertia
-    row[L.BD_AREA] = area
-    row[L.BD_INERTIA] = inertia
-    row[L.BD_POLAR] = polar
-    row[L.BD_RADIUS] = rb
-    row[L.BD_SIGMA_C] = bond.tensile_strength
-    row[L.BD_TAU_C] = bond.shear_strength
-    row[L.BD_LENGTH0] = length0
-    row[L.BD_INV_AREA] = 1.0 / area
-    row[L.BD_R_OVER_I] = rb / inertia
-    row[L.BD_R_OVER_J] = rb / polar
-    return row
+def bond_properties(bond, radius_a: float, radius_b: float, length0: float) -> dict[str, float]:
+    """One bond's parallel-bond inputs (P&C 2004; paper Eq. 3b) for a ``Bond`` or ``Interface`` spec."""
+    sec = bond_section(bond.radius_multiplier, radius_a, radius_b)
+    kn_bar, ks_bar = bond_stiffness(bond.modulus, length0, bond.stiffness_ratio)
+    return {"kn_area": kn_bar * sec.area, "ks_area": ks_bar * sec.area, "ks_polar": ks_bar * sec.polar,
+            "kn_inertia": kn_bar * sec.inertia, "area": sec.area, "inertia": sec.inertia, "polar": sec.polar,
+            "radius": sec.radius, "length0": length0, "tensile_strength": bond.tensile_strength,
+            "shear_strength": bond.shear_strength}
 
 
-def contact_properties(scn: Scenario, radius: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+def _tile(row: dict[str, float], m: int) -> dict[str, np.ndarray]:
+    return {k: np.full(m, v, dtype=np.float64) for k, v in row.items()}
+
+
+def contact_properties(scn: Scenario, radius: np.ndarray, pairs: np.ndarray) -> dict[str, np.ndarray]:
     """PFC 4.0 linear contact: per-ball kn = 4 R E_c in series, ks = kn / ratio."""
-    k_ball = 4.0 * radius * scn.ball.modulus
+    k_ball = ball_contact_stiffness(radius, scn.ball.modulus)
     ka, kb = k_ball[pairs[:, 0]], k_ball[pairs[:, 1]]
-    prop = np.zeros((len(pairs), L.N_CONTACT_PROP))
-    prop[:, L.CP_KN] = ka * kb / (ka + kb)
-    prop[:, L.CP_KS] = prop[:, L.CP_KN] / scn.ball.stiffness_ratio
-    prop[:, L.CP_MU] = scn.ball.friction
-    prop[:, L.CP_REACH2] = (radius[pairs[:, 0]] + radius[pairs[:, 1]]) ** 2
-    return prop
+    kn = ka * kb / (ka + kb)
+    return {"kn": kn, "ks": kn / scn.ball.stiffness_ratio, "friction": np.full(len(pairs), float(scn.ball.friction)),
+            "reach": radius[pairs[:, 0]] + radius[pairs[:, 1]]}
 
 
 def strand_offsets(k: int, spacing: float) -> np.ndarray:
@@ -180,16 +205,16 @@ def build_chain(scn: Scenario) -> Specimen:
     i = np.arange(n - 1)
     axial = np.concatenate([np.stack([idx(i, s), idx(i + 1, s)], axis=1) for s in range(k)])
     rest = np.linalg.norm(pos[axial[:, 1]] - pos[axial[:, 0]], axis=1)
-    bond_prop = np.tile(bond_properties(scn.bond, r, r, d), (len(axial), 1))
+    bond_prop = _tile(bond_properties(scn.bond, r, r, d), len(axial))
     if scn.fibre.crimp is not None:  # rest lengths of the crimped shape: kn_bar = E_bar / L0
-        for col in (L.BD_KNA, L.BD_KSA, L.BD_KSJ, L.BD_KNI):
-            bond_prop[:, col] *= d / rest
-        bond_prop[:, L.BD_LENGTH0] = rest
+        for name in ("kn_area", "ks_area", "ks_polar", "kn_inertia"):
+            bond_prop[name] *= d / rest
+        bond_prop["length0"] = rest
     if scn.bond.weibull_modulus:
         rng = np.random.default_rng(scn.seed)
         w = rng.weibull(scn.bond.weibull_modulus, size=len(axial))
-        bond_prop[:, L.BD_SIGMA_C] = scn.bond.tensile_strength * w
-        bond_prop[:, L.BD_TAU_C] = scn.bond.shear_strength * w
+        bond_prop["tensile_strength"] = scn.bond.tensile_strength * w
+        bond_prop["shear_strength"] = scn.bond.shear_strength * w
     neighbours = [(s, t) for s in range(k) for t in range(s + 1, k)
                   if abs(np.linalg.norm(uv[s] - uv[t]) - d) < 1e-9 * d]
     bonds, props = [axial], [bond_prop]
@@ -198,12 +223,12 @@ def build_chain(scn: Scenario) -> Specimen:
     for s, t in neighbours:
         across = np.stack([idx(np.arange(n), s), idx(np.arange(n), t)], axis=1)
         bonds.append(across)
-        props.append(np.tile(bond_properties(scn.interface, r, r, d), (n, 1)))
+        props.append(_tile(bond_properties(scn.interface, r, r, d), n))
         contacts += [across, np.stack([idx(i, s), idx(i + 1, t)], axis=1), np.stack([idx(i + 1, s), idx(i, t)], axis=1)]
     contacts = np.concatenate(contacts).astype(np.int32)
     return Specimen(
         pos=pos, radius=radius, mass=mass, inertia=inertia,
-        bonds=np.concatenate(bonds).astype(np.int32), bond_prop=np.concatenate(props),
+        bonds=np.concatenate(bonds).astype(np.int32), bond_prop={k: np.concatenate([p[k] for p in props]) for k in props[0]},
         contacts=contacts, contact_prop=contact_properties(scn, radius, contacts),
         axis=axis, strands=k,
     )
@@ -226,13 +251,13 @@ def critical_timestep(spec: Specimen) -> float:
     lever2 = spec.radius**2  # contact point at the ball surface for touching equal balls
     for end in (0, 1):
         ib, ic = spec.bonds[:, end], spec.contacts[:, end]
-        np.add.at(k[:, 0], ib, bp[:, L.BD_KNA])
-        np.add.at(k[:, 1], ib, bp[:, L.BD_KSA])
-        np.add.at(k[:, 2], ib, bp[:, L.BD_KSJ])
-        np.add.at(k[:, 3], ib, bp[:, L.BD_KNI] + bp[:, L.BD_KSA] * lever2[ib])
-        np.add.at(k[:, 0], ic, cp[:, L.CP_KN])
-        np.add.at(k[:, 1], ic, cp[:, L.CP_KS])
-        np.add.at(k[:, 3], ic, cp[:, L.CP_KS] * lever2[ic])
+        np.add.at(k[:, 0], ib, bp["kn_area"])
+        np.add.at(k[:, 1], ib, bp["ks_area"])
+        np.add.at(k[:, 2], ib, bp["ks_polar"])
+        np.add.at(k[:, 3], ib, bp["kn_inertia"] + bp["ks_area"] * lever2[ib])
+        np.add.at(k[:, 0], ic, cp["kn"])
+        np.add.at(k[:, 1], ic, cp["ks"])
+        np.add.at(k[:, 3], ic, cp["ks"] * lever2[ic])
     with np.errstate(divide="ignore"):
         t_tran = np.sqrt(spec.mass[:, None] / k[:, :2])
         t_rot = np.sqrt(spec.inertia[:, None] / k[:, 2:])

@@ -29,9 +29,35 @@ KINDS: dict[str, tuple[str, str]] = {
     "mass": ("kg", "3.5 mg"),
 }
 
-# The unit each kind is usually written in: the hint for a number without one.
-DISPLAY: dict[str, str] = {"length": "mm", "velocity": "mm/min", "pressure": "MPa", "density": "kg/m^3",
-                           "force": "N", "torque": "N m", "time": "s", "mass": "mg"}
+# The one table of display units: the unit each quantity is shown and written in (results,
+# tables, figures; the hint for a number without a unit), as (unit, a, b): shown = SI * a / b.
+# (a and b keep each conversion the single rounding it always was: mm = m * 1e3, cN/tex = .. / 1e4.)
+SHOWN: dict[str, tuple[str, float, float]] = {
+    "length": ("mm", 1e3, 1.0),
+    "velocity": ("mm/min", 6e4, 1.0),
+    "pressure": ("MPa", 1e-6, 1.0),
+    "density": ("kg/m^3", 1.0, 1.0),
+    "force": ("N", 1.0, 1.0),
+    "torque": ("N m", 1.0, 1.0),
+    "time": ("s", 1.0, 1.0),
+    "mass": ("mg", 1e6, 1.0),
+    "strain": ("%", 100.0, 1.0),
+    "energy": ("mJ", 1e3, 1.0),
+    "modulus": ("GPa", 1e-9, 1.0),
+    "specific_modulus": ("cN/tex", 1.0, 1e4),  # (Pa) / (kg/m^3) = N m/kg; 1 cN/tex = 1e4 N m/kg
+    "stiffness": ("N/mm", 1e-3, 1.0),
+}
+DISPLAY: dict[str, str] = {k: v[0] for k, v in SHOWN.items() if k in KINDS}  # the hint for a number without a unit
+
+
+def display(value, quantity: str):
+    """An SI value (a float or an array) in its display unit, ``SHOWN[quantity]``."""
+    _, a, b = SHOWN[quantity]
+    return value * a / b
+
+
+def shown_unit(quantity: str) -> str:
+    return SHOWN[quantity][0]
 
 
 # Dimensions as exponents of (m, kg, s), and the common units' SI factors.

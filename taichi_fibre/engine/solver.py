@@ -37,6 +37,302 @@ def _contact(con_table: ti.template(), ct: ti.i32, shear: vec3, n_old: vec3, n: 
                                       con_table[ct, CP_MU])
 
 
+@ti.func
+def _bond_forces(f: ti.i32, step: ti.i32, ext: ti.f64, dt: ti.f64, pos: ti.template(), vel: ti.template(),
+                 spin: ti.template(), force: ti.template(), moment: ti.template(), ball_table: ti.template(),
+                 ball_type: ti.template(), bond_balls: ti.template(), bond_table: ti.template(),
+                 bond_type: ti.template(), bond_strength: ti.template(), bond_vec: ti.template(),
+                 bond_scal: ti.template(), bond_broken: ti.template(), bond_contact: ti.template(),
+                 bond_cshear: ti.template(), con_table: ti.template(), fi: ti.template(), ff: ti.template()):
+    """The parallel bonds of fibre ``f``, and the contact of each bonded pair: forces and moments
+    on the balls, bond history, and the bonds that reach their strength."""
+    # Along a strand ball B of one bond is ball A of the next: its state
+    # is kept from the last bond and its force and moment summed here,
+    # written once when the next bond moves on (``held``).
+    held = -1
+    x_h, v_h, w_h, f_h, m_h = vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0)
+    r_h = 0.0
+    for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
+        intact = bond_broken[b] == MODE_NONE
+        ct = bond_contact[b]
+        if intact or ct >= 0:
+            ia = bond_balls[b, 0]
+            ib = bond_balls[b, 1]
+            xa, va, wa, ra = x_h, v_h, w_h, r_h
+            if ia != held:
+                xa, va, wa = pos[ia], vel[ia], spin[ia]
+                ra = ball_table[ball_type[ia], BP_RADIUS]
+            xb = pos[ib]
+            touching = 0
+            if ct >= 0:
+                if (xb - xa).norm_sqr() < con_table[ct, CP_REACH2]:
+                    touching = 1
+                elif bond_cshear[b].norm_sqr() > 0.0:
+                    bond_cshear[b] = vec3(0.0)  # apart: the next touch starts without history
+            if intact or touching == 1:
+                vb, wb = vel[ib], spin[ib]
+                rb = ball_table[ball_type[ib], BP_RADIUS]
+                n, dist, xc = laws.contact_point(xa, xb, ra, rb)
+                dU = laws.relative_velocity(xc, xa, va, wa, xb, vb, wb) * dt
+                twist_angle = 0.5 * (wa + wb).dot(n) * dt
+                n_old = bond_vec[b, BV_NORMAL]
+                f_b = vec3(0.0)  # the pair's force and couple on B
+                m_b = vec3(0.0)
+                if intact:
+                    t = bond_type[b]
+                    fs, mb = laws.carry_into_plane(bond_vec[b, BV_SHEAR], bond_vec[b, BV_BENDING], n_old, n,
+                                                   twist_angle)
+                    fn, fs, mt, mb = laws.parallel_bond_forces(
+                        n, dist, dU, (wb - wa) * dt, fs, mb, bond_scal[b, BS_TWIST],
+                        bond_table[t, BD_KNA], bond_table[t, BD_KSA], bond_table[t, BD_KSJ],
+                        bond_table[t, BD_KNI], bond_table[t, BD_LENGTH0])
+                    mode = laws.bond_failure(
+                        fn, fs, mt, mb, bond_table[t, BD_INV_AREA], bond_table[t, BD_R_OVER_I],
+                        bond_table[t, BD_R_OVER_J], bond_strength[b, SG_TENSION], bond_strength[b, SG_SHEAR])
+                    if mode != MODE_NONE:
+                        # A bond that reaches its strength carries this step's
+                        # force and nothing from the next step on.
+                        bond_broken[b] = mode
+                        if fi[f, FI_N_BROKEN] == 0:
+                            fi[f, FI_BROKEN_BOND] = b - fi[f, FI_BOND0]
+                            fi[f, FI_BREAK_MODE] = mode
+                            fi[f, FI_BREAK_STEP] = step
+                            ff[f, FF_EXT_BREAK] = ext
+                        fi[f, FI_N_BROKEN] += 1
+                        bond_vec[b, BV_SHEAR] = vec3(0.0)
+                        bond_vec[b, BV_BENDING] = vec3(0.0)
+                        bond_scal[b, BS_NORMAL] = 0.0
+                        bond_scal[b, BS_TWIST] = 0.0
+                    else:
+                        bond_vec[b, BV_SHEAR] = fs
+                        bond_vec[b, BV_BENDING] = mb
+                        bond_scal[b, BS_NORMAL] = fn
+                        bond_scal[b, BS_TWIST] = mt
+                    f_b = -fn * n + fs
+                    m_b = mt * n + mb
+                if touching == 1:  # compression and friction of the balls themselves
+                    fn_c, fs_c = _contact(con_table, ct, bond_cshear[b], n_old, n, ra + rb - dist, dU,
+                                          twist_angle)
+                    bond_cshear[b] = fs_c
+                    f_b += fn_c * n + fs_c
+                bond_vec[b, BV_NORMAL] = n
+                if ia == held:
+                    force[ia] = force[ia] + (f_h - f_b)
+                    moment[ia] = moment[ia] + (m_h - m_b - (xc - xa).cross(f_b))
+                else:
+                    if held >= 0:
+                        force[held] = force[held] + f_h
+                        moment[held] = moment[held] + m_h
+                    force[ia] = force[ia] - f_b
+                    moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
+                held, x_h, v_h, w_h, r_h = ib, xb, vb, wb, rb
+                f_h = f_b
+                m_h = m_b + (xc - xb).cross(f_b)
+    if held >= 0:
+        force[held] = force[held] + f_h
+        moment[held] = moment[held] + m_h
+
+
+@ti.func
+def _contact_forces(f: ti.i32, dt: ti.f64, pos: ti.template(), vel: ti.template(), spin: ti.template(),
+                    force: ti.template(), moment: ti.template(), ball_table: ti.template(), ball_type: ti.template(),
+                    con_balls: ti.template(), con_table: ti.template(), con_type: ti.template(),
+                    con_vec: ti.template(), fi: ti.template(), ff: ti.template()):
+    """The other ball-ball contacts of fibre ``f`` (compression and friction only).
+
+    Checked only when balls may have closed the smallest gap seen at the last
+    check: two balls approach by at most twice the travel bound, so a skipped
+    step is one where no candidate touches.
+    """
+    if fi[f, FI_NCON] > 0 and 2.0 * ff[f, FF_TRAVEL] >= ff[f, FF_CON_GAP]:
+        gap = 1e300
+        for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
+            ia = con_balls[c, 0]
+            ib = con_balls[c, 1]
+            xa = pos[ia]
+            xb = pos[ib]
+            ct = con_type[c]
+            d2 = (xb - xa).norm_sqr()
+            reach2 = con_table[ct, CP_REACH2]
+            if d2 < reach2:  # touching: the law applies
+                gap = 0.0
+                ra = ball_table[ball_type[ia], BP_RADIUS]
+                rb = ball_table[ball_type[ib], BP_RADIUS]
+                n, dist, xc = laws.contact_point(xa, xb, ra, rb)
+                wa = spin[ia]
+                wb = spin[ib]
+                dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
+                twist_angle = 0.5 * (wa + wb).dot(n) * dt
+                fn, fs = _contact(con_table, ct, con_vec[c, CV_SHEAR], con_vec[c, CV_NORMAL], n,
+                                  ra + rb - dist, dU, twist_angle)
+                con_vec[c, CV_SHEAR] = fs
+                f_b = fn * n + fs
+                force[ib] = force[ib] + f_b
+                force[ia] = force[ia] - f_b
+                moment[ib] = moment[ib] + (xc - xb).cross(f_b)
+                moment[ia] = moment[ia] - (xc - xa).cross(f_b)
+                con_vec[c, CV_NORMAL] = n
+            else:
+                gap = ti.min(gap, ti.sqrt(d2) - ti.sqrt(reach2))
+                if con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
+                    con_vec[c, CV_SHEAR] = vec3(0.0)
+        ff[f, FF_CON_GAP] = 0.999 * gap  # the margin covers rounding in the distances
+        ff[f, FF_TRAVEL] = 0.0
+
+
+@ti.func
+def _grip(f: ti.i32, step: ti.i32, ext: ti.f64, b0: ti.i32, last: ti.i32, axis: vec3, force: ti.template(),
+          fi: ti.template(), ff: ti.template()):
+    """What the test machine sees at this step: the grip's pull on the last balls (one per
+    strand, tension +) and the bonds' pull on the fixed first balls; the work and the peak."""
+    f_pull = 0.0
+    f_fixed = 0.0
+    for j in range(fi[f, FI_NGRIP]):
+        f_pull -= force[last - j].dot(axis)
+        f_fixed += force[b0 + j].dot(axis)
+    if step > 0:
+        ff[f, FF_WORK] += 0.5 * (f_pull + ff[f, FF_FORCE]) * (ext - ff[f, FF_EXT])
+    ff[f, FF_EXT] = ext
+    ff[f, FF_FORCE] = f_pull
+    ff[f, FF_FORCE_FIXED] = f_fixed
+    if f_pull > ff[f, FF_PEAK_FORCE]:
+        ff[f, FF_PEAK_FORCE] = f_pull
+        ff[f, FF_EXT_PEAK] = ext
+        ff[f, FF_WORK_PEAK] = ff[f, FF_WORK]
+        ff[f, FF_FORCE_FIXED_PEAK] = f_fixed
+        fi[f, FI_PEAK_STEP] = step
+    return f_pull, f_fixed
+
+
+@ti.func
+def _stop_rule(f: ti.i32, step: ti.i32, ext: ti.f64, ext_prev: ti.f64, f_pull: ti.f64, f_prev: ti.f64,
+               span: ti.f64, fi: ti.template(), ff: ti.template()) -> ti.i32:
+    """The status after this step's readings: diverged, the watched quantity across its level
+    (DONE or PAUSED), a broken bond, the step cap, or still running."""
+    status = RUNNING
+    watch = fi[f, FI_WATCH]
+    q, q_prev = ext, ext_prev
+    if watch == Q_FORCE:
+        q, q_prev = f_pull, f_prev
+    level = ff[f, FF_WATCH_LEVEL]
+    if fi[f, FI_WATCH_PEAK] == 1:
+        level = ff[f, FF_WATCH_LEVEL] * ff[f, FF_PEAK_FORCE]
+    crossed = 0
+    if watch != Q_NONE and (fi[f, FI_WATCH_PEAK] == 0 or ff[f, FF_PEAK_FORCE] > 0.0):
+        if fi[f, FI_WATCH_SENSE] > 0 and q >= level:
+            crossed = 1
+        elif fi[f, FI_WATCH_SENSE] < 0 and q < level:
+            crossed = 1
+    if _finite(f_pull) == 0 or _finite(ext) == 0 or ti.abs(ext) > 100.0 * span:
+        status = DIVERGED  # non-finite, or the free end flew a hundred fibre lengths
+    elif crossed == 1:
+        frac = 1.0
+        if step > 0 and (q - q_prev) * fi[f, FI_WATCH_SENSE] > 0.0:
+            frac = (level - q_prev) / (q - q_prev)
+        ff[f, FF_EXT_CROSS] = ext_prev + frac * (ext - ext_prev)
+        status = fi[f, FI_WATCH_THEN]
+    elif fi[f, FI_STOP_ON_BREAK] == 1 and fi[f, FI_N_BROKEN] > 0:
+        status = DONE
+    elif step >= fi[f, FI_MAX_STEPS]:
+        status = MAX_STEPS
+    return status
+
+
+@ti.func
+def _record(f: ti.i32, step: ti.i32, status: ti.i32, first_break: ti.i32, ext: ti.f64, f_pull: ti.f64,
+            f_fixed: ti.f64, b0: ti.i32, nb: ti.i32, last: ti.i32, x0_last: vec3, tdir: vec3, pos: ti.template(),
+            vel: ti.template(), spin: ti.template(), ball_table: ti.template(), ball_type: ti.template(),
+            ball_load: ti.template(), load_bc: ti.template(), fi: ti.template(), ff: ti.template(),
+            rec: ti.template()) -> ti.i32:
+    """Record every K steps, at the first break (the peak of a brittle fibre) and at the end;
+    the energy bound of a pulled fibre and the static rule act on the recorded steps.
+    Returns the status, which these may change."""
+    if (step % fi[f, FI_REC_EVERY] == 0 or status != RUNNING or first_break == 1) and fi[f, FI_REC_LAST] != step:
+        kinetic = 0.0
+        kinetic_free = 0.0  # of the degrees of freedom not prescribed
+        for i in range(b0, b0 + nb):
+            t = ball_type[i]
+            kt = 0.5 * ball_table[t, BP_MASS] * vel[i].norm_sqr()
+            kr = 0.5 * ball_table[t, BP_INERTIA] * spin[i].norm_sqr()
+            kinetic += kt + kr
+            bc = 0
+            if ball_load[i] >= 0:
+                bc = load_bc[ball_load[i]]
+            if bc & BC_TRANSLATION == 0:
+                kinetic_free += kt
+            if bc & BC_ROTATION == 0:
+                kinetic_free += kr
+        tip = (pos[last] - x0_last).dot(tdir)
+        twist = ff[f, FF_TWIST]
+        if step == 0:
+            ff[f, FF_KE0] = kinetic_free
+        # energy balance of a pulled fibre: free kinetic energy <= initial + the grip's work
+        runaway = fi[f, FI_ENERGY_CHECK] == 1 and \
+            kinetic_free > 100.0 * (ff[f, FF_KE0] + ti.abs(ff[f, FF_WORK])) + 1e-30
+        if _finite(kinetic) == 0 or runaway:
+            status = DIVERGED
+        if fi[f, FI_STATIC] != Q_NONE and status == RUNNING:
+            q = tip
+            if fi[f, FI_STATIC] == Q_TWIST:
+                q = twist
+            if step > 0 and ti.abs(q - ff[f, FF_PREV_MEASURE]) <= ff[f, FF_STATIC_TOL] * ti.abs(q):
+                fi[f, FI_STATIC_HITS] += 1
+            else:
+                fi[f, FI_STATIC_HITS] = 0
+            ff[f, FF_PREV_MEASURE] = q
+            if fi[f, FI_STATIC_HITS] >= 3:
+                status = DONE
+        r = fi[f, FI_REC_COUNT]
+        if r >= rec.shape[1] - 1 and status == RUNNING:
+            r = -1  # full: keep the last slot for the final state
+        elif r >= rec.shape[1]:
+            r = rec.shape[1] - 1
+        if r >= 0:
+            rec[f, r, RC_STEP] = step
+            rec[f, r, RC_EXT] = ext
+            rec[f, r, RC_FORCE] = f_pull
+            rec[f, r, RC_FORCE_FIXED] = f_fixed
+            rec[f, r, RC_TIP] = tip
+            rec[f, r, RC_TWIST] = twist
+            rec[f, r, RC_KINETIC] = kinetic
+            fi[f, FI_REC_COUNT] = r + 1
+            fi[f, FI_REC_LAST] = step
+    return status
+
+
+@ti.func
+def _motion(f: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: ti.i32, last: ti.i32, axis: vec3,
+            pos: ti.template(), vel: ti.template(), spin: ti.template(), force: ti.template(),
+            moment: ti.template(), ball_table: ti.template(), ball_type: ti.template(), ball_load: ti.template(),
+            load_bc: ti.template(), load_ext: ti.template(), ff: ti.template()):
+    """The law of motion: central differences with local damping; prescribed velocities and spins."""
+    speed2 = 0.0
+    for i in range(b0, b0 + nb):
+        t = ball_type[i]
+        j = ball_load[i]
+        bc = 0
+        if j >= 0:
+            bc = load_bc[j]
+        if bc & BC_TRANSLATION:
+            vel[i] = load_ext[j, EXT_VEL]
+        else:
+            f_i = force[i]
+            if j >= 0:
+                f_i += load_ext[j, EXT_FORCE]
+            vel[i] = vel[i] + laws.local_damping(f_i, vel[i], alpha) * (dt * ball_table[t, BP_INV_MASS])
+        pos[i] = pos[i] + vel[i] * dt
+        speed2 = ti.max(speed2, vel[i].norm_sqr())
+        if bc & BC_ROTATION:
+            spin[i] = load_ext[j, EXT_SPIN]
+        else:
+            m_i = moment[i]
+            if j >= 0:
+                m_i += load_ext[j, EXT_MOMENT]
+            spin[i] = spin[i] + laws.local_damping(m_i, spin[i], alpha) * (dt * ball_table[t, BP_INV_INERTIA])
+    ff[f, FF_TWIST] += spin[last].dot(axis) * dt
+    ff[f, FF_TRAVEL] += ti.sqrt(speed2) * dt
+
+
 @ti.kernel
 def advance(
     pos: V3_1, vel: V3_1, spin: V3_1, force: V3_1, moment: V3_1,
@@ -47,7 +343,8 @@ def advance(
     fi: I32_2, ff: F64_2, rec: F64_3,
     n_steps: ti.i32,
 ):
-    """Advance every running fibre by up to ``n_steps`` steps."""
+    """Advance every running fibre by up to ``n_steps`` steps: forces, readings, stop rule,
+    record, motion."""
     # Fibres are handed to threads four at a time: measured on 2 cores, one at a
     # time ran neighbouring fibres side by side and scaled 1.1-1.4x, four at a
     # time 1.9-2x from 8 fibres up (batches below 5 fibres run on one thread).
@@ -71,255 +368,25 @@ def advance(
             for i in range(b0, b0 + nb):
                 force[i] = vec3(0.0)
                 moment[i] = vec3(0.0)
-
-            # ---- parallel bonds, and the contact of each bonded pair ------
-            # Along a strand ball B of one bond is ball A of the next: its state
-            # is kept from the last bond and its force and moment summed here,
-            # written once when the next bond moves on (``held``).
-            held = -1
-            x_h, v_h, w_h, f_h, m_h = vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0)
-            r_h = 0.0
-            for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
-                intact = bond_broken[b] == MODE_NONE
-                ct = bond_contact[b]
-                if intact or ct >= 0:
-                    ia = bond_balls[b, 0]
-                    ib = bond_balls[b, 1]
-                    xa, va, wa, ra = x_h, v_h, w_h, r_h
-                    if ia != held:
-                        xa, va, wa = pos[ia], vel[ia], spin[ia]
-                        ra = ball_table[ball_type[ia], BP_RADIUS]
-                    xb = pos[ib]
-                    touching = 0
-                    if ct >= 0:
-                        if (xb - xa).norm_sqr() < con_table[ct, CP_REACH2]:
-                            touching = 1
-                        elif bond_cshear[b].norm_sqr() > 0.0:
-                            bond_cshear[b] = vec3(0.0)  # apart: the next touch starts without history
-                    if intact or touching == 1:
-                        vb, wb = vel[ib], spin[ib]
-                        rb = ball_table[ball_type[ib], BP_RADIUS]
-                        n, dist, xc = laws.contact_point(xa, xb, ra, rb)
-                        dU = laws.relative_velocity(xc, xa, va, wa, xb, vb, wb) * dt
-                        twist_angle = 0.5 * (wa + wb).dot(n) * dt
-                        n_old = bond_vec[b, BV_NORMAL]
-                        f_b = vec3(0.0)  # the pair's force and couple on B
-                        m_b = vec3(0.0)
-                        if intact:
-                            t = bond_type[b]
-                            fs, mb = laws.carry_into_plane(bond_vec[b, BV_SHEAR], bond_vec[b, BV_BENDING], n_old, n,
-                                                           twist_angle)
-                            fn, fs, mt, mb = laws.parallel_bond_forces(
-                                n, dist, dU, (wb - wa) * dt, fs, mb, bond_scal[b, BS_TWIST],
-                                bond_table[t, BD_KNA], bond_table[t, BD_KSA], bond_table[t, BD_KSJ],
-                                bond_table[t, BD_KNI], bond_table[t, BD_LENGTH0])
-                            mode = laws.bond_failure(
-                                fn, fs, mt, mb, bond_table[t, BD_INV_AREA], bond_table[t, BD_R_OVER_I],
-                                bond_table[t, BD_R_OVER_J], bond_strength[b, SG_TENSION], bond_strength[b, SG_SHEAR])
-                            if mode != MODE_NONE:
-                                # A bond that reaches its strength carries this step's
-                                # force and nothing from the next step on.
-                                bond_broken[b] = mode
-                                if fi[f, FI_N_BROKEN] == 0:
-                                    fi[f, FI_BROKEN_BOND] = b - fi[f, FI_BOND0]
-                                    fi[f, FI_BREAK_MODE] = mode
-                                    fi[f, FI_BREAK_STEP] = step
-                                    ff[f, FF_EXT_BREAK] = ext
-                                fi[f, FI_N_BROKEN] += 1
-                                bond_vec[b, BV_SHEAR] = vec3(0.0)
-                                bond_vec[b, BV_BENDING] = vec3(0.0)
-                                bond_scal[b, BS_NORMAL] = 0.0
-                                bond_scal[b, BS_TWIST] = 0.0
-                            else:
-                                bond_vec[b, BV_SHEAR] = fs
-                                bond_vec[b, BV_BENDING] = mb
-                                bond_scal[b, BS_NORMAL] = fn
-                                bond_scal[b, BS_TWIST] = mt
-                            f_b = -fn * n + fs
-                            m_b = mt * n + mb
-                        if touching == 1:  # compression and friction of the balls themselves
-                            fn_c, fs_c = _contact(con_table, ct, bond_cshear[b], n_old, n, ra + rb - dist, dU,
-                                                  twist_angle)
-                            bond_cshear[b] = fs_c
-                            f_b += fn_c * n + fs_c
-                        bond_vec[b, BV_NORMAL] = n
-                        if ia == held:
-                            force[ia] = force[ia] + (f_h - f_b)
-                            moment[ia] = moment[ia] + (m_h - m_b - (xc - xa).cross(f_b))
-                        else:
-                            if held >= 0:
-                                force[held] = force[held] + f_h
-                                moment[held] = moment[held] + m_h
-                            force[ia] = force[ia] - f_b
-                            moment[ia] = moment[ia] - m_b - (xc - xa).cross(f_b)
-                        held, x_h, v_h, w_h, r_h = ib, xb, vb, wb, rb
-                        f_h = f_b
-                        m_h = m_b + (xc - xb).cross(f_b)
-            if held >= 0:
-                force[held] = force[held] + f_h
-                moment[held] = moment[held] + m_h
-
-            # ---- the other ball-ball contacts (compression and friction only)
-            # Checked only when balls may have closed the smallest gap seen at
-            # the last check: two balls approach by at most twice the travel
-            # bound, so a skipped step is one where no candidate touches.
-            if fi[f, FI_NCON] > 0 and 2.0 * ff[f, FF_TRAVEL] >= ff[f, FF_CON_GAP]:
-                gap = 1e300
-                for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
-                    ia = con_balls[c, 0]
-                    ib = con_balls[c, 1]
-                    xa = pos[ia]
-                    xb = pos[ib]
-                    ct = con_type[c]
-                    d2 = (xb - xa).norm_sqr()
-                    reach2 = con_table[ct, CP_REACH2]
-                    if d2 < reach2:  # touching: the law applies
-                        gap = 0.0
-                        ra = ball_table[ball_type[ia], BP_RADIUS]
-                        rb = ball_table[ball_type[ib], BP_RADIUS]
-                        n, dist, xc = laws.contact_point(xa, xb, ra, rb)
-                        wa = spin[ia]
-                        wb = spin[ib]
-                        dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
-                        twist_angle = 0.5 * (wa + wb).dot(n) * dt
-                        fn, fs = _contact(con_table, ct, con_vec[c, CV_SHEAR], con_vec[c, CV_NORMAL], n,
-                                          ra + rb - dist, dU, twist_angle)
-                        con_vec[c, CV_SHEAR] = fs
-                        f_b = fn * n + fs
-                        force[ib] = force[ib] + f_b
-                        force[ia] = force[ia] - f_b
-                        moment[ib] = moment[ib] + (xc - xb).cross(f_b)
-                        moment[ia] = moment[ia] - (xc - xa).cross(f_b)
-                        con_vec[c, CV_NORMAL] = n
-                    else:
-                        gap = ti.min(gap, ti.sqrt(d2) - ti.sqrt(reach2))
-                        if con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
-                            con_vec[c, CV_SHEAR] = vec3(0.0)
-                ff[f, FF_CON_GAP] = 0.999 * gap  # the margin covers rounding in the distances
-                ff[f, FF_TRAVEL] = 0.0
-
-            # ---- what the test machine sees at time t ---------------------
-            f_pull = 0.0  # the grip's pull on the last balls (one per strand), tension +
-            f_fixed = 0.0  # the bonds' pull on the fixed first balls
-            for j in range(fi[f, FI_NGRIP]):
-                f_pull -= force[last - j].dot(axis)
-                f_fixed += force[b0 + j].dot(axis)
+            _bond_forces(f, step, ext, dt, pos, vel, spin, force, moment, ball_table, ball_type, bond_balls,
+                         bond_table, bond_type, bond_strength, bond_vec, bond_scal, bond_broken, bond_contact,
+                         bond_cshear, con_table, fi, ff)
+            _contact_forces(f, dt, pos, vel, spin, force, moment, ball_table, ball_type, con_balls, con_table,
+                            con_type, con_vec, fi, ff)
             ext_prev = ff[f, FF_EXT]
             f_prev = ff[f, FF_FORCE]
-            if step > 0:
-                ff[f, FF_WORK] += 0.5 * (f_pull + f_prev) * (ext - ext_prev)
-            ff[f, FF_EXT] = ext
-            ff[f, FF_FORCE] = f_pull
-            ff[f, FF_FORCE_FIXED] = f_fixed
-            if f_pull > ff[f, FF_PEAK_FORCE]:
-                ff[f, FF_PEAK_FORCE] = f_pull
-                ff[f, FF_EXT_PEAK] = ext
-                ff[f, FF_WORK_PEAK] = ff[f, FF_WORK]
-                ff[f, FF_FORCE_FIXED_PEAK] = f_fixed
-                fi[f, FI_PEAK_STEP] = step
-
-            stop = fi[f, FI_STOP]
-            status = RUNNING
-            if _finite(f_pull) == 0 or _finite(ext) == 0 or ti.abs(ext) > 100.0 * span:
-                status = DIVERGED  # non-finite, or the free end flew a hundred fibre lengths
-            elif stop == STOP_TARGET_STRESS and f_pull >= ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]:
-                target = ff[f, FF_TARGET_STRESS] * ff[f, FF_AREA]
-                frac = 1.0
-                if step > 0 and f_pull > f_prev:
-                    frac = (target - f_prev) / (f_pull - f_prev)
-                ff[f, FF_EXT_TARGET] = ext_prev + frac * (ext - ext_prev)
-                status = DONE
-            elif stop == STOP_TARGET_STRESS and fi[f, FI_N_BROKEN] > 0:
-                status = DONE
-            elif stop == STOP_FIRST_BREAK and fi[f, FI_N_BROKEN] > 0:
-                status = DONE
-            elif stop == STOP_LOAD_DROP and ff[f, FF_PEAK_FORCE] > 0.0 and \
-                    f_pull < (1.0 - ff[f, FF_LOAD_DROP]) * ff[f, FF_PEAK_FORCE]:
-                status = DONE
-            elif step >= fi[f, FI_MAX_STEPS]:
-                status = MAX_STEPS
-
-            # ---- record every K steps, at the first break (the peak of a brittle fibre) and at the end
-            first_break = broken_before == 0 and fi[f, FI_N_BROKEN] > 0
-            if step % fi[f, FI_REC_EVERY] == 0 or status != RUNNING or first_break:
-                kinetic = 0.0
-                kinetic_free = 0.0  # of the degrees of freedom not prescribed
-                for i in range(b0, b0 + nb):
-                    t = ball_type[i]
-                    kt = 0.5 * ball_table[t, BP_MASS] * vel[i].norm_sqr()
-                    kr = 0.5 * ball_table[t, BP_INERTIA] * spin[i].norm_sqr()
-                    kinetic += kt + kr
-                    bc = 0
-                    if ball_load[i] >= 0:
-                        bc = load_bc[ball_load[i]]
-                    if bc & BC_TRANSLATION == 0:
-                        kinetic_free += kt
-                    if bc & BC_ROTATION == 0:
-                        kinetic_free += kr
-                tip = (pos[last] - x0_last).dot(tdir)
-                twist = ff[f, FF_TWIST]
-                if step == 0:
-                    ff[f, FF_KE0] = kinetic_free
-                # energy balance of a pulled fibre: free kinetic energy <= initial + the grip's work
-                runaway = stop != STOP_STATIC and \
-                    kinetic_free > 100.0 * (ff[f, FF_KE0] + ti.abs(ff[f, FF_WORK])) + 1e-30
-                if _finite(kinetic) == 0 or runaway:
-                    status = DIVERGED
-                if stop == STOP_STATIC and status == RUNNING:
-                    q = tip
-                    if fi[f, FI_MEASURE] == MEASURE_TWIST:
-                        q = twist
-                    if step > 0 and ti.abs(q - ff[f, FF_PREV_MEASURE]) <= ff[f, FF_STATIC_TOL] * ti.abs(q):
-                        fi[f, FI_STATIC_HITS] += 1
-                    else:
-                        fi[f, FI_STATIC_HITS] = 0
-                    ff[f, FF_PREV_MEASURE] = q
-                    if fi[f, FI_STATIC_HITS] >= 3:
-                        status = DONE
-                r = fi[f, FI_REC_COUNT]
-                if r >= rec.shape[1] - 1 and status == RUNNING:
-                    r = -1  # full: keep the last slot for the final state
-                elif r >= rec.shape[1]:
-                    r = rec.shape[1] - 1
-                if r >= 0:
-                    rec[f, r, RC_STEP] = step
-                    rec[f, r, RC_EXT] = ext
-                    rec[f, r, RC_FORCE] = f_pull
-                    rec[f, r, RC_FORCE_FIXED] = f_fixed
-                    rec[f, r, RC_TIP] = tip
-                    rec[f, r, RC_TWIST] = twist
-                    rec[f, r, RC_KINETIC] = kinetic
-                    fi[f, FI_REC_COUNT] = r + 1
+            f_pull, f_fixed = _grip(f, step, ext, b0, last, axis, force, fi, ff)
+            status = _stop_rule(f, step, ext, ext_prev, f_pull, f_prev, span, fi, ff)
+            first_break = 0
+            if broken_before == 0 and fi[f, FI_N_BROKEN] > 0:
+                first_break = 1
+            status = _record(f, step, status, first_break, ext, f_pull, f_fixed, b0, nb, last, x0_last, tdir,
+                             pos, vel, spin, ball_table, ball_type, ball_load, load_bc, fi, ff, rec)
             if status != RUNNING:
                 fi[f, FI_STATUS] = status
                 break
-
-            # ---- law of motion: central differences with local damping ----
-            speed2 = 0.0
-            for i in range(b0, b0 + nb):
-                t = ball_type[i]
-                j = ball_load[i]
-                bc = 0
-                if j >= 0:
-                    bc = load_bc[j]
-                if bc & BC_TRANSLATION:
-                    vel[i] = load_ext[j, EXT_VEL]
-                else:
-                    f_i = force[i]
-                    if j >= 0:
-                        f_i += load_ext[j, EXT_FORCE]
-                    vel[i] = vel[i] + laws.local_damping(f_i, vel[i], alpha) * (dt * ball_table[t, BP_INV_MASS])
-                pos[i] = pos[i] + vel[i] * dt
-                speed2 = ti.max(speed2, vel[i].norm_sqr())
-                if bc & BC_ROTATION:
-                    spin[i] = load_ext[j, EXT_SPIN]
-                else:
-                    m_i = moment[i]
-                    if j >= 0:
-                        m_i += load_ext[j, EXT_MOMENT]
-                    spin[i] = spin[i] + laws.local_damping(m_i, spin[i], alpha) * (dt * ball_table[t, BP_INV_INERTIA])
-            ff[f, FF_TWIST] += spin[last].dot(axis) * dt
-            ff[f, FF_TRAVEL] += ti.sqrt(speed2) * dt
+            _motion(f, dt, alpha, b0, nb, last, axis, pos, vel, spin, force, moment, ball_table, ball_type,
+                    ball_load, load_bc, load_ext, ff)
             fi[f, FI_STEP] = step + 1
 
 

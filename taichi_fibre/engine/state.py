@@ -13,6 +13,30 @@ from typing import Callable, Sequence
 import numpy as np
 
 from . import layout as L
+from . import readout
+
+
+# The named inputs a specimen gives the engine (``Batch`` packs them into its columns).
+BOND_INPUTS = ("kn_area", "ks_area", "ks_polar", "kn_inertia", "area", "inertia", "polar", "radius", "length0",
+               "tensile_strength", "shear_strength")
+CONTACT_INPUTS = ("kn", "ks", "friction", "reach")  # reach: ra + rb, the distance below which the pair touches
+_BOND_COLUMNS = {"kn_area": L.BD_KNA, "ks_area": L.BD_KSA, "ks_polar": L.BD_KSJ, "kn_inertia": L.BD_KNI,
+                 "area": L.BD_AREA, "inertia": L.BD_INERTIA, "polar": L.BD_POLAR, "radius": L.BD_RADIUS,
+                 "length0": L.BD_LENGTH0}
+
+
+@dataclass(frozen=True)
+class Watch:
+    """A stop rule on the grip: ``quantity`` ("extension" [m] or "force" [N]) reaching ``level``
+    from below (``above``) or falling below it; then the fibre stops ("done") or pauses
+    ("pause": its controller sets the next rule and resumes it). ``relative_to_peak``: the
+    level is that fraction of the peak force so far."""
+
+    quantity: str
+    above: bool
+    level: float
+    relative_to_peak: bool = False
+    then: str = "done"
 
 
 @dataclass(frozen=True)
@@ -21,15 +45,28 @@ class Control:
 
     dt: float                   # time step [s]
     damping: float              # local damping alpha
-    stop: int                   # layout.STOP_*
     max_steps: int
     record_every: int           # steps between curve records
     tdir: np.ndarray            # transverse direction for tip deflection
-    target_stress: float = 0.0  # [Pa], STOP_TARGET_STRESS
-    area: float = 1.0           # fibre cross-section for stress [m^2]
-    load_drop: float = 0.1      # STOP_LOAD_DROP
-    static_tol: float = 1e-7    # STOP_STATIC
-    measure: int = L.MEASURE_EXTENSION
+    stop_on_break: bool = False  # done at the first broken bond
+    watch: Watch | None = None
+    static: str | None = None   # done when this ("tip" or "twist") is at rest: static_tol, three records running
+    static_tol: float = 1e-7
+    energy_check: bool = True   # diverged when free kinetic energy exceeds 100 x (initial + grip work)
+
+
+def _watch_columns(fi: np.ndarray, ff: np.ndarray, watch: Watch | None) -> None:
+    """Write ``watch`` into one fibre's rows."""
+    if watch is None:
+        fi[L.FI_WATCH] = L.Q_NONE
+        return
+    if watch.quantity not in ("extension", "force") or watch.then not in ("done", "pause"):
+        raise ValueError(f"a watch is on 'extension' or 'force' and then 'done' or 'pause', not {watch}")
+    fi[L.FI_WATCH] = L.QUANTITIES[watch.quantity]
+    fi[L.FI_WATCH_SENSE] = 1 if watch.above else -1
+    fi[L.FI_WATCH_PEAK] = int(watch.relative_to_peak)
+    fi[L.FI_WATCH_THEN] = L.DONE if watch.then == "done" else L.PAUSED
+    ff[L.FF_WATCH_LEVEL] = watch.level
 
 
 def _offsets(counts: Sequence[int]) -> np.ndarray:
@@ -42,6 +79,25 @@ def _table(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros((1, rows.shape[1])), np.zeros(0, dtype=np.int32)
     table, index = np.unique(rows, axis=0, return_inverse=True)
     return np.ascontiguousarray(table), index.reshape(-1).astype(np.int32)
+
+
+def _bond_rows(prop: dict[str, np.ndarray]) -> np.ndarray:
+    """(m, N_BOND_SHARED) rows of the bond table from a specimen's named bond inputs."""
+    rows = np.zeros((len(prop["area"]), L.N_BOND_SHARED))
+    for name, col in _BOND_COLUMNS.items():
+        rows[:, col] = prop[name]
+    rows[:, L.BD_INV_AREA] = 1.0 / prop["area"]
+    rows[:, L.BD_R_OVER_I] = prop["radius"] / prop["inertia"]
+    rows[:, L.BD_R_OVER_J] = prop["radius"] / prop["polar"]
+    return rows
+
+
+def _contact_rows(prop: dict[str, np.ndarray]) -> np.ndarray:
+    """(c, N_CP) rows of the contact table from a specimen's named contact inputs."""
+    rows = np.zeros((len(prop["kn"]), L.N_CP))
+    rows[:, L.CP_KN], rows[:, L.CP_KS], rows[:, L.CP_MU] = prop["kn"], prop["ks"], prop["friction"]
+    rows[:, L.CP_REACH2] = prop["reach"] ** 2
+    return rows
 
 
 def _find(keys: np.ndarray, queries: np.ndarray) -> np.ndarray:
@@ -68,19 +124,21 @@ class Batch:
         # static topology and material: shared rows in tables, per-item rows only where items differ
         self.ball_table, self.ball_type = _table(cat([
             np.stack([s.mass, s.inertia, s.radius, 1.0 / s.mass, 1.0 / s.inertia], axis=1) for s in specimens]))
-        bc = cat([s.bc for s in specimens]).astype(np.int32)
-        ext = cat([s.ext for s in specimens]).astype(np.float64)
+        bc = cat([s.fix_translation * L.BC_TRANSLATION | s.fix_rotation * L.BC_ROTATION
+                  for s in specimens]).astype(np.int32)
+        ext = cat([np.stack([s.velocity, s.spin, s.force, s.moment], axis=1) for s in specimens]).astype(np.float64)
         loaded = np.flatnonzero((bc != 0) | (ext != 0.0).any(axis=(1, 2)))
         self.ball_load = np.full(len(bc), -1, dtype=np.int32)
         self.ball_load[loaded] = np.arange(len(loaded), dtype=np.int32)
         self.load_bc = bc[loaded]
         self.load_ext = ext[loaded].reshape(-1, L.N_EXT, 3)
         self.bond_balls = cat([s.bonds + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
-        bond_prop = cat([s.bond_prop for s in specimens]).reshape(-1, L.N_BOND_PROP)
-        self.bond_table, self.bond_type = _table(bond_prop[:, :L.N_BOND_SHARED])
-        self.bond_strength = np.ascontiguousarray(bond_prop[:, L.N_BOND_SHARED:])
+        self.bond_table, self.bond_type = _table(cat([_bond_rows(s.bond_prop) for s in specimens]))
+        self.bond_strength = np.ascontiguousarray(cat([
+            np.stack([s.bond_prop["tensile_strength"], s.bond_prop["shear_strength"]], axis=1).reshape(-1, L.N_SG)
+            for s in specimens]))
         con_balls = cat([s.contacts + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
-        self.con_table, con_type = _table(cat([s.contact_prop for s in specimens]).reshape(-1, L.N_CONTACT_PROP))
+        self.con_table, con_type = _table(cat([_contact_rows(s.contact_prop) for s in specimens]))
         # a candidate pair that is also a bond goes with the bond
         nball = np.int64(sum(nb))
         which = _find(self.bond_balls[:, 0].astype(np.int64) * nball + self.bond_balls[:, 1],
@@ -105,12 +163,12 @@ class Batch:
             d = self.pos[pairs[:, 1]] - self.pos[pairs[:, 0]]
             return d / np.linalg.norm(d, axis=1, keepdims=True)
 
-        self.bond_vec = np.zeros((len(self.bond_balls), L.N_BOND_VEC, 3))
+        self.bond_vec = np.zeros((len(self.bond_balls), L.N_BV, 3))
         self.bond_vec[:, L.BV_NORMAL] = normals(self.bond_balls) if len(self.bond_balls) else 0.0
-        self.bond_scal = np.zeros((len(self.bond_balls), L.N_BOND_SCAL))
+        self.bond_scal = np.zeros((len(self.bond_balls), L.N_BS))
         self.bond_broken = np.zeros(len(self.bond_balls), dtype=np.int32)
         self.bond_cshear = np.zeros((len(self.bond_balls), 3))
-        self.con_vec = np.zeros((len(self.con_balls), L.N_CONTACT_VEC, 3))
+        self.con_vec = np.zeros((len(self.con_balls), L.N_CV, 3))
         self.con_vec[:, L.CV_NORMAL] = normals(self.con_balls) if len(self.con_balls) else 0.0
 
         # per-fibre control and running measurements
@@ -121,23 +179,23 @@ class Batch:
         self.fi[:, L.FI_BOND0], self.fi[:, L.FI_NBOND] = bond0, nbond
         self.fi[:, L.FI_CON0], self.fi[:, L.FI_NCON] = con0, ncon
         self.fi[:, L.FI_BROKEN_BOND] = -1
+        self.fi[:, L.FI_REC_LAST] = -1
         for f, (s, c) in enumerate(zip(specimens, controls)):
-            self.fi[f, L.FI_STOP] = c.stop
+            self.fi[f, L.FI_NGRIP] = s.strands
+            self.fi[f, L.FI_STOP_ON_BREAK] = int(c.stop_on_break)
+            _watch_columns(self.fi[f], self.ff[f], c.watch)
+            self.fi[f, L.FI_STATIC] = L.QUANTITIES[c.static] if c.static else L.Q_NONE
+            self.fi[f, L.FI_ENERGY_CHECK] = int(c.energy_check)
             self.fi[f, L.FI_MAX_STEPS] = c.max_steps
             self.fi[f, L.FI_REC_EVERY] = max(1, int(c.record_every))
-            self.fi[f, L.FI_MEASURE] = c.measure
-            self.fi[f, L.FI_NGRIP] = getattr(s, "strands", 1)
             self.ff[f, L.FF_DT] = c.dt
             self.ff[f, L.FF_DAMPING] = c.damping
-            self.ff[f, L.FF_TARGET_STRESS] = c.target_stress
-            self.ff[f, L.FF_AREA] = c.area
-            self.ff[f, L.FF_LOAD_DROP] = c.load_drop
             self.ff[f, L.FF_STATIC_TOL] = c.static_tol
             self.ff[f, L.FF_DIR_X:L.FF_DIR_Z + 1] = s.axis
             self.ff[f, L.FF_TDIR_X:L.FF_TDIR_Z + 1] = c.tdir
             self.ff[f, L.FF_X0_X:L.FF_X0_Z + 1] = s.pos[-1]
         self.ff[:, L.FF_PEAK_FORCE] = -np.inf
-        self.records = np.zeros((nf, record_capacity, L.N_REC))
+        self.curve_records = np.zeros((nf, record_capacity, L.N_RC))
         self._energy_out = np.zeros((nf, 2))
         self._bound: dict = {}  # kernel launches with this batch's arrays bound (AOT backend)
 
@@ -154,21 +212,57 @@ class Batch:
     def running(self) -> np.ndarray:
         return self.fi[:, L.FI_STATUS] == L.RUNNING
 
-    def ball_props(self) -> np.ndarray:
-        """(N, N_BALL_PROP): each ball's row of the ball table."""
-        return self.ball_table[self.ball_type]
+    @property
+    def paused(self) -> np.ndarray:
+        """(F,) fibres whose watch paused them, waiting for their controller."""
+        return self.fi[:, L.FI_STATUS] == L.PAUSED
 
-    def bond_props(self) -> np.ndarray:
-        """(M, N_BOND_PROP): each bond's properties as a specimen lays them out."""
-        return np.concatenate([self.bond_table[self.bond_type], self.bond_strength], axis=1)
+    # ---- control between launches (a test kind's controller) ----------
+    def set_watch(self, f: int, watch: Watch | None) -> None:
+        """Replace fibre ``f``'s watch."""
+        _watch_columns(self.fi[f], self.ff[f], watch)
 
-    def loads(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per ball: the mask of prescribed degrees of freedom (N,) and the loads (N, N_EXT, 3)."""
-        bc = np.zeros(len(self.ball_load), dtype=np.int32)
-        ext = np.zeros((len(self.ball_load), L.N_EXT, 3))
-        has = self.ball_load >= 0
-        bc[has], ext[has] = self.load_bc[self.ball_load[has]], self.load_ext[self.ball_load[has]]
-        return bc, ext
+    def watch(self, f: int) -> Watch | None:
+        """Fibre ``f``'s watch now."""
+        fi, ff = self.fi[f], self.ff[f]
+        if fi[L.FI_WATCH] == L.Q_NONE:
+            return None
+        quantity = next(k for k, v in L.QUANTITIES.items() if v == fi[L.FI_WATCH])
+        return Watch(quantity, above=bool(fi[L.FI_WATCH_SENSE] > 0), level=float(ff[L.FF_WATCH_LEVEL]),
+                     relative_to_peak=bool(fi[L.FI_WATCH_PEAK]), then="done" if fi[L.FI_WATCH_THEN] == L.DONE else "pause")
+
+    def resume(self, f: int) -> None:
+        """Let paused fibre ``f`` run on (it re-enters the step it paused at)."""
+        if not self.paused[f]:
+            raise ValueError(f"fibre {f} is not paused")
+        self.fi[f, L.FI_STATUS] = L.RUNNING
+
+    def finish(self, f: int) -> None:
+        """End paused fibre ``f``: its test is done."""
+        if not self.paused[f]:
+            raise ValueError(f"fibre {f} is not paused")
+        self.fi[f, L.FI_STATUS] = L.DONE
+
+    def set_grip_velocity(self, f: int, velocity) -> None:
+        """Prescribe ``velocity`` [m/s] (a vector) to fibre ``f``'s grip, its last balls (one per strand)."""
+        last = self.fi[f, L.FI_BALL0] + self.fi[f, L.FI_NBALL]
+        rows = self.ball_load[last - self.fi[f, L.FI_NGRIP]:last]
+        if (rows < 0).any() or (self.load_bc[rows] & L.BC_TRANSLATION == 0).any():
+            raise ValueError(f"fibre {f}'s grip has no prescribed velocity")
+        self.load_ext[rows, L.EXT_VEL] = np.asarray(velocity, dtype=np.float64)
+
+    # ---- named readings (engine/readout.py) ----------------------------
+    def reading(self, f: int) -> "readout.Reading":
+        return readout.reading(self, f)
+
+    def records(self, f: int) -> dict[str, np.ndarray]:
+        return readout.records(self, f)
+
+    def balls(self, f: int) -> "readout.Balls":
+        return readout.balls(self, f)
+
+    def bonds(self, f: int) -> "readout.Bonds":
+        return readout.bonds(self, f)
 
     def advance(self, n_steps: int) -> None:
         """Advance every running fibre by up to ``n_steps`` steps (one kernel launch)."""
@@ -179,7 +273,7 @@ class Batch:
         from . import runtime
 
         rt = runtime.current() or runtime.init()
-        arrays = {**vars(self), "rec": self.records, "out": self._energy_out}
+        arrays = {**vars(self), "rec": self.curve_records, "out": self._energy_out}
         if rt.backend == "aot":
             if name not in self._bound:  # arrays are handed over once per batch, in place
                 from . import aot
@@ -196,9 +290,19 @@ class Batch:
             names = params[:len(params) - len(scalars)]
             kernel(*[arrays[a] for a in names], *scalars)
 
-    def run(self, chunk_steps: int = 20_000, progress: Callable[["Batch"], None] | None = None) -> None:
-        """Advance until every fibre has stopped, ``chunk_steps`` per launch."""
-        while self.running.any():
+    def run(self, chunk_steps: int = 20_000, progress: Callable[["Batch"], None] | None = None,
+            on_pause: Callable[["Batch", int], None] | None = None) -> None:
+        """Advance until every fibre has stopped, ``chunk_steps`` per launch.
+
+        A fibre its watch paused is handed to ``on_pause(batch, f)`` between launches, which
+        resumes or finishes it (without ``on_pause`` it stays paused).
+        """
+        while True:
+            if on_pause is not None:
+                for f in np.flatnonzero(self.paused):
+                    on_pause(self, int(f))
+            if not self.running.any():
+                return
             self.advance(chunk_steps)
             if progress is not None:
                 progress(self)
@@ -220,11 +324,3 @@ class Batch:
         """(F, 2): kinetic and bond strain energy per fibre [J]."""
         self._launch("energies")
         return self._energy_out.copy()
-
-    def ball_slice(self, f: int) -> slice:
-        b0, nb = self.fi[f, L.FI_BALL0], self.fi[f, L.FI_NBALL]
-        return slice(int(b0), int(b0 + nb))
-
-    def bond_slice(self, f: int) -> slice:
-        b0, nb = self.fi[f, L.FI_BOND0], self.fi[f, L.FI_NBOND]
-        return slice(int(b0), int(b0 + nb))

@@ -1,0 +1,28 @@
+"""Test kinds as objects: each module here is one kind (or a family), registered below.
+
+``get(name)`` gives the kind a scenario's ``test.kind`` names; nothing
+outside this package branches on the kind. A new kind is a new module with
+a ``TestKind`` subclass (its ``test:`` fields, loads, stop rule, theory and
+result rows) and one line in ``KINDS``.
+"""
+from __future__ import annotations
+
+from .base import Loading, Outcome, Setup, TestKind
+from .beams import Cantilever, Torsion
+from .cyclic import Cyclic
+from .tensile import Tensile
+
+KINDS: dict[str, TestKind] = {k.name: k for k in (Tensile(), Cantilever(), Torsion(), Cyclic())}
+
+__all__ = ["KINDS", "Loading", "Outcome", "Setup", "TestKind", "get", "names"]
+
+
+def names() -> tuple[str, ...]:
+    return tuple(KINDS)
+
+
+def get(name: str) -> TestKind:
+    try:
+        return KINDS[name]
+    except KeyError:
+        raise ValueError(f"unknown test kind {name!r}; choose one of {', '.join(KINDS)}") from None

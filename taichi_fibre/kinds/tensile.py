@@ -1,0 +1,216 @@
+"""The paper's test: the first balls fixed, the last ones pulled along the axis until a stop rule.
+
+Quasi-static scheme: the grip moves faster than the real 2 mm/min by a
+speed-up factor S. With ``speedup: auto`` the test is made to last
+``quasi_static_ratio`` times the slowest transit time up to the expected end
+of the test, and at least ``min_steps`` steps, which bounds the resolution
+of the elongation to 1/min_steps; the balls start on the steady affine
+velocity profile (v_i = v s_i / s_last), so no start-up wave has to die
+out. The measured quasi-static indicator is the imbalance
+|F_pulled - F_fixed| / F_pulled at peak force.
+"""
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from ..engine.state import Control, Watch
+from ..quantities import Number, Pressure, Velocity
+from .base import Loading, Outcome, Setup, TestKind, finite_or_none
+
+
+class Tensile(TestKind):
+    name = "tensile"
+    title = "tensile test"
+    fields = {
+        "pull_velocity": (Velocity, Field(2.0e-3 / 60.0, gt=0, description="grip velocity [m/s]")),
+        "stop": (Literal["first_break", "target_stress", "load_drop"], "first_break"),
+        "target_stress": (Pressure | None, Field(None, gt=0, description="stress that ends a target_stress test [Pa]")),
+        "load_drop": (Number, Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")),
+    }
+    uses = ("pull_velocity", "stop", "target_stress", "load_drop")
+    bundles = True
+    extra_keys = ("break_step", "break_time_s", "curve_type", "quasi_static", "target_stress_MPa",
+                  "theory_elongation_mm")
+    plots_curve = True
+
+    def check(self, test) -> None:
+        if test.stop == "target_stress" and test.target_stress is None:
+            raise ValueError("stop is target_stress but test.target_stress is not given")
+        if test.stop != "target_stress" and test.target_stress is not None:
+            raise ValueError(f"target_stress is given but stop is {test.stop!r}; use stop: target_stress")
+
+    # ---- loads -------------------------------------------------------
+    def travel(self, setup: Setup) -> float:
+        """The grip's travel to the expected end of the test [m]: a crimped strand straightens first."""
+        scn = setup.scenario
+        end_stress = scn.test.target_stress if scn.test.stop == "target_stress" else scn.bond.tensile_strength
+        arc = (setup.balls_per_strand - 1) * setup.diameter
+        return setup.gauge_length * end_stress / scn.bond.modulus + (arc - setup.gauge_length)
+
+    def pull(self, setup: Setup, expected_ext: float, travel: float) -> tuple[float, float, float, int]:
+        """Pull the last balls (one per strand) along the axis: (real velocity, simulated velocity,
+        speed-up, expected steps) for a test whose monotone pull reaches ``expected_ext`` and whose
+        grip travels ``travel`` in all."""
+        scn, spec, dt = setup.scenario, setup.specimen, setup.timestep
+        solver, k = scn.solver, setup.strands
+        v_real = scn.test.pull_velocity
+        if solver.speedup == "auto":
+            duration = max(solver.quasi_static_ratio * setup.transit, solver.min_steps * dt)
+            speedup = max(1.0, expected_ext / duration / v_real)
+        else:
+            speedup = float(solver.speedup)
+        v_sim = v_real * speedup
+        expected_steps = max(1, math.ceil(travel / (v_sim * dt)))
+        spec.fix_translation[-k:] = True
+        spec.velocity[-k:] = v_sim * spec.axis
+        if solver.affine_start:
+            s = (spec.pos - spec.pos[0]) @ spec.axis
+            spec.vel0[:] = np.outer(v_sim * s / s[-1], spec.axis)
+            spec.vel0[:k] = 0.0
+        return v_real, v_sim, speedup, expected_steps
+
+    def max_steps(self, setup: Setup, expected_steps: int) -> int:
+        return min(setup.scenario.solver.max_steps,
+                   4 * expected_steps + 200 * max(1, int(setup.transit / setup.timestep)))
+
+    def load(self, setup: Setup) -> Loading:
+        scn = setup.scenario
+        expected_ext = self.travel(setup)
+        v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, expected_ext)
+        record_every = max(1, expected_steps // scn.solver.record_points)
+        max_steps = self.max_steps(setup, expected_steps)
+        test = scn.test
+        watch = None
+        if test.stop == "target_stress":
+            watch = Watch("force", above=True, level=test.target_stress * setup.area)
+        elif test.stop == "load_drop":
+            watch = Watch("force", above=False, level=1.0 - test.load_drop, relative_to_peak=True)
+        control = Control(dt=setup.timestep, damping=scn.solver.damping, max_steps=max_steps,
+                          record_every=record_every, tdir=setup.tdir, stop_on_break=test.stop != "load_drop",
+                          watch=watch)
+        return Loading(control, expected_steps, record_every, max_steps, v_real, v_sim, speedup, expected_ext)
+
+    def refuse(self, plan, scn, source: str) -> None:
+        from ..errors import ScenarioError
+
+        solver = scn.solver
+        if solver.speedup != "auto" and plan.expected_steps < solver.min_steps and not solver.force_speedup:
+            raise ScenarioError(source, "solver.speedup",
+                                f"{solver.speedup:g} leaves {plan.expected_steps:,} steps to the expected end of the "
+                                f"test, fewer than solver.min_steps ({solver.min_steps:,}): too fast to be "
+                                f"quasi-static; lower it, or pass --force-speedup to run it anyway")
+
+    def theory(self, scn, plan) -> dict[str, float]:
+        """Elongation at failure of a straight uniform chain: (n-1) D sigma_c / E_bar."""
+        return {"elongation_m": plan.gauge_length_m * scn.bond.tensile_strength / scn.bond.modulus}
+
+    def record_capacity(self, scn, plan) -> int:
+        if scn.test.stop == "load_drop":
+            return super().record_capacity(scn, plan)
+        ceiling = plan.max_steps // plan.record_every + 2
+        return int(min(ceiling, 1.25 * (plan.expected_steps // plan.record_every) + 16))
+
+    # ---- results -----------------------------------------------------
+    def outcome(self, batch, f: int, prepared, reading, records, curve) -> Outcome:
+        from ..measure import initial_slope
+        from ..specimen import fibre_area
+
+        scn, plan = prepared.scenario, prepared.plan
+        extra: dict = {}
+        elong = reading.extension_at_peak_m
+        status = "done" if reading.status == "done" else reading.status
+        if scn.test.stop == "target_stress":
+            elong = reading.crossing_extension_m
+            extra["target_stress_MPa"] = scn.test.target_stress * 1e-6
+            if status == "done" and not elong > 0.0:
+                status = "broken_before_target"
+        rise = records["step"] <= reading.peak_step  # the curve up to the maximum force
+        force = records["force"]
+        strain, stress = records["extension"] / plan.length_m, force / fibre_area(plan.diameter_m, plan.strands)
+        modulus = initial_slope(strain[rise], stress[rise], force[rise])
+        extra["curve_type"] = self.curve_type(batch, f, reading, curve, rise) if len(curve.step) > 2 else None
+        if scn.solver.speedup != "auto" and plan.expected_steps < scn.solver.min_steps:  # --force-speedup
+            extra["quasi_static"] = False
+        peak = reading.peak_force_N or 0.0
+        imbalance = abs(peak - reading.reaction_at_peak_N) / peak if peak > 0 else None
+        if scn.fibre.strands == 1 and scn.fibre.crimp is None and not scn.bond.weibull_modulus:
+            extra["theory_elongation_mm"] = prepared.theory["elongation_m"] * 1e3  # holds for a straight uniform chain
+        return Outcome(status=status, elongation_m=float(elong), modulus_Pa=modulus,
+                       imbalance=finite_or_none(imbalance) if imbalance is not None else None, extra=extra)
+
+    @staticmethod
+    def load_path_survives_first_break(batch, f: int, reading) -> bool | None:
+        """Whether the clamps are still joined by intact bonds with only the first broken bond removed."""
+        first = reading.first_broken_bond
+        if first is None:
+            return None
+        k = reading.grip_balls
+        if k == 1:
+            return False  # a single strand: every bond is on the only load path
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        pairs = batch.bonds(f).pairs
+        keep = np.ones(len(pairs), dtype=bool)
+        keep[first] = False
+        n = len(batch.balls(f).pos)
+        g = coo_matrix((np.ones(keep.sum()), (pairs[keep, 0], pairs[keep, 1])), shape=(n, n))
+        _, label = connected_components(g, directed=False)
+        return bool(set(label[:k]) & set(label[-k:]))
+
+    def curve_type(self, batch, f: int, reading, curve, rise: np.ndarray) -> str:
+        """The paper's three curve types for a virtual fibre.
+
+        gradual when the first break leaves the clamps joined (another strand
+        still carries load), else brittle, linear or polynomial by the shape of
+        the rise (measure.rise_shape). The load path decides rather than the
+        curve after the break: there local damping acts on fragments in motion
+        and the dynamic aftermath is no quasi-static measurement.
+        """
+        from ..measure import rise_shape
+
+        if self.load_path_survives_first_break(batch, f, reading):
+            return "gradual"
+        return f"{rise_shape(curve.extension_mm[rise], curve.force_N[rise])}-brittle"
+
+    # ---- presentation ------------------------------------------------
+    def result_rows(self, r) -> list:
+        return [
+            ("maximum force [N]", r.max_force_N),
+            ("maximum stress [MPa]", r.max_stress_MPa),
+            ("elongation at maximum force [mm]", r.elongation_mm),
+            ("closed form (n-1)D σc/Ē [mm]", r.extra.get("theory_elongation_mm")),
+            ("extension at break [mm]", r.extension_at_break_mm),
+            ("strain (on fibre length) [%]", r.strain_percent),
+            ("work of rupture [mJ]", r.work_of_rupture_mJ),
+            ("initial modulus [GPa]", r.modulus_GPa),
+            ("initial modulus [cN/tex]", r.modulus_cN_per_tex),
+            ("failed bond (0 = at the fixed end)", r.failed_bond),
+            ("failure mode", r.failure_mode),
+            ("quasi-static imbalance |F_pull-F_fixed|/F", r.quasi_static_imbalance),
+            ("speed-up of the pull", r.speedup),
+        ]
+
+    def plan_rows(self, p) -> list:
+        return [
+            ("pull velocity [mm/min]", p.pull_velocity_m_per_s * 6e4),
+            ("quasi-static speed-up", p.speedup),
+            ("simulated pull velocity [m/s]", p.simulated_pull_velocity_m_per_s),
+            ("expected extension at the end [mm]", p.expected_extension_m * 1e3),
+        ]
+
+    def summary_lines(self, r) -> list[str]:
+        from ..results import _g
+
+        failure = "no bond broke" if r.failed_bond is None else \
+            f"{r.failure_mode} failure of bond {r.failed_bond} (0 at the fixed end), {r.broken_bonds} broken"
+        return [f"  maximum     {_g(r.max_force_N)} N, {_g(r.max_stress_MPa)} MPa",
+                f"  elongation  {_g(r.elongation_mm)} mm at maximum force ({_g(r.strain_percent)} % strain); "
+                f"extension at break {_g(r.extension_at_break_mm)} mm",
+                f"  modulus     {_g(r.modulus_GPa)} GPa ({_g(r.modulus_cN_per_tex)} cN/tex); "
+                f"work of rupture {_g(r.work_of_rupture_mJ)} mJ",
+                f"  failure     {failure}; curve type {r.extra.get('curve_type') or '-'}"]

@@ -70,7 +70,7 @@ def main() -> None:
     # 3b. the full model in plain NumPy, vectorised over fibres
     from taichi_fibre.runner import build_batch
 
-    from .numpy_model import NumpyChains
+    from taichi_fibre.engine.numpy_model import NumpyChains
 
     for fibres in (1, 1024):
         ref = NumpyChains(build_batch(prepare_all([scn]) * fibres))

@@ -16,17 +16,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def full_model_batch(n_fibres: int):
     """The unretted fibre, n_fibres copies, bonds made unbreakable so every fibre runs all steps."""
-    from taichi_fibre.engine import layout as L
-    from taichi_fibre.runner import build_batch, prepare_all
+    import dataclasses
+
+    from taichi_fibre.engine.state import Batch
+    from taichi_fibre.runner import prepare_all
     from taichi_fibre.scenario import load_scenario
 
     scn = load_scenario(ROOT / "scenarios" / "unretted.yaml")
     p = prepare_all([scn])[0]
-    b = build_batch([p] * n_fibres)
-    b.fi[:, L.FI_MAX_STEPS] = 2**31 - 1
-    b.fi[:, L.FI_REC_EVERY] = 2**31 - 1
-    b.bond_strength[:] = np.inf
-    return b, p.plan.n_balls
+    for name in ("tensile_strength", "shear_strength"):
+        p.specimen.bond_prop[name][:] = np.inf
+    control = dataclasses.replace(p.loading.control, max_steps=2**31 - 1, record_every=2**31 - 1)
+    return Batch([p.specimen] * n_fibres, [control] * n_fibres, record_capacity=4), p.plan.n_balls
 
 
 def minimal_kernel():

@@ -1,7 +1,6 @@
 """Run the LAMMPS BPM peer deck (tensile_bpm.lmp) on the same fibre as taichi-fibre."""
 from __future__ import annotations
 
-import math
 import os
 import re
 import shutil
@@ -24,16 +23,16 @@ def find_lmp() -> str | None:
 
 def deck_variables(scn, plan, n_side: int, velocity: float, steps: int, halt: bool) -> dict[str, str]:
     """The deck's -var values for a scenario (unretted by default): the same stiffnesses and step."""
+    from taichi_fibre import specimen
+
     d = scn.fibre.diameter
-    rb = scn.bond.radius_multiplier * d / 2
-    area, inertia = math.pi * rb**2, math.pi * rb**4 / 4
-    kn_bar = scn.bond.modulus / d
-    ks_bar = kn_bar / scn.bond.stiffness_ratio
-    k_ball = 4 * (d / 2) * scn.ball.modulus
+    sec = specimen.bond_section(scn.bond.radius_multiplier, d / 2, d / 2)
+    kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
+    k_ball = specimen.ball_contact_stiffness(d / 2, scn.ball.modulus)
     return {
         "D": repr(d), "N": str(plan.n_balls), "F": str(n_side), "RHO": repr(scn.fibre.density),
-        "KR": repr(kn_bar * area), "KS": repr(ks_bar * area), "KT": repr(ks_bar * 2 * inertia),
-        "KB": repr(kn_bar * inertia), "FRC": repr(scn.bond.tensile_strength * area), "KC": repr(k_ball / 2),
+        "KR": repr(kn_bar * sec.area), "KS": repr(ks_bar * sec.area), "KT": repr(ks_bar * sec.polar),
+        "KB": repr(kn_bar * sec.inertia), "FRC": repr(scn.bond.tensile_strength * sec.area), "KC": repr(k_ball / 2),
         "DT": repr(plan.timestep_s), "V": repr(velocity), "DAMP": repr(scn.solver.damping),
         "STEPS": str(steps), "HALT": "1" if halt else "0",
     }

@@ -84,10 +84,11 @@ def rows_table(title: str, columns: list[str], rows: list[list], highlight: int 
 
 
 def rate_text(steps_per_s: float) -> str:
-    """Fibre-steps per second, short: ``812 steps/s``, ``12.3k steps/s``, ``4.56M steps/s``."""
-    for prefix, size in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
+    """Fibre-steps per second, short: ``812 steps/s``, ``12.3k steps/s``, ``4.56M steps/s``
+    (at most 999 of the largest prefix: the first update may come a few microseconds in)."""
+    for prefix, size in (("T", 1e12), ("G", 1e9), ("M", 1e6), ("k", 1e3)):
         if steps_per_s >= size:
-            return f"{steps_per_s / size:.3g}{prefix} steps/s"
+            return f"{min(steps_per_s / size, 999.0):.3g}{prefix} steps/s"
     return f"{steps_per_s:.0f} steps/s"
 
 
@@ -137,14 +138,12 @@ def progress(enabled: bool, total: int | None, label: str, console: Console | No
         seen = {"batch": None, "offset": 0, "done": 0, "steps": 0, "steps_offset": 0}
 
         def update(batch):
-            from taichi_fibre.engine import layout as L
-
             if batch is not seen["batch"]:  # a new batch: keep what the previous ones finished
                 seen["offset"] += seen["done"]
                 seen["steps_offset"] += seen["steps"]
                 seen["batch"] = batch
             seen["done"] = int((~batch.running).sum())
-            seen["steps"] = int(batch.fi[:, L.FI_STEP].sum())
+            seen["steps"] = int(batch.steps.sum())
             rate = (seen["steps_offset"] + seen["steps"]) / max(time.perf_counter() - start, 1e-9)
             bar.update(task, completed=seen["offset"] + seen["done"], rate=rate_text(rate))
 

@@ -12,11 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from . import kinds
+from . import kinds, specimen
 from .errors import ScenarioError
 from .scenario import Scenario
-from .specimen import (Specimen, ball_count, bond_properties, bond_stiffness, build_chain, critical_timestep,
-                       fibre_area, perpendicular, strand_extent)
+from .specimen import Specimen, ball_count, bond_properties, build_chain, critical_timestep, perpendicular, strand_extent
 
 
 @dataclass(frozen=True)
@@ -161,11 +160,11 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
                                 f"{dt:.4g} s is above the critical time step {dt_crit:.4g} s")
     spec.clamp(slice(0, k))  # the first balls (one per strand), in translation and rotation, for every kind
     setup = kinds.Setup(scenario=scn, specimen=spec, balls_per_strand=n, strands=k, gauge_length=gauge, diameter=d,
-                        area=fibre_area(d, k), timestep=dt, critical_timestep=dt_crit,
+                        area=specimen.fibre_area(d, k), timestep=dt, critical_timestep=dt_crit,
                         transit=slowest_transit(scn, spec, n, k_axial), tdir=perpendicular(spec.axis),
                         last=spec.n_balls - 1)
     loading = kinds.get(scn.test.kind).load(setup)
-    kn_bar, ks_bar = bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
+    kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
     plan = Plan(
         kind=scn.test.kind, n_balls=n * k, strands=k, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
         ball_mass_kg=float(spec.mass[0]), bond_kn_bar_Pa_per_m=kn_bar, bond_ks_bar_Pa_per_m=ks_bar,

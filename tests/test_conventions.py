@@ -220,19 +220,26 @@ def test_dump_and_vtk_share_the_launches(tmp_path):
 
 # ------------------------------------------------------------------ ParaView bonds: the rim stresses
 def test_bond_stresses_by_hand(tmp_path):
-    from taichi_fibre.engine import layout as L
+    from taichi_fibre.engine.readout import Bonds
     from taichi_fibre.runner import build_batch, prepare_all
     from taichi_fibre.vtk import VtkSeries, bond_stresses
 
     scn = scenario(fibre={"length": "3 mm"}, bond={"radius_multiplier": 0.8})
     batch = build_batch(prepare_all([scn]))
+    section = batch.bonds(0)  # the section the engine holds
     k = 4
     fn, mt, fs, mb = 2.0, 3e-6, np.array([0.0, 0.3, -0.4]), np.array([0.0, 6e-5, 8e-5])
-    batch.bond_scal[k, L.BS_NORMAL], batch.bond_scal[k, L.BS_TWIST] = fn, -mt
-    batch.bond_vec[k, L.BV_SHEAR], batch.bond_vec[k, L.BV_BENDING] = fs, mb
+    m = len(section.pairs)
+    normal, twist = np.zeros(m), np.zeros(m)
+    shear, bending = np.zeros((m, 3)), np.zeros((m, 3))
+    normal[k], twist[k], shear[k], bending[k] = fn, -mt, fs, mb
+    bonds = Bonds(pairs=section.pairs, broken=section.broken, normal_force=normal, shear_force=shear,
+                  twisting_moment=twist, bending_moment=bending, area=section.area, radius=section.radius,
+                  inertia=section.inertia, polar=section.polar)
     R = 0.8 * 0.34e-3 / 2  # lambda times the ball radius
     A, I, J = math.pi * R**2, math.pi * R**4 / 4, math.pi * R**4 / 2
-    s = {key: v[k] for key, v in bond_stresses(batch, batch.bond_slice(0)).items()}
+    assert np.allclose(section.area, A, rtol=1e-12) and np.allclose(section.polar, J, rtol=1e-12)
+    s = {key: v[k] for key, v in bond_stresses(bonds).items()}
     assert math.isclose(s["normal_stress"], fn / A, rel_tol=1e-12)
     assert math.isclose(s["shear_stress"], 0.5 / A, rel_tol=1e-12)
     assert math.isclose(s["bending_moment"], 1e-4, rel_tol=1e-12)
@@ -386,11 +393,8 @@ def test_init_fails_in_one_line_at_the_end_of_input(tmp_path):
 # ------------------------------------------------------------------ progress, show, animate
 class FakeBatch:
     def __init__(self, n=1000, done=400):
-        from taichi_fibre.engine import layout as L
-
         self.running = np.arange(n) >= done
-        self.fi = np.zeros((n, L.N_FI), dtype=np.int32)
-        self.fi[:, L.FI_STEP] = 12345
+        self.steps = np.full(n, 12345, dtype=np.int32)
 
 
 @pytest.mark.parametrize("width", [40, 60, 80, 120])

@@ -7,15 +7,14 @@ import taichi as ti
 
 from conftest import close, scenario
 from taichi_fibre.engine import laws
-from taichi_fibre.engine import layout as L
 from taichi_fibre.engine.state import Batch, Control
 from taichi_fibre.specimen import build_chain, critical_timestep, perpendicular
 
 
-def free_batch(scn, max_steps, stop=L.STOP_NONE, damping=0.0, safety=0.8):
+def free_batch(scn, max_steps, stop_on_break=False, damping=0.0, safety=0.8):
     spec = build_chain(scn)
     dt = safety * critical_timestep(spec)
-    ctrl = Control(dt=dt, damping=damping, stop=stop, max_steps=max_steps, record_every=10**9,
+    ctrl = Control(dt=dt, damping=damping, stop_on_break=stop_on_break, max_steps=max_steps, record_every=10**9,
                    tdir=perpendicular(spec.axis))
     return spec, ctrl
 
@@ -33,7 +32,7 @@ def test_one_bond_force_is_kn_A_dL():
     b = make(spec, ctrl)
     b.advance(1)
     k = scn.bond.modulus / scn.fibre.diameter * math.pi * (scn.fibre.diameter / 2) ** 2
-    assert close(b.bond_scal[0, L.BS_NORMAL], k * dl, rtol=1e-9)
+    assert close(b.bonds(0).normal_force[0], k * dl, rtol=1e-9)
     np.testing.assert_allclose(b.force[1], -k * dl * spec.axis, rtol=1e-9)
     np.testing.assert_allclose(b.force[0], k * dl * spec.axis, rtol=1e-9)
 
@@ -72,7 +71,7 @@ def test_undamped_motion_conserves_energy():
 
 def test_free_chain_momentum_is_conserved():
     b = random_motion(3)
-    mass = b.ball_props()[:, L.BP_MASS, None]
+    mass = b.balls(0).mass[:, None]
     p0 = (mass * b.vel).sum(axis=0)
     b.advance(10**6)
     p1 = (mass * b.vel).sum(axis=0)
@@ -90,12 +89,13 @@ def test_unbonded_balls_that_meet_bounce_elastically():
     scn = scenario(fibre={"length": "0.7 mm"}, ball={"friction": 0.0})
     spec, ctrl = free_batch(scn, max_steps=10**6)
     assert spec.n_balls == 3 and [0, 2] in spec.contacts.tolist()
+    spec.bonds = spec.bonds[:0]  # no bonds: three free balls
+    spec.bond_prop = {k: v[:0] for k, v in spec.bond_prop.items()}
     d = scn.fibre.diameter
     spec.pos[:] = [[0.0, 0.0, 0.0], [0.0, 5.0 * d, 0.0], [1.5 * d, 0.0, 0.0]]
     v = 0.5
     spec.vel0[:] = [[v / 2, 0.0, 0.0], [0.0, 0.0, 0.0], [-v / 2, 0.0, 0.0]]
     b = make(spec, ctrl)
-    b.bond_broken[:] = L.MODE_TENSION
     b.advance(int(1.5 * d / (v * ctrl.dt)))  # they meet after 0.5 d / v; the bounce is much shorter
     assert b.pos[2, 0] - b.pos[0, 0] > d  # apart again, on their own sides
     np.testing.assert_allclose(b.vel[0], [-v / 2, 0, 0], atol=1e-3 * v)
@@ -104,9 +104,9 @@ def test_unbonded_balls_that_meet_bounce_elastically():
 
 def two_balls(velocity, strength="358 MPa", shear="358 MPa", steps=100000):
     scn = scenario(fibre={"length": "0.5 mm"}, bond={"tensile_strength": strength, "shear_strength": shear})
-    spec, ctrl = free_batch(scn, max_steps=steps, stop=L.STOP_FIRST_BREAK)
-    spec.bc[:] = L.BC_TRANSLATION | L.BC_ROTATION
-    spec.ext[1, L.EXT_VEL] = velocity
+    spec, ctrl = free_batch(scn, max_steps=steps, stop_on_break=True)
+    spec.clamp(slice(None))
+    spec.velocity[1] = velocity
     return scn, make(spec, ctrl)
 
 
@@ -114,8 +114,8 @@ def test_bond_breaks_in_shear_when_sheared():
     scn, b = two_balls(np.array([0.0, 0.5, 0.0]))
     x0 = b.pos.copy()
     b.run()
-    assert b.fi[0, L.FI_STATUS] == L.DONE
-    assert b.fi[0, L.FI_BREAK_MODE] == L.MODE_SHEAR
+    assert b.reading(0).status == "done"
+    assert b.reading(0).failure_mode == "shear"
     # pure shear with spins held: tau = ks_bar * delta reaches tau_c
     delta = b.pos[1, 1] - x0[1, 1]
     ks_bar = scn.bond.modulus / scn.fibre.diameter
@@ -128,9 +128,9 @@ def test_nothing_breaks_in_compression():
     b.run()
     squeeze = x0[1, 0] - b.pos[1, 0]
     assert squeeze > 0.05 * scn.fibre.diameter
-    assert b.fi[0, L.FI_N_BROKEN] == 0
-    assert b.bond_scal[0, L.BS_NORMAL] < 0  # the bond is in compression
-    assert b.fi[0, L.FI_STATUS] == L.MAX_STEPS
+    assert b.reading(0).broken_bonds == 0
+    assert b.bonds(0).normal_force[0] < 0  # the bond is in compression
+    assert b.reading(0).status == "max_steps"
 
 
 def test_critical_step_is_below_the_damped_stability_limit():
@@ -143,14 +143,14 @@ def test_critical_step_is_below_the_damped_stability_limit():
     scn = scenario(fibre={"length": "5 mm"})
     spec = build_chain(scn)
     n, d = spec.n_balls, scn.fibre.diameter
-    bp = spec.bond_prop[0]
+    bp = {k: v[0] for k, v in spec.bond_prop.items()}
     k = np.zeros((2 * n, 2 * n))
     for a in range(n - 1):
         g = np.zeros(2 * n)
         g[[2 * a, 2 * a + 1, 2 * a + 2, 2 * a + 3]] = [-1, -d / 2, 1, -d / 2]
         h = np.zeros(2 * n)
         h[[2 * a + 1, 2 * a + 3]] = [-1, 1]
-        k += bp[L.BD_KSA] * np.outer(g, g) + bp[L.BD_KNI] * np.outer(h, h)
+        k += bp["ks_area"] * np.outer(g, g) + bp["kn_inertia"] * np.outer(h, h)
     m = np.tile([spec.mass[0], spec.inertia[0]], n)
     omega_max = math.sqrt(np.linalg.eigvalsh(k / np.sqrt(np.outer(m, m))).max())
     limit = 2.0 / (omega_max * math.sqrt(1.0 + scn.solver.damping))

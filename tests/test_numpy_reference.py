@@ -1,25 +1,23 @@
 """The Taichi kernels against an independent NumPy implementation of the same step."""
-import sys
-from pathlib import Path
+import dataclasses
 
 import numpy as np
 
 from conftest import scenario
-from taichi_fibre.engine import layout as L
-from taichi_fibre.runner import build_batch, prepare_all
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks.numpy_model import NumpyChains  # noqa: E402
+from taichi_fibre.engine.numpy_model import NumpyChains
+from taichi_fibre.engine.state import Batch
+from taichi_fibre.runner import prepare_all
 
 
 def perturbed_batch(damping):
     scns = [scenario(fibre={"length": "3 mm"}, solver={"damping": damping}),
             scenario(fibre={"length": "3 mm", "direction": [1, 2, 3]}, solver={"damping": damping})]
-    batch = build_batch(prepare_all(scns))
+    prepared = prepare_all(scns)
+    controls = [dataclasses.replace(p.loading.control, max_steps=10**9) for p in prepared]
+    batch = Batch([p.specimen for p in prepared], controls, record_capacity=64)
     rng = np.random.default_rng(7)
     batch.vel += rng.normal(scale=0.3, size=batch.vel.shape)  # lateral motion: shear, bending, contacts
     batch.spin += rng.normal(scale=300.0, size=batch.spin.shape)
-    batch.fi[:, L.FI_MAX_STEPS] = 10**9
     return batch
 
 
@@ -35,9 +33,11 @@ def test_numpy_model_matches_the_kernels_in_a_bent_stretched_chain():
     pos = batch.pos.reshape(ref.pos.shape)
     scale = np.abs(ref.pos - x0.reshape(ref.pos.shape)).max()
     np.testing.assert_allclose(pos, ref.pos, rtol=0, atol=1e-9 * scale + 1e-15)
-    np.testing.assert_allclose(batch.bond_vec.reshape(ref.bvec.shape), ref.bvec,
-                               rtol=0, atol=1e-7 * np.abs(ref.bvec).max())
-    assert np.abs(ref.bvec[:, :, L.BV_SHEAR]).max() > 0  # shear really developed
+    for name in ("shear_force", "bending_moment"):
+        got = np.stack([getattr(batch.bonds(f), name) for f in range(batch.n_fibres)])
+        want = getattr(ref, name)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-7 * np.abs(want).max())
+    assert np.abs(ref.shear_force).max() > 0  # shear really developed
 
 
 def test_numpy_model_matches_the_kernels_with_local_damping_over_few_steps():

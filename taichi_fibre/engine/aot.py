@@ -33,11 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-KERNELS = ("advance", "energies")
-_SOURCES = ("solver.py", "laws.py", "layout.py", "runtime.py", "aot.py")  # kernels and compile settings
+from . import launch
+from .launch import KERNELS
 _ARCH_X64 = 4
-_ARG_I32, _ARG_NDARRAY = 0, 2
-_DTYPES = {"f64": (2, np.float64), "i32": (5, np.int32)}
+_ARG_I32, _ARG_F32, _ARG_NDARRAY = 0, 1, 2
+_DATA_TYPES = {"f64": 2, "i32": 5}  # TiDataType of the ndarrays' elements
 BUILD_TIMEOUT_S = 900.0
 
 
@@ -60,7 +60,7 @@ class _Tensor(ctypes.Structure):  # sizes the argument union like the C one
 
 
 class _ArgValue(ctypes.Union):
-    _fields_ = [("i32", ctypes.c_int32), ("ndarray", _NdArray), ("tensor", _Tensor)]
+    _fields_ = [("i32", ctypes.c_int32), ("f32", ctypes.c_float), ("ndarray", _NdArray), ("tensor", _Tensor)]
 
 
 class _Arg(ctypes.Structure):
@@ -74,12 +74,16 @@ def _taichi_dir() -> Path:
     return Path(spec.submodule_search_locations[0])
 
 
+def sources() -> list[Path]:
+    """Every Python source of the engine package: what the kernels and their compile settings may depend on."""
+    return sorted(Path(__file__).parent.glob("*.py"))
+
+
 def module_key() -> str:
-    """Hash of the kernel sources and settings, the Taichi version and the machine."""
+    """Hash of every engine source (``sources()``), the Taichi version and the machine."""
     h = hashlib.sha256()
-    here = Path(__file__).parent
-    for name in _SOURCES:
-        h.update((here / name).read_bytes())
+    for path in sources():
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
     try:
         h.update(importlib.metadata.version("taichi").encode())
     except importlib.metadata.PackageNotFoundError:
@@ -115,22 +119,11 @@ def _manifest_digest(files: dict) -> str:
 
 
 def _check_signature(sig) -> None:
-    """Raise ValueError unless ``sig`` is what ``build`` writes: what ``bind`` hands to the C API."""
+    """Raise ValueError unless ``sig`` is what ``build`` writes: each kernel's argument table (``launch``)."""
     if not isinstance(sig, dict) or not all(isinstance(sig.get(k), list) for k in KERNELS):
         raise ValueError("no argument list for every kernel")
     for name in KERNELS:
-        for a in sig[name]:
-            if not isinstance(a, dict) or not isinstance(a.get("name"), str):
-                raise ValueError(f"{name}: an argument without a name")
-            if a.get("kind") == "scalar":
-                if a.get("dtype") != "i32":
-                    raise ValueError(f"{name}: scalar {a['name']} is not i32")
-                continue
-            shape, ndim = a.get("elem_shape"), a.get("ndim")
-            if a.get("kind") != "ndarray" or a.get("dtype") not in _DTYPES or type(ndim) is not int \
-                    or not 0 <= ndim <= 16 or not isinstance(shape, list) or len(shape) > 16 \
-                    or not all(type(d) is int and d >= 0 for d in shape):
-                raise ValueError(f"{name}: argument {a['name']} is malformed")
+        launch.check(sig[name], name)
 
 
 def _write_manifest(out: Path, key: str) -> None:
@@ -363,18 +356,7 @@ def build(out: Path) -> None:
     for name in KERNELS:
         kernel = getattr(solver, name)
         mod.add_kernel(kernel)
-        args = []
-        for a in kernel._primal.arguments:
-            ann = a.annotation
-            if hasattr(ann, "ndim"):  # an ndarray; a vector element adds trailing dimensions
-                elem = ann.dtype
-                shape = list(elem.get_shape()) if hasattr(elem, "get_shape") else []
-                dtype = str(elem.dtype if shape else elem)
-                args.append({"name": a.name, "kind": "ndarray", "ndim": ann.ndim, "elem_shape": shape,
-                             "dtype": dtype})
-            else:
-                args.append({"name": a.name, "kind": "scalar", "dtype": str(ann)})
-        signature[name] = args
+        signature[name] = launch.table(kernel)
     _check_signature(signature)
     mod.save(str(out))
     (out / "signature.json").write_text(json.dumps(signature, indent=1))
@@ -453,21 +435,12 @@ class Module:
         return handle
 
     def bind(self, name: str, arrays: dict[str, np.ndarray]) -> "Launch":
-        """Arguments for kernel ``name``, built once: ndarrays by name, scalars set per launch."""
+        """Arguments for kernel ``name``, built once by its table: ndarrays by name, scalars set per launch."""
         spec = self.signature[name]
         args = (_Arg * len(spec))()
         keep = []
-        for k, a in enumerate(spec):
-            if a["kind"] == "scalar":
-                args[k].type = _ARG_I32
-                continue
-            arr = arrays[a["name"]]
-            code, dtype = _DTYPES[a["dtype"]]
-            n_elem = len(a["elem_shape"])
-            if arr.dtype != dtype or not arr.flags.c_contiguous or arr.ndim != a["ndim"] + n_elem \
-                    or list(arr.shape[arr.ndim - n_elem:]) != a["elem_shape"]:
-                raise AotError(f"{name}: argument {a['name']} has shape {arr.shape} {arr.dtype}")
-            buf = arr if arr.nbytes else np.zeros(1, dtype)  # an empty array still needs an address
+        for k, a, arr in launch.ndarrays(spec, arrays, name):
+            buf = arr if arr.nbytes else np.zeros(1, arr.dtype)  # an empty array still needs an address
             keep.append(buf)
             nd = args[k].value.ndarray
             nd.memory = self._checked(self._lib.ti_import_cpu_memory(self._rt, buf.ctypes.data, buf.nbytes),
@@ -475,24 +448,29 @@ class Module:
             nd.shape.dim_count = a["ndim"]
             for i, s in enumerate(arr.shape[:a["ndim"]]):
                 nd.shape.dims[i] = s
+            n_elem = len(a["elem_shape"])
             nd.elem_shape.dim_count = n_elem
             for i, s in enumerate(a["elem_shape"]):
                 nd.elem_shape.dims[i] = s
-            nd.elem_type = code
+            nd.elem_type = _DATA_TYPES[a["dtype"]]
             args[k].type = _ARG_NDARRAY
-        return Launch(self, self.kernel(name), args, keep)
+        return Launch(self, self.kernel(name), args, keep, spec, name)
 
 
 class Launch:
-    """One kernel with its arguments bound: call it with the scalar arguments."""
+    """One kernel with its arrays bound: call it with its scalar arguments by name."""
 
-    def __init__(self, module: Module, kernel, args, keep):
+    def __init__(self, module: Module, kernel, args, keep, spec: list[dict], name: str):
         self._module, self._kernel, self._args, self._keep = module, kernel, args, keep
-        self._scalars = [k for k in range(len(args)) if args[k].type == _ARG_I32]
+        self._spec, self._name = spec, name
 
-    def __call__(self, *scalars: int) -> None:
-        for k, v in zip(self._scalars, scalars, strict=True):
-            self._args[k].value.i32 = int(v)
+    def __call__(self, **values) -> None:
+        for k, a, v in launch.scalars(self._spec, values, self._name):
+            arg = self._args[k]
+            if a["dtype"] == "i32":
+                arg.type, arg.value.i32 = _ARG_I32, v
+            else:
+                arg.type, arg.value.f32 = _ARG_F32, v
         lib, rt = self._module._lib, self._module._rt
         lib.ti_launch_kernel(rt, self._kernel, len(self._args), self._args)
         lib.ti_wait(rt)

@@ -435,3 +435,10 @@ def energies(
                                       con_balls[c, 0], con_balls[c, 1], con_vec[c, CV_SHEAR])
         out[f, 0] = kinetic
         out[f, 1] = strain
+
+
+@ti.kernel
+def echo_scalars(out: ti.types.ndarray(dtype=ti.f64, ndim=1), a: ti.i32, b: ti.f32):
+    """Writes its scalar arguments into ``out``: a check that each backend passes each type as declared."""
+    out[0] = ti.f64(a)
+    out[1] = ti.f64(b)

@@ -251,6 +251,10 @@ class Batch:
             raise ValueError(f"fibre {f}'s grip has no prescribed velocity")
         self.load_ext[rows, L.EXT_VEL] = np.asarray(velocity, dtype=np.float64)
 
+    def set_velocities(self, f: int, vel) -> None:
+        """Set fibre ``f``'s ball velocities [m/s] ((n, 3); prescribed ones are kept as prescribed)."""
+        self.vel[readout.ball_slice(self, f)] = vel
+
     # ---- named readings (engine/readout.py) ----------------------------
     def reading(self, f: int) -> "readout.Reading":
         return readout.reading(self, f)
@@ -266,29 +270,13 @@ class Batch:
 
     def advance(self, n_steps: int) -> None:
         """Advance every running fibre by up to ``n_steps`` steps (one kernel launch)."""
-        self._launch("advance", int(n_steps))
+        self._launch("advance", n_steps=int(n_steps))
 
-    def _launch(self, name: str, *scalars: int) -> None:
-        """Run kernel ``name`` of ``solver`` on this batch's arrays, by the backend ``runtime`` set up."""
-        from . import runtime
+    def _launch(self, name: str, **scalars) -> None:
+        """Run kernel ``name`` on this batch's arrays (handed over once per batch, then used in place)."""
+        from . import launch
 
-        rt = runtime.current() or runtime.init()
-        arrays = {**vars(self), "rec": self.curve_records, "out": self._energy_out}
-        if rt.backend == "aot":
-            if name not in self._bound:  # arrays are handed over once per batch, in place
-                from . import aot
-
-                self._bound[name] = aot.load().bind(name, arrays)
-            self._bound[name](*scalars)
-        else:
-            import inspect
-
-            from . import solver
-
-            kernel = getattr(solver, name)
-            params = list(inspect.signature(kernel).parameters)
-            names = params[:len(params) - len(scalars)]
-            kernel(*[arrays[a] for a in names], *scalars)
+        launch.run(name, {**vars(self), "rec": self.curve_records, "out": self._energy_out}, self._bound, **scalars)
 
     def run(self, chunk_steps: int = 20_000, progress: Callable[["Batch"], None] | None = None,
             on_pause: Callable[["Batch", int], None] | None = None) -> None:

@@ -14,6 +14,7 @@ from pydantic import Field
 
 from ..engine.state import Control
 from ..quantities import Force, Torque
+from ..units import display
 from .base import Loading, Outcome, Setup, TestKind
 
 # A beam's run: records 20 per period of its first mode, expected to rest within 20 periods
@@ -90,8 +91,8 @@ class Cantilever(Beam):
 
     def measured(self, records, prepared) -> dict:
         tip = records["tip"]
-        return {"tip_deflection_mm": float(tip[-1]) * 1e3 if len(tip) else None,
-                "theory_tip_deflection_mm": prepared.theory["tip_deflection_m"] * 1e3}
+        return {"tip_deflection_mm": display(float(tip[-1]), "length") if len(tip) else None,
+                "theory_tip_deflection_mm": display(prepared.theory["tip_deflection_m"], "length")}
 
     def result_rows(self, r) -> list:
         return [("tip deflection [mm]", r.extra["tip_deflection_mm"]),

@@ -18,8 +18,9 @@ from pydantic import Field
 
 from ..engine.state import Control, Watch
 from ..quantities import Length
+from ..units import display
 from .base import Loading, Outcome, Setup
-from .tensile import Tensile
+from .tensile import Tensile, affine_profile
 
 BRANCH_FIT = (0.2, 0.8)  # the part of a branch fitted for its slope, as fractions of the cycle's peak force
 
@@ -45,7 +46,9 @@ class Cyclic(Tensile):
         breaking = self.travel(setup)  # the monotone pull to the first break, as a tensile test's
         # the grip's whole travel: out to each level and back (to about zero force), then out to the break
         travel = 2.0 * sum(x for x in levels if x < breaking) + breaking
-        v_real, v_sim, speedup, expected_steps = self.pull(setup, breaking, travel)
+        # the speed-up of a tensile test whose whole pull were the shortest branch: each branch is
+        # at least as quasi-static as the paper's test
+        v_real, v_sim, speedup, expected_steps = self.pull(setup, min(levels[0], breaking), travel)
         record_every = max(1, expected_steps // scn.solver.record_points)
         max_steps = self.max_steps(setup, expected_steps)
         control = Control(dt=setup.timestep, damping=scn.solver.damping, max_steps=max_steps,
@@ -65,15 +68,18 @@ class Cyclic(Tensile):
         """At a level: unload (the grip turns round until the force falls below zero). At zero
         force: reload to the next level above the furthest extension so far, or, past the last,
         pull on to the break. (Read from the batch, so a resumed checkpoint carries on.)"""
-        v = prepared.plan.simulated_pull_velocity_m_per_s * prepared.specimen.axis
+        scn, axis = prepared.scenario, prepared.specimen.axis
+        v = prepared.plan.simulated_pull_velocity_m_per_s
         if batch.watch(f).quantity == "extension":
-            batch.set_grip_velocity(f, -v)
+            v = -v
             batch.set_watch(f, Watch("force", above=False, level=0.0, then="pause"))
         else:
             furthest = float(np.max(batch.records(f)["extension"]))
-            ahead = [x for x in prepared.scenario.test.cycle_extensions if x > furthest]
-            batch.set_grip_velocity(f, v)
+            ahead = [x for x in scn.test.cycle_extensions if x > furthest]
             batch.set_watch(f, Watch("extension", above=True, level=ahead[0], then="pause") if ahead else None)
+        batch.set_grip_velocity(f, v * axis)
+        if scn.solver.affine_start:  # turn the steady quasi-static velocity field round with the grip
+            batch.set_velocities(f, affine_profile(batch.balls(f).pos, axis, v, prepared.plan.strands))
         batch.resume(f)
 
     # ---- results -----------------------------------------------------
@@ -107,10 +113,11 @@ class Cyclic(Tensile):
             if len(y) > 1 and y[-1] <= 0.0 < y[-2]:  # the zero crossing, between the last two records
                 residual = float(x[-2] + (x[-1] - x[-2]) * y[-2] / (y[-2] - y[-1]))
             load, unload = self.slope(ext[up], force[up], peak), self.slope(x, y, peak)
-            out.append({"turn_extension_mm": float(ext[turn]) * 1e3, "turn_force_N": peak,
-                        "loading_slope_N_per_mm": load * 1e-3 if load is not None else None,
-                        "unloading_slope_N_per_mm": unload * 1e-3 if unload is not None else None,
-                        "residual_extension_mm": residual * 1e3 if residual is not None else None})
+            shown = lambda x, q: display(x, q) if x is not None else None  # noqa: E731
+            out.append({"turn_extension_mm": display(float(ext[turn]), "length"), "turn_force_N": peak,
+                        "loading_slope_N_per_mm": shown(load, "stiffness"),
+                        "unloading_slope_N_per_mm": shown(unload, "stiffness"),
+                        "residual_extension_mm": shown(residual, "length")})
         return out
 
     def outcome(self, batch, f: int, prepared, reading, records, curve) -> Outcome:
@@ -143,7 +150,7 @@ class Cyclic(Tensile):
 
     def plan_rows(self, p) -> list:
         return [*super().plan_rows(p)[:3], ("grip travel to the expected break, all cycles [mm]",
-                                            p.expected_extension_m * 1e3)]
+                                            display(p.expected_extension_m, "length"))]
 
     def summary_lines(self, r) -> list[str]:
         cycles = r.extra.get("cycles") or []

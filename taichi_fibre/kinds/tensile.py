@@ -19,7 +19,17 @@ from pydantic import Field
 
 from ..engine.state import Control, Watch
 from ..quantities import Number, Pressure, Velocity
+from ..units import display
 from .base import Loading, Outcome, Setup, TestKind, finite_or_none
+
+
+def affine_profile(pos: np.ndarray, axis: np.ndarray, v: float, k: int) -> np.ndarray:
+    """The steady velocity field of a fibre pulled quasi-statically at ``v`` along ``axis``:
+    v_i = v s_i / s_last, s the distance from the fixed end along the axis (the first ``k`` balls at rest)."""
+    s = (pos - pos[0]) @ axis
+    vel = np.outer(v * s / s[-1], axis)
+    vel[:k] = 0.0
+    return vel
 
 
 class Tensile(TestKind):
@@ -68,9 +78,7 @@ class Tensile(TestKind):
         spec.fix_translation[-k:] = True
         spec.velocity[-k:] = v_sim * spec.axis
         if solver.affine_start:
-            s = (spec.pos - spec.pos[0]) @ spec.axis
-            spec.vel0[:] = np.outer(v_sim * s / s[-1], spec.axis)
-            spec.vel0[:k] = 0.0
+            spec.vel0[:] = affine_profile(spec.pos, spec.axis, v_sim, k)
         return v_real, v_sim, speedup, expected_steps
 
     def max_steps(self, setup: Setup, expected_steps: int) -> int:
@@ -125,7 +133,7 @@ class Tensile(TestKind):
         status = "done" if reading.status == "done" else reading.status
         if scn.test.stop == "target_stress":
             elong = reading.crossing_extension_m
-            extra["target_stress_MPa"] = scn.test.target_stress * 1e-6
+            extra["target_stress_MPa"] = display(scn.test.target_stress, "pressure")
             if status == "done" and not elong > 0.0:
                 status = "broken_before_target"
         rise = records["step"] <= reading.peak_step  # the curve up to the maximum force
@@ -138,7 +146,7 @@ class Tensile(TestKind):
         peak = reading.peak_force_N or 0.0
         imbalance = abs(peak - reading.reaction_at_peak_N) / peak if peak > 0 else None
         if scn.fibre.strands == 1 and scn.fibre.crimp is None and not scn.bond.weibull_modulus:
-            extra["theory_elongation_mm"] = prepared.theory["elongation_m"] * 1e3  # holds for a straight uniform chain
+            extra["theory_elongation_mm"] = display(prepared.theory["elongation_m"], "length")  # a straight uniform chain
         return Outcome(status=status, elongation_m=float(elong), modulus_Pa=modulus,
                        imbalance=finite_or_none(imbalance) if imbalance is not None else None, extra=extra)
 
@@ -197,10 +205,10 @@ class Tensile(TestKind):
 
     def plan_rows(self, p) -> list:
         return [
-            ("pull velocity [mm/min]", p.pull_velocity_m_per_s * 6e4),
+            ("pull velocity [mm/min]", display(p.pull_velocity_m_per_s, "velocity")),
             ("quasi-static speed-up", p.speedup),
             ("simulated pull velocity [m/s]", p.simulated_pull_velocity_m_per_s),
-            ("expected extension at the end [mm]", p.expected_extension_m * 1e3),
+            ("expected extension at the end [mm]", display(p.expected_extension_m, "length")),
         ]
 
     def summary_lines(self, r) -> list[str]:

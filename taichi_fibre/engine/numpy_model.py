@@ -3,13 +3,25 @@
 An independent second implementation of the engine's step (parallel bonds,
 ball contacts, local damping, central differences) used by the benchmarks
 as a baseline and by tests/test_numpy_reference.py as a cross-check of the
-Taichi kernels. Arrays are (F, n, 3) for balls and (F, m, 3) for pairs.
+Taichi kernels. Arrays are (F, n, 3) for balls and (F, m, 3) for pairs. It
+reads a batch's arrays as they lie, so it lives in the engine beside them.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from taichi_fibre.engine import layout as L
+from . import layout as L
+
+_SIGMA_C, _TAU_C = L.N_BOND_SHARED + L.SG_TENSION, L.N_BOND_SHARED + L.SG_SHEAR  # strengths after the shared columns
+
+
+def _loads(batch) -> tuple[np.ndarray, np.ndarray]:
+    """Per ball: the mask of prescribed degrees of freedom (N,) and the loads (N, N_EXT, 3)."""
+    bc = np.zeros(len(batch.ball_load), dtype=np.int32)
+    ext = np.zeros((len(batch.ball_load), L.N_EXT, 3))
+    has = batch.ball_load >= 0
+    bc[has], ext[has] = batch.load_bc[batch.ball_load[has]], batch.load_ext[batch.ball_load[has]]
+    return bc, ext
 
 
 def _rows_dot(a, b):
@@ -33,23 +45,33 @@ class NumpyChains:
         self.shape = (nf, nb)
         r = lambda a: a.reshape(nf, -1, *a.shape[1:]).copy()  # noqa: E731
         self.pos, self.vel, self.spin = r(batch.pos), r(batch.vel), r(batch.spin)
-        bc, ext = batch.loads()
-        self.prop, self.bc, self.ext = r(batch.ball_props()), r(bc), r(ext)
+        bc, ext = _loads(batch)
+        self.prop, self.bc, self.ext = r(batch.ball_table[batch.ball_type]), r(bc), r(ext)
         ball0 = batch.fi[0, L.FI_BALL0]
         self.bonds = batch.bond_balls[: int(batch.fi[0, L.FI_NBOND])] - ball0
-        self.bprop = r(batch.bond_props())
+        self.bprop = r(np.concatenate([batch.bond_table[batch.bond_type], batch.bond_strength], axis=1))
         self.bvec, self.bscal, self.broken = r(batch.bond_vec), r(batch.bond_scal), r(batch.bond_broken)
         # every contact candidate in one list: the bonded pairs the engine keeps with their bonds, then the rest
         on_bond = batch.bond_contact[: int(batch.fi[0, L.FI_NBOND])] >= 0
         self.cons = np.concatenate([self.bonds[on_bond], batch.con_balls[: int(batch.fi[0, L.FI_NCON])] - ball0])
         bonded = batch.bond_contact >= 0
-        cvec = np.zeros((len(batch.bond_balls), L.N_CONTACT_VEC, 3))
+        cvec = np.zeros((len(batch.bond_balls), L.N_CV, 3))
         cvec[:, L.CV_SHEAR], cvec[:, L.CV_NORMAL] = batch.bond_cshear, batch.bond_vec[:, L.BV_NORMAL]
         self.cprop = np.concatenate([r(batch.con_table[batch.bond_contact[bonded]]),
                                      r(batch.con_table[batch.con_type])], axis=1)
         self.cvec = np.concatenate([r(cvec[bonded]), r(batch.con_vec)], axis=1)
         self.dt = batch.ff[:, L.FF_DT][:, None]
         self.alpha = batch.ff[:, L.FF_DAMPING][:, None, None]
+
+    @property
+    def shear_force(self) -> np.ndarray:
+        """(F, m, 3) the bonds' stored shear forces [N]."""
+        return self.bvec[:, :, L.BV_SHEAR]
+
+    @property
+    def bending_moment(self) -> np.ndarray:
+        """(F, m, 3) the bonds' stored bending moments [N m]."""
+        return self.bvec[:, :, L.BV_BENDING]
 
     def _pair(self, ia, ib):
         """Geometry and relative motion of ball pairs: centres, normal, distance, contact point,
@@ -88,7 +110,7 @@ class NumpyChains:
         sigma = fn / p[..., L.BD_AREA] + np.linalg.norm(mb, axis=-1) * p[..., L.BD_RADIUS] / p[..., L.BD_INERTIA]
         tau = np.linalg.norm(fs, axis=-1) / p[..., L.BD_AREA] + np.abs(mt) * p[..., L.BD_RADIUS] / p[..., L.BD_POLAR]
         intact = self.broken == 0
-        breaks = intact & ((sigma >= p[..., L.BD_SIGMA_C]) | (tau >= p[..., L.BD_TAU_C]))
+        breaks = intact & ((sigma >= p[..., _SIGMA_C]) | (tau >= p[..., _TAU_C]))
         live = intact[..., None]
         f_b = np.where(live, -fn[..., None] * n + fs, 0.0)
         m_b = np.where(live, mt[..., None] * n + mb, 0.0)

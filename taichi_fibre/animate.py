@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import FibreError
+from .units import display
 
 
 @dataclass
@@ -58,13 +59,13 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
     def plane(p):
         u = frames.pos0 @ axis + magnify * ((p - frames.pos0) @ axis)
         v = frames.pos0 @ t1 + magnify * ((p - frames.pos0) @ t1)
-        return np.column_stack([u, v]) * 1e3
+        return display(np.column_stack([u, v]), "length")
 
     fig, ax = plt.subplots(figsize=(7.0, 2.8))
     first = plane(frames.positions[0])
     lines = LineCollection(first[frames.pairs], cmap="viridis", linewidths=4)
     top = np.nanmax([np.nanmax(s) if np.isfinite(s).any() else 0.0 for s in frames.stress])
-    lines.set_clim(0.0, max(top, 1e-9 * strength) * 1e-6)
+    lines.set_clim(0.0, display(max(top, 1e-9 * strength), "pressure"))
     ax.add_collection(lines)
     dots, = ax.plot(first[:, 0], first[:, 1], "o", ms=1.2, color="0.2")
     span = np.concatenate([plane(p) for p in (frames.positions[0], frames.positions[-1])])
@@ -80,9 +81,9 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
     def draw(k):
         p = plane(frames.positions[k])
         lines.set_segments(p[frames.pairs])
-        lines.set_array(frames.stress[k] * 1e-6)
+        lines.set_array(display(frames.stress[k], "pressure"))
         dots.set_data(p[:, 0], p[:, 1])
-        title.set_text(f"t = {frames.time[k] * 1e6:.2f} us (simulated), force {frames.force[k]:.3g} N")
+        title.set_text(f"t = {display(frames.time[k], 'short_time'):.2f} us (simulated), force {frames.force[k]:.3g} N")
         return lines, dots, title
 
     anim = animation.FuncAnimation(fig, draw, frames=len(frames.positions), blit=False)

@@ -23,6 +23,8 @@ import numpy as np
 
 from . import units
 from .errors import FibreError
+from . import specimen
+from .units import display, from_display
 
 DENSITY = 1480.0  # kg/m^3, hemp fibre particle density used in Eq. 1 (Lilholt and Lawther 2000)
 PROPERTIES = ["fineness_tex", "diameter_mm", "max_load_N", "max_stress_MPa", "specific_stress_cN_per_tex",
@@ -81,7 +83,7 @@ def fineness_tex(mass_kg: float, length_m: float) -> float:
 
 def diameter_from_fineness(tex: float, density: float = DENSITY) -> float:
     """Paper Eq. 1: d = sqrt(4 f / (pi rho)) [m], f in kg/m (1 tex = 1e-6 kg/m)."""
-    return math.sqrt(4.0 * tex * 1e-6 / (math.pi * density))
+    return math.sqrt(tex * 1e-6 / density / specimen.fibre_area(1.0))
 
 
 # ------------------------------------------------------------------ reading curves
@@ -411,7 +413,7 @@ def read_curve(path: Path, fmt: CurveFormat | None = None, gauge_length_m: float
         if gauge_length_m is None:
             raise CurveError(f"{path}: column {label!r} is a strain; a gauge length is needed to convert it to extension")
         ext = ext * STRAIN_UNITS[ext_unit] * gauge_length_m
-        notes.append(f"extension = {label!r} x gauge length {gauge_length_m * 1e3:.6g} mm")
+        notes.append(f"extension = {label!r} x gauge length {display(gauge_length_m, 'length'):.6g} mm")
     else:
         ext = ext * EXTENSION_UNITS[ext_unit]
     if len(ext) < 5:
@@ -422,8 +424,8 @@ def read_curve(path: Path, fmt: CurveFormat | None = None, gauge_length_m: float
         raise CurveError(f"{path}: negative loads down to {load.min():.4g} N (more than 5 % of the maximum)")
     i_max = int(np.argmax(load))
     if not ext[i_max] > ext[0]:
-        raise CurveError(f"{path}: the extension does not grow up to the maximum load ({ext[0] * 1e3:.4g} -> "
-                         f"{ext[i_max] * 1e3:.4g} mm): a compression sign convention or a reversed column? "
+        raise CurveError(f"{path}: the extension does not grow up to the maximum load ({display(ext[0], 'length'):.4g} -> "
+                         f"{display(ext[i_max], 'length'):.4g} mm): a compression sign convention or a reversed column? "
                          f"(see --extension-column)")
     if not (np.isfinite(ext).all() and np.isfinite(load).all()) or np.ptp(ext) > 1e3 or load.max() > 1e9:
         raise CurveError(f"{path}: extension or load out of any tester's range (extension span "
@@ -511,7 +513,7 @@ def classify(extension: np.ndarray, load: np.ndarray) -> str:
 def properties(sample: Sample, curve: Curve, density: float = DENSITY) -> Measured:
     tex = fineness_tex(sample.mass_kg, sample.length_m)
     d = diameter_from_fineness(tex, density)
-    area = math.pi * d**2 / 4.0
+    area = specimen.fibre_area(d)
     ext, load = curve.extension_m, curve.load_N
     i_max = int(np.argmax(load))
     f_max, e_max = float(load[i_max]), float(ext[i_max])
@@ -519,12 +521,12 @@ def properties(sample: Sample, curve: Curve, density: float = DENSITY) -> Measur
     strain = ext / sample.gauge_length_m
     slope = initial_slope(strain, load, load)  # N per unit strain
     return Measured(
-        id=sample.id, group=sample.group, fineness_tex=tex, diameter_mm=d * 1e3, max_load_N=f_max,
-        max_stress_MPa=f_max / area * 1e-6, specific_stress_cN_per_tex=f_max * 100.0 / tex,
-        max_strain_percent=e_max / sample.gauge_length_m * 100.0, elongation_mm=e_max * 1e3,
-        work_of_rupture_mJ=work * 1e3,
-        modulus_cN_per_tex=slope * 100.0 / tex if slope is not None else None,
-        modulus_GPa=slope / area * 1e-9 if slope is not None else None,
+        id=sample.id, group=sample.group, fineness_tex=tex, diameter_mm=display(d, "length"), max_load_N=f_max,
+        max_stress_MPa=display(f_max / area, "pressure"), specific_stress_cN_per_tex=display(f_max, "force_per_tex") / tex,
+        max_strain_percent=display(e_max / sample.gauge_length_m, "strain"), elongation_mm=display(e_max, "length"),
+        work_of_rupture_mJ=display(work, "energy"),
+        modulus_cN_per_tex=display(slope, "force_per_tex") / tex if slope is not None else None,
+        modulus_GPa=display(slope / area, "modulus") if slope is not None else None,
         curve_type=classify(ext, load), notes=sample.notes,
     )
 
@@ -905,7 +907,8 @@ def targets_from_summary(summary: dict, group: str, source: str) -> dict[str, fl
     for p in ("max_stress_MPa", "elongation_mm"):
         if not isinstance(g.get(p), dict) or g[p].get("mean") is None:
             raise FibreError(f"{source}: groups.{group}.{p}: no measured mean")
-    return {"max_stress": g["max_stress_MPa"]["mean"] * 1e6, "elongation": g["elongation_mm"]["mean"] * 1e-3}
+    return {"max_stress": from_display(g["max_stress_MPa"]["mean"], "pressure"),
+            "elongation": from_display(g["elongation_mm"]["mean"], "length")}
 
 
 def population_targets(summary: dict, group: str, source: str) -> dict[str, dict[str, float]]:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 from . import style
+from .units import display, from_display
 
 FORMAT = "png"  # png, svg or pdf: set once by the caller (the CLI's --plot-format)
 
@@ -202,7 +203,7 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
     ax = fig.subplots()
     ys = []
     for i, m in enumerate((measured or {}).values()):
-        ax.plot(m.extension_m * 1e3, m.load_N, lw=0.7, color=style.MEASURED, zorder=1,
+        ax.plot(display(m.extension_m, "length"), m.load_N, lw=0.7, color=style.MEASURED, zorder=1,
                 label=f"measured curves ({len(measured)})" if i == 0 else None)
         ys.append(np.nanmax(m.load_N) if len(m.load_N) else 0.0)
     y = c.stress_MPa if stress else c.force_N
@@ -234,7 +235,7 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
         sec.set_ylabel(style.label("force_N" if stress else "stress_MPa"))
     length = result.length_mm
     if length:
-        top_ax = ax.secondary_xaxis("top", functions=(lambda e: e / length * 100.0, lambda s: s * length / 100.0))
+        top_ax = ax.secondary_xaxis("top", functions=(lambda e: display(e / length, "strain"), lambda s: from_display(s, "strain") * length))
         top_ax.set_xlabel(f"strain over the fibre length {style.number(length)} mm [%]")
     if result.max_force_N is not None:  # an unfinished test (status max_steps) claims no maximum
         peak = result.max_stress_MPa if stress else result.max_force_N
@@ -274,12 +275,12 @@ def table3_figure(fibre: str, series: dict[str, list[float]]):
 
     t3 = sadek2014()["table3_calibration"][fibre]
     e_m = t3["measured_elongation_mm"]
-    x = np.asarray(series["x"], float) * 1e-9
+    x = display(np.asarray(series["x"], float), "modulus")
     ours = np.asarray(series["ours"], float)
     paper = np.asarray(series["paper"], float)
     re_ours = np.array([relative_error(e_m, v) for v in ours])
     re_paper = np.array([row[2] for row in t3["rows"]], float)
-    sel_paper = t3["selected_E_bar_Pa"] * 1e-9
+    sel_paper = display(t3["selected_E_bar_Pa"], "modulus")
     sel_ours = float(x[int(np.argmin(re_ours))])
 
     fig = _new("tall")
@@ -319,11 +320,11 @@ def fig8a_figure(series: dict[str, list[float]]):
     x = np.asarray(series["x"], float)
     e = np.asarray(series["ours"], float)
     slope, intercept, r2 = series["fit"]
-    strain = float(np.mean(e / x * 100.0))
+    strain = float(np.mean(display(e / x, "strain")))
     fig = _new("single")
     ax = fig.subplots()
     xs = np.linspace(0.0, x.max() * 1.05, 50)
-    ax.plot(xs, ls_["mean_strain_percent"] / 100.0 * xs, "--", color=style.PAPER, lw=0.9,
+    ax.plot(xs, from_display(ls_["mean_strain_percent"], "strain") * xs, "--", color=style.PAPER, lw=0.9,
             label=f"{style.PAPER_NAME}: mean strain {ls_['mean_strain_percent']:g} % (elongation = strain × l)")
     lo, hi = ls_["elongation_range_mm"]
     ax.plot([x.min(), x.max()], [lo, hi], "s", color=style.PAPER, mfc="white", ms=7,
@@ -355,7 +356,7 @@ def fig8b_figure(series: dict[str, list[float]]):
     slope, intercept, r2 = series["fit"]
     fig = _new("single")
     ax = fig.subplots()
-    expected = strain / 100.0 * ds["length_mm"]
+    expected = from_display(strain, "strain") * ds["length_mm"]
     ax.axhline(expected, color=style.PAPER, ls="--", lw=0.9,
                label=f"{style.PAPER_NAME}: {ds['finding']}; its Figure 8a mean strain {strain:g} % "
                      f"× l = {expected:.3f} mm")
@@ -389,10 +390,10 @@ def calibration_figure(cal, name: str):
     pname, punit, factor = style.parameter(p)
     rows = sorted(cal.rows, key=lambda r: r.values[p])
     x = np.array([r.values[p] * factor for r in rows])
-    e = np.array([r.simulated_elongation_m * 1e3 for r in rows])
+    e = display(np.array([r.simulated_elongation_m for r in rows]), "length")
     re = np.array([r.relative_error_percent for r in rows])
-    e_m = cal.measured_elongation_m * 1e3
-    bx, be = cal.best.values[p] * factor, cal.best.simulated_elongation_m * 1e3
+    e_m = display(cal.measured_elongation_m, "length")
+    bx, be = cal.best.values[p] * factor, display(cal.best.simulated_elongation_m, "length")
 
     fig = _new("tall")
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[3, 2])
@@ -417,7 +418,7 @@ def calibration_figure(cal, name: str):
     bottom.set_ylabel("relative error RE\n(Eq. 4) [%]")
     bottom.set_xlabel(style.with_unit(pname, punit))
     top.set_title(f"{name}: {cal.mode} calibration of {pname}\n"
-                  f"at the measured maximum stress {style.number(cal.measured_max_stress_Pa * 1e-6)} MPa")
+                  f"at the measured maximum stress {style.number(display(cal.measured_max_stress_Pa, 'pressure'))} MPa")
     _legend_below(fig, [top, bottom], ncols=1)
     return fig
 
@@ -431,12 +432,12 @@ def _calibration_two(cal, name: str):
     rows = cal.rows
     xm = np.array([r.values[pm] * fm for r in rows])
     xs = np.array([r.values[ps] * fs for r in rows])
-    e = np.array([r.simulated_elongation_m * 1e3 for r in rows])
-    s = np.array([r.simulated_max_stress_Pa * 1e-6 for r in rows])
+    e = display(np.array([r.simulated_elongation_m for r in rows]), "length")
+    s = display(np.array([r.simulated_max_stress_Pa for r in rows]), "pressure")
     score = np.array([max(r.relative_error_percent, r.stress_error_percent or 0.0) for r in rows])
     b = cal.best
     bm, bs = b.values[pm] * fm, b.values[ps] * fs
-    e_m, s_m = cal.measured_elongation_m * 1e3, cal.measured_max_stress_Pa * 1e-6
+    e_m, s_m = display(cal.measured_elongation_m, "length"), display(cal.measured_max_stress_Pa, "pressure")
 
     fig = _new("row3")
     a, b1, b2 = fig.subplots(1, 3)
@@ -459,8 +460,8 @@ def _calibration_two(cal, name: str):
     b2.set_title("(c) maximum stress")
     chosen = (f"chosen: {style.quantity_text(bm, um, 4)}, {style.quantity_text(bs, us, 4)} "
               f"(RE {b.relative_error_percent:.2g} % on elongation, {b.stress_error_percent or 0.0:.2g} % on stress)")
-    for ax_, (u, v) in ((a, (bm, bs)), (b1, (bm, b.simulated_elongation_m * 1e3)),
-                        (b2, (bs, b.simulated_max_stress_Pa * 1e-6))):
+    for ax_, (u, v) in ((a, (bm, bs)), (b1, (bm, display(b.simulated_elongation_m, "length"))),
+                        (b2, (bs, display(b.simulated_max_stress_Pa, "pressure")))):
         ax_.plot([u], [v], "*", color=style.CHOSEN, ms=13, zorder=5, label=chosen if ax_ is a else None)
     from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 
@@ -632,7 +633,7 @@ def weibull_figure(pop):
         return 100.0 * (1.0 - np.exp(-np.exp(np.clip(y, -50, 5))))
 
     def from_f(f):
-        f = np.clip(np.asarray(f, float) / 100.0, 1e-12, 1 - 1e-12)
+        f = np.clip(from_display(np.asarray(f, float), "percent"), 1e-12, 1 - 1e-12)
         return np.log(-np.log(1.0 - f))
 
     right = ax.secondary_yaxis("right", functions=(to_f, from_f))
@@ -736,7 +737,7 @@ def measured_curves_figure(m):
         g = groups.get(sid, "?")
         first = g not in colours
         colour = colours.setdefault(g, f"C{len(colours)}")
-        x, y = c.extension_m * 1e3, c.load_N
+        x, y = display(c.extension_m, "length"), c.load_N
         ax.plot(x, y, lw=0.8, color=colour, alpha=0.8, label=f"{g}: curves" if first else None)
         if len(y):
             i = int(np.nanargmax(y))

@@ -7,6 +7,8 @@ from typing import Any
 
 import yaml
 
+from .units import from_display
+
 
 @lru_cache(maxsize=1)
 def sadek2014() -> dict[str, Any]:
@@ -39,5 +41,6 @@ def paper_inputs(fibre: str) -> dict[str, Any]:
 def measured(fibre: str) -> dict[str, float]:
     """Table 1 means in SI: max_stress [Pa], elongation [m], max_load [N], diameter [m]."""
     t1 = sadek2014()["table1_measured"][fibre]
-    return {"max_stress": t1["max_stress_MPa"]["mean"] * 1e6, "elongation": t1["elongation_mm"]["mean"] * 1e-3,
-            "max_load": t1["max_load_N"]["mean"], "diameter": t1["diameter_mm"]["mean"] * 1e-3}
+    return {"max_stress": from_display(t1["max_stress_MPa"]["mean"], "pressure"),
+            "elongation": from_display(t1["elongation_mm"]["mean"], "length"),
+            "max_load": t1["max_load_N"]["mean"], "diameter": from_display(t1["diameter_mm"]["mean"], "length")}

@@ -8,12 +8,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .units import display
 
 # Outcomes that are no result, beside the kernel's: what each means, for messages.
 UNFINISHED = {
@@ -196,9 +197,9 @@ def calibration_summary(cal) -> str:
     return "\n".join([
         f"Calibration ({cal.mode}{rounds}, {len(cal.rows)} runs): " + "; ".join(value(p, v) for p, v in cal.calibrated.items()),
         f"  relative error (Eq. 4) {_g(best.relative_error_percent, 3)} % on the elongation{stress}{tolerance}",
-        f"  measured: elongation {_g(cal.measured_elongation_m * 1e3)} mm, maximum stress "
-        f"{_g(cal.measured_max_stress_Pa * 1e-6)} MPa; simulated: {_g(best.simulated_elongation_m * 1e3)} mm, "
-        f"{_g(best.simulated_max_stress_Pa * 1e-6)} MPa",
+        f"  measured: elongation {_g(display(cal.measured_elongation_m, 'length'))} mm, maximum stress "
+        f"{_g(display(cal.measured_max_stress_Pa, 'pressure'))} MPa; simulated: "
+        f"{_g(display(best.simulated_elongation_m, 'length'))} mm, {_g(display(best.simulated_max_stress_Pa, 'pressure'))} MPa",
         "  .rows: every candidate; .best: the chosen one"])
 
 
@@ -218,8 +219,6 @@ def extract(batch, f: int, prepared, wall_time: float) -> Result:
     ``prepared``: the runner's Prepared of this fibre (scenario, plan, theory).
     """
     from .specimen import fibre_area
-    from .units import display
-
     scn, plan = prepared.scenario, prepared.plan
     rd = batch.reading(f)
     rec = batch.records(f)

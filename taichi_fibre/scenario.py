@@ -23,6 +23,7 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationE
                       field_validator, model_validator)
 
 from . import units
+from .units import display
 from .errors import ScenarioError
 
 
@@ -110,7 +111,7 @@ class Fibre(_Strict):
         if not d > 0:
             raise ValueError(f"must be positive, got {d}")
         if length is not None and d >= length:
-            raise ValueError(f"diameter ({d * 1e3:g} mm) must be smaller than length ({length * 1e3:g} mm)")
+            raise ValueError(f"diameter ({display(d, 'length'):g} mm) must be smaller than length ({display(length, 'length'):g} mm)")
         return diameter
 
     @field_validator("crimp")
@@ -118,11 +119,11 @@ class Fibre(_Strict):
     def _sampled_crimp(cls, crimp, info: ValidationInfo):
         length = info.data.get("length")
         if crimp is not None and crimp.amplitude > crimp.wavelength:
-            raise ValueError(f"the amplitude ({crimp.amplitude * 1e3:g} mm) must not exceed the wavelength "
-                             f"({crimp.wavelength * 1e3:g} mm)")
+            raise ValueError(f"the amplitude ({display(crimp.amplitude, 'length'):g} mm) must not exceed the wavelength "
+                             f"({display(crimp.wavelength, 'length'):g} mm)")
         if crimp is not None and length is not None and crimp.wavelength < length / 1000:
-            raise ValueError(f"the wavelength ({crimp.wavelength * 1e3:g} mm) must be at least a thousandth "
-                             f"of the length ({length * 1e3:g} mm)")
+            raise ValueError(f"the wavelength ({display(crimp.wavelength, 'length'):g} mm) must be at least a thousandth "
+                             f"of the length ({display(length, 'length'):g} mm)")
         return crimp
 
     @field_validator("direction")

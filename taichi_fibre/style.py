@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Iterable
 
+from .units import display
+
 DPI = 120          # figures written by the commands; docs/figures/make.py uses 100
 FONT_SIZE = 9      # [pt]
 
@@ -191,7 +193,7 @@ def spread_percent(values: Iterable[float]) -> float | None:
     mean = sum(v) / len(v)
     if mean == 0:
         return None
-    return (max(v) - min(v)) / abs(mean) * 100.0
+    return display((max(v) - min(v)) / abs(mean), "percent")
 
 
 def flat_limits(values: Iterable[float]) -> tuple[float, float] | None:

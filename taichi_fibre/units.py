@@ -30,30 +30,39 @@ KINDS: dict[str, tuple[str, str]] = {
 }
 
 # The one table of display units: the unit each quantity is shown and written in (results,
-# tables, figures; the hint for a number without a unit), as (unit, a, b): shown = SI * a / b.
-# (a and b keep each conversion the single rounding it always was: mm = m * 1e3, cN/tex = .. / 1e4.)
-SHOWN: dict[str, tuple[str, float, float]] = {
-    "length": ("mm", 1e3, 1.0),
-    "velocity": ("mm/min", 6e4, 1.0),
-    "pressure": ("MPa", 1e-6, 1.0),
-    "density": ("kg/m^3", 1.0, 1.0),
-    "force": ("N", 1.0, 1.0),
-    "torque": ("N m", 1.0, 1.0),
-    "time": ("s", 1.0, 1.0),
-    "mass": ("mg", 1e6, 1.0),
-    "strain": ("%", 100.0, 1.0),
-    "energy": ("mJ", 1e3, 1.0),
-    "modulus": ("GPa", 1e-9, 1.0),
-    "specific_modulus": ("cN/tex", 1.0, 1e4),  # (Pa) / (kg/m^3) = N m/kg; 1 cN/tex = 1e4 N m/kg
-    "stiffness": ("N/mm", 1e-3, 1.0),
+# tables, figures; the hint for a number without a unit), as (unit, a, b, c):
+# shown = SI * a / b, and back, SI = shown * c. (The factors keep each conversion the single
+# rounding it always was: mm = m * 1e3 and m = mm * 1e-3, cN/tex = (N m/kg) / 1e4.)
+SHOWN: dict[str, tuple[str, float, float, float]] = {
+    "length": ("mm", 1e3, 1.0, 1e-3),
+    "velocity": ("mm/min", 6e4, 1.0, 1.0 / 6e4),
+    "pressure": ("MPa", 1e-6, 1.0, 1e6),
+    "density": ("kg/m^3", 1.0, 1.0, 1.0),
+    "force": ("N", 1.0, 1.0, 1.0),
+    "torque": ("N m", 1.0, 1.0, 1.0),
+    "time": ("s", 1.0, 1.0, 1.0),
+    "mass": ("mg", 1e6, 1.0, 1e-6),
+    "strain": ("%", 100.0, 1.0, 1e-2),
+    "percent": ("%", 100.0, 1.0, 1e-2),     # any other ratio as a percentage
+    "energy": ("mJ", 1e3, 1.0, 1e-3),
+    "modulus": ("GPa", 1e-9, 1.0, 1e9),
+    "specific_modulus": ("cN/tex", 1.0, 1e4, 1e4),  # Pa / (kg/m^3) = N m/kg; 1 cN/tex = 1e4 N m/kg
+    "force_per_tex": ("cN/tex", 100.0, 1.0, 1e-2),  # N/tex as cN/tex
+    "stiffness": ("N/mm", 1e-3, 1.0, 1e3),
+    "short_time": ("us", 1e6, 1.0, 1e-6),
 }
 DISPLAY: dict[str, str] = {k: v[0] for k, v in SHOWN.items() if k in KINDS}  # the hint for a number without a unit
 
 
 def display(value, quantity: str):
     """An SI value (a float or an array) in its display unit, ``SHOWN[quantity]``."""
-    _, a, b = SHOWN[quantity]
+    _, a, b, _ = SHOWN[quantity]
     return value * a / b
+
+
+def from_display(value, quantity: str):
+    """A value in its display unit (``SHOWN[quantity]``, e.g. a reference table's mm) back in SI."""
+    return value * SHOWN[quantity][3]
 
 
 def shown_unit(quantity: str) -> str:

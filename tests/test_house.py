@@ -187,6 +187,13 @@ def test_the_fibre_area_has_one_home(monkeypatch):
     assert after.max_stress_MPa == pytest.approx(100.0, rel=1e-2) and before.max_stress_MPa == pytest.approx(100.0, rel=1e-2)
     assert after.max_force_N == pytest.approx(2 * before.max_force_N, rel=1e-2)
     assert after.modulus_GPa == pytest.approx(before.modulus_GPa / 2, rel=1e-6)
+    # and the lab side: a sample's diameter from its fineness (paper Eq. 1) and its stress
+    from taichi_fibre import measure
+
+    tex = 0.3
+    d_before = measure.diameter_from_fineness(tex)
+    monkeypatch.setattr(specimen, "fibre_area", real)
+    assert d_before == pytest.approx(measure.diameter_from_fineness(tex) / math.sqrt(2))
 
 
 def test_display_units_have_one_home(monkeypatch):
@@ -195,8 +202,8 @@ def test_display_units_have_one_home(monkeypatch):
 
     scn = scenario(fibre={"length": "3 mm"})
     before = _run(scn)
-    unit, a, b = units.SHOWN["length"]
-    monkeypatch.setitem(units.SHOWN, "length", (unit, 2 * a, b))
+    unit, a, b, c = units.SHOWN["length"]
+    monkeypatch.setitem(units.SHOWN, "length", (unit, 2 * a, b, c / 2))
     after = _run(scn)
     for key in ("length_mm", "gauge_length_mm", "diameter_mm", "elongation_mm", "extension_at_break_mm",
                 "theory_elongation_mm"):

@@ -10,7 +10,8 @@ The public API (imported lazily, so ``import taichi_fibre`` is cheap)::
 Also: ``tf.init`` (the one Taichi init; ``run`` calls it with the defaults
 when needed), ``tf.scenario_from_dict``, ``tf.grid_calibration``,
 ``tf.solve_calibration``, ``tf.run_sweep``, ``tf.run_population``,
-``tf.reproduce`` and ``tf.measure``.
+``tf.reproduce`` and ``tf.measure``; the types ``tf.Scenario``, ``tf.Result``
+and ``tf.Curve``.
 """
 
 __version__ = "0.1.0"

@@ -41,6 +41,8 @@ def _row(label: dict[str, Any], paper: float | None, ours: float) -> dict[str, A
 
 
 def reproduce(progress=None) -> Reproduction:
+    """The paper's results from the physics: Table 3 calibration, the length and diameter sweeps,
+    each beside the paper's values (``progress(batch)`` between kernel launches)."""
     from .runner import run_batch
 
     ref = reference.sadek2014()

@@ -236,6 +236,8 @@ class Calibrate(_Strict):
 
 
 class Scenario(_Strict):
+    """A validated scenario: the fibre, its materials, the test and the solver settings (SI inside)."""
+
     name: str = Field(max_length=200, description="a file-name-safe slug: results/<name>/")
     description: str = ""
     seed: Integer = Field(0, ge=0, le=MAX_SEED)

@@ -17,7 +17,18 @@ def test_readme_python_example_runs():
 
 
 def test_lazy_api_names():
+    """Each public name resolves to the object its module defines (a wrong mapping fails), is
+    documented in the package docstring, and an unknown name is an AttributeError."""
+    import importlib
+
+    import pytest
+
     import taichi_fibre as tf
 
-    for name in tf.__all__:
-        assert getattr(tf, name) is not None
+    for name, (module, attr) in tf._API.items():
+        obj = getattr(tf, name)
+        assert obj is getattr(importlib.import_module(module), attr), name
+        assert callable(obj) and obj.__doc__, name
+        assert f"tf.{name}" in tf.__doc__, f"tf.{name} is not in the package docstring"
+    with pytest.raises(AttributeError):
+        tf.no_such_function  # noqa: B018

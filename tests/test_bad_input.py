@@ -199,8 +199,12 @@ def test_missing_file(tmp_path):
     assert "file not found" in r.stderr
 
 
-def test_corpus_is_large():
-    assert len(CASES) >= 40
+def test_every_case_is_distinct():
+    """A repeated id hides a case in the report, a repeated document tests nothing new."""
+    ids = [c[0] for c in CASES]
+    docs = [repr(c[1]) for c in CASES]
+    assert len(set(ids)) == len(ids), sorted(i for i in ids if ids.count(i) > 1)
+    assert len(set(docs)) == len(docs), sorted(i for i, d in zip(ids, docs) if docs.count(d) > 1)
 
 
 @pytest.mark.parametrize("args,expected", [

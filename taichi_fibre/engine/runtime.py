@@ -57,7 +57,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         raise BackendError(f"precision {precision!r} is not supported; the engine is f64 only")
     if backend not in BACKENDS:
         raise BackendError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
-    if backend == "aot" and (arch != "cpu" or threads is not None):
+    if backend == "aot" and not _aot_runs(arch, threads):
         raise BackendError("the AOT backend runs on the CPU with all cores only (no arch other than cpu, no thread cap)")
     if _uses_aot(arch, threads, backend):
         from . import aot
@@ -155,11 +155,16 @@ def _last_log_line(text: str) -> str:
     return lines[-1].rstrip(".") if lines else ""
 
 
+def _aot_runs(arch: str, threads: int | None) -> bool:
+    """The one rule of where the AOT module runs: the CPU with all cores (the C API cannot cap threads)."""
+    return arch == "cpu" and threads is None
+
+
 def _uses_aot(arch: str, threads: int | None, backend: str) -> bool:
     import platform
 
     x64 = platform.machine().lower() in ("x86_64", "amd64")
-    return backend == "aot" or (backend == "auto" and arch == "cpu" and threads is None and x64)
+    return backend == "aot" or (backend == "auto" and _aot_runs(arch, threads) and x64)
 
 
 def preload(arch: str = "cpu", threads: int | None = None, backend: str = "auto") -> None:

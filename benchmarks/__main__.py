@@ -130,7 +130,7 @@ def main() -> None:
     p = prepare_all([scn])[0]
     b = build_batch([p] * 100)
     per_fibre = sum(a.nbytes for a in vars(b).values() if hasattr(a, "nbytes")) / 100
-    curve = b.records.nbytes / 100
+    curve = b.curve_records.nbytes / 100
     report["memory"] = {"bytes_per_fibre": per_fibre, "of_which_curve_records": curve,
                         "estimate_100000_fibres_GiB": per_fibre * 1e5 / 2**30}
 

@@ -6,7 +6,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import SCENARIOS
 
 runner = CliRunner()
@@ -175,7 +175,7 @@ def test_missing_backend_is_refused_not_replaced(tmp_path):
 def test_entry_point_preloads_kernels_only_for_engine_commands_on_all_cpu_cores(argv, expected, monkeypatch):
     import inspect
 
-    import cli
+    import taichi_fibre_cli as cli
     from taichi_fibre.engine import runtime
 
     calls = []

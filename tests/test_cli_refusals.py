@@ -1,4 +1,4 @@
-"""Refusals through the real entry point (``cli.main`` in a child): one line ``error: ...``, no box, no traceback."""
+"""Refusals through the real entry point (``taichi_fibre_cli.main`` in a child): one line ``error: ...``, no box, no traceback."""
 import os
 import signal
 import subprocess
@@ -21,7 +21,7 @@ def env(tmp_path_factory):
 
 
 def fibre(env, *args, **kw):
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *map(str, args)], env=env,
+    return subprocess.run([sys.executable, "-c", "import taichi_fibre_cli; taichi_fibre_cli.main()", *map(str, args)], env=env,
                           capture_output=True, text=True, timeout=600, **kw)
 
 
@@ -79,7 +79,7 @@ def test_a_commands_own_exit_code_passes_through(env, tmp_path):
 
 def test_ctrl_c_outside_a_command_exits_130_with_one_line(env):
     """SIGINT before the app is even imported (here: as the preload starts)."""
-    code = ("import os, signal, cli; cli._preload = lambda args: os.kill(os.getpid(), signal.SIGINT); "
+    code = ("import os, signal, taichi_fibre_cli as cli; cli._preload = lambda args: os.kill(os.getpid(), signal.SIGINT); "
             "cli.main()")
     out = subprocess.run([sys.executable, "-c", code, "show", SCN], env=env, capture_output=True, text=True,
                          timeout=600)
@@ -88,7 +88,7 @@ def test_ctrl_c_outside_a_command_exits_130_with_one_line(env):
 
 
 def test_ctrl_c_at_a_prompt_exits_130_with_one_line(env, tmp_path):
-    proc = subprocess.Popen([sys.executable, "-c", "import cli; cli.main()", "init", str(tmp_path / "x.yaml")],
+    proc = subprocess.Popen([sys.executable, "-c", "import taichi_fibre_cli; taichi_fibre_cli.main()", "init", str(tmp_path / "x.yaml")],
                             env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen = ""
     deadline = time.time() + 120

@@ -15,7 +15,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import ROOT, SCENARIOS, scenario
 
 runner = CliRunner()
@@ -29,7 +29,7 @@ def invoke(*args, **kw):
 def fibre(*args, env=None, **kw):
     """The real entry point in a child process."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *map(str, args)], env=env,
+    return subprocess.run([sys.executable, "-c", "import taichi_fibre_cli; taichi_fibre_cli.main()", *map(str, args)], env=env,
                           capture_output=True, text=True, timeout=300, **kw)
 
 
@@ -92,7 +92,7 @@ def test_help_and_version_stay_light():
     """--help and --version import neither Taichi nor the engine (the CLI is imported lazily)."""
     probe = ("import atexit, sys; atexit.register(lambda: sys.stderr.write("
              "'HEAVY' if {'taichi', 'taichi_fibre.engine.runtime'} & set(sys.modules) else 'LIGHT')); "
-             "import cli; cli.main()")
+             "import taichi_fibre_cli; taichi_fibre_cli.main()")
     for args in (["--help"], ["run", "--help"], ["--version"]):
         out = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=120,
                              env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -399,7 +399,7 @@ class FakeBatch:
 def test_progress_keeps_its_times_at_any_width(width, label, total):
     from rich.console import Console
 
-    from cli import render
+    from taichi_fibre_cli import render
 
     buf = io.StringIO()
     console = Console(file=buf, width=width, force_terminal=True, color_system=None)
@@ -430,7 +430,7 @@ def test_show_prints_yaml_that_parses_at_40_columns():
 def test_animate_shows_progress_unless_quiet(tmp_path, monkeypatch):
     from contextlib import contextmanager
 
-    from cli import render
+    from taichi_fibre_cli import render
 
     calls = []
 

@@ -12,7 +12,7 @@ import time
 import pytest
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import ROOT, SCENARIOS
 from taichi_fibre import folders, signals
 from taichi_fibre.engine import state

@@ -45,7 +45,7 @@ def cache(tmp_path, monkeypatch, pristine):
 
 
 def fibre(env, *args, timeout=600):
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *map(str, args)], env=env,
+    return subprocess.run([sys.executable, "-c", "import taichi_fibre_cli; taichi_fibre_cli.main()", *map(str, args)], env=env,
                           capture_output=True, text=True, timeout=timeout)
 
 

@@ -4,7 +4,7 @@ import json
 import numpy as np
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import close
 
 runner = CliRunner()

@@ -5,7 +5,7 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import SCENARIOS
 from taichi_fibre import measure as M
 from taichi_fibre.output import write_measurement

@@ -2,7 +2,7 @@
 import pytest
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import close
 from taichi_fibre import measure as M
 from test_measure import linear_curve, write_export

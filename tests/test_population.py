@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import SCENARIOS, close, scenario
 from taichi_fibre.errors import ScenarioError
 from taichi_fibre.population import draw, run_population, weibull_fit

@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import SCENARIOS, UNRETTED, scenario
 from taichi_fibre.engine import state
 from taichi_fibre.errors import DivergedError, FibreError

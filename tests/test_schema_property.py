@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import SCENARIOS
 from taichi_fibre.scenario import Scenario, load_scenario
 from taichi_fibre.sweep import expand, parse_vary

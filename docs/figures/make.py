@@ -43,7 +43,7 @@ COMMANDS = [
 ]
 
 # the command line, with figures at DPI (everything else as `fibre` does it)
-FIBRE = f"from taichi_fibre import style; style.DPI = {DPI}; import cli; cli.main()"
+FIBRE = f"from taichi_fibre import style; style.DPI = {DPI}; import taichi_fibre_cli; taichi_fibre_cli.main()"
 
 
 def synthetic_lab(folder: Path, seed: int = 2014) -> Path:

@@ -376,7 +376,8 @@ def calibrate(
 ):
     """Calibrate a parameter so the simulated elongation matches the measured one (paper Eq. 4)."""
     from taichi_fibre import folders, output
-    from taichi_fibre.calibration import CalibrationInterrupted, cache_from_doc, from_spec
+    from taichi_fibre.calibration import cache_from_doc, from_spec
+    from taichi_fibre.errors import Interrupted
     from taichi_fibre.scenario import load_scenario, require_units, resolved, validate
 
     scn = load_scenario(scenario, set_ or [])
@@ -413,10 +414,10 @@ def calibrate(
             with render.progress(not (quiet or as_json), None, f"{scn.name} calibration") as update:
                 cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache,
                                 scheduler=scheduler)
-        except CalibrationInterrupted as exc:
+        except Interrupted as exc:
             with folder.staging("partial") as tmp:
-                output.write_partial_calibration(tmp, exc.rows, scn)
-            _interrupted(f"interrupted: kept {len(exc.rows)} evaluated candidates in {folder.path}/calibration.json "
+                output.write_partial_calibration(tmp, exc.partial, scn)
+            _interrupted(f"interrupted: kept {len(exc.partial)} evaluated candidates in {folder.path}/calibration.json "
                          f"(partial); rerun with --resume to continue")
         with folder.staging() as tmp:
             output.write_calibration(tmp, cal, scn)
@@ -503,7 +504,8 @@ def sweep(
     from taichi_fibre.results import Result
     from taichi_fibre.runner import check_wall_time, derive_plans
     from taichi_fibre.scenario import get_path, load_scenario, resolved
-    from taichi_fibre.sweep import (SweepInterrupted, check_outputs, display, expand, parse_vary, run_sweep,
+    from taichi_fibre.errors import Interrupted
+    from taichi_fibre.sweep import (check_outputs, display, expand, parse_vary, run_sweep,
                                     spec_from_scenario)
 
     scn = load_scenario(scenario, set_ or [])
@@ -528,7 +530,7 @@ def sweep(
             with render.progress(not (quiet or as_json), len(points) - len(done), f"{scn.name} sweep") as update:
                 sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done,
                                scheduler=scheduler)
-        except SweepInterrupted as exc:
+        except Interrupted as exc:
             kept = {pt.scenario.name for pt in exc.partial.points}
             missing = [pt.scenario.name for pt in points if pt.scenario.name not in kept]
             with folder.staging("partial") as tmp:
@@ -659,7 +661,8 @@ def population(
 ):
     """Draw a population of fibres from the scenario's distributions and describe it like Table 1."""
     from taichi_fibre import folders, output
-    from taichi_fibre.population import (PopulationInterrupted, draw, paper_curve_fractions, run_population,
+    from taichi_fibre.errors import Interrupted
+    from taichi_fibre.population import (draw, paper_curve_fractions, run_population,
                                          table1_comparison)
     from taichi_fibre.runner import check_wall_time, derive_plans
     from taichi_fibre.scenario import load_scenario, resolved
@@ -681,10 +684,11 @@ def population(
             with render.progress(not (quiet or as_json), count - len(done), f"{scn.name} population") as update:
                 pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
                                      done=done, scheduler=scheduler)
-        except PopulationInterrupted as exc:
+        except Interrupted as exc:
+            rows = {i: r for i, r in enumerate(exc.partial.results) if r is not None}
             with folder.staging("partial") as tmp:
-                output.write_partial_population(tmp, scn, count, seed, exc.rows, exc.drawn)
-            _interrupted(f"interrupted: kept {len(exc.rows)} of {count} fibres in {folder.path}/population.json "
+                output.write_partial_population(tmp, scn, count, seed, rows, exc.partial.drawn)
+            _interrupted(f"interrupted: kept {len(rows)} of {count} fibres in {folder.path}/population.json "
                          f"(partial); rerun with --resume to complete it")
         with folder.staging() as tmp:
             output.write_population(tmp, pop)

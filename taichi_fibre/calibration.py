@@ -63,16 +63,6 @@ def _first_break(base: Scenario) -> Scenario:
     return base.with_overrides({"test.kind": "tensile", "test.stop": "first_break", "test.target_stress": None})
 
 
-class CalibrationInterrupted(Exception):
-    """Ctrl-C during a calibration: ``rows`` holds every candidate evaluated so far."""
-
-    exit_code = 130
-
-    def __init__(self, rows: list["Row"]):
-        super().__init__("interrupted")
-        self.rows = rows
-
-
 def _key(values: dict[str, float]) -> tuple:
     return tuple(sorted((k, float(v)) for k, v in values.items()))
 
@@ -88,24 +78,22 @@ class Evaluator:
         self.evaluated: list[Row] = []
 
     def __call__(self, candidates: Sequence[dict[str, float]]) -> list[Row]:
+        """The rows of ``candidates``; Ctrl-C raises ``errors.Interrupted`` with every row evaluated so far
+        as ``partial``."""
         from .errors import Interrupted
-        from .runner import run_batch
+        from .executor import execute
 
         todo = [c for c in candidates if _key(c) not in self.cache]
         try:
             scns = [self.base.with_overrides({**c, "name": f"{self.base.name}-candidate-{i}"}, self.source)
                     for i, c in enumerate(todo)]
-            if self.scheduler is not None and scns:
-                from .distributed import run_batches
-
-                results = run_batches(scns, [self.source] * len(scns), self.scheduler, batch_size=max(1, -(-len(scns) // 2)))
-            else:
-                results = run_batch(scns, [self.source] * len(scns), progress=self.progress) if scns else []
+            results = execute(scns, [self.source] * len(scns), progress=self.progress, scheduler=self.scheduler,
+                              spread=2, raise_on_divergence=True)
         except Interrupted as exc:
             self._keep(todo, exc.results)
-            raise CalibrationInterrupted(self.evaluated) from None
+            raise Interrupted(partial=self.evaluated) from None
         except KeyboardInterrupt:
-            raise CalibrationInterrupted(self.evaluated) from None
+            raise Interrupted(partial=self.evaluated) from None
         self._keep(todo, results)
         rows = [self.cache[_key(c)] for c in candidates]
         return [Row(dict(c), r.simulated_elongation_m, r.simulated_max_stress_Pa, r.relative_error_percent,

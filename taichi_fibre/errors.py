@@ -26,16 +26,21 @@ class DivergedError(Exception):
 
 
 class Interrupted(Exception):
-    """Ctrl-C during a batch. ``results`` holds each finished specimen's result, None for the others.
+    """Ctrl-C (or SIGTERM) during a batch or a study: the one kind of interruption.
 
+    ``results`` holds each finished specimen's result, None for the others;
+    ``partial`` what an interrupted study had finished, in the form it saves for
+    --resume (a sweep: a SweepResult of the finished points; a calibration: the
+    evaluated rows; a population: a Population whose unfinished fibres are None).
     Exit code 130; callers keep what was completed.
     """
 
     exit_code = 130
 
-    def __init__(self, results=None, message: str = "interrupted"):
+    def __init__(self, results=None, message: str = "interrupted", partial=None):
         super().__init__(message)
         self.results = results or []
+        self.partial = partial
 
 
 class WriteError(FibreError):

@@ -111,57 +111,42 @@ def reference_for(name: str) -> str | None:
     return "unretted" if "unretted" in low else ("retted" if "retted" in low else None)
 
 
-class PopulationInterrupted(Exception):
-    """Ctrl-C during a population: ``rows`` holds the finished fibres by index."""
-
-    exit_code = 130
-
-    def __init__(self, rows: dict[int, dict[str, Any]], drawn: list[dict[str, float]]):
-        super().__init__("interrupted")
-        self.rows, self.drawn = rows, drawn
-
-
 def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048, keep_curves: int = 20,
                    progress: Callable | None = None, reference: str | None = None,
                    done: dict[int, dict[str, Any]] | None = None, fit_weibull: bool = True,
                    scheduler: str | None = None) -> Population:
     """Draw, run in batches of ``batch_size`` (skipping the fibres in ``done``), classify every
-    curve, summarise, fit Weibull."""
+    curve, summarise, fit Weibull.
+
+    Ctrl-C raises ``errors.Interrupted`` with the finished fibres as ``partial`` (a Population
+    whose unfinished fibres are None, without statistics)."""
     import time
 
-    from .runner import run_batch
-
     from .errors import Interrupted
+    from .executor import execute
 
     t0 = time.perf_counter()
     scenarios, drawn = draw(scn, count, seed)
     rows: dict[int, dict[str, Any]] = dict(done or {})
     curves = []
 
-    def keep(i, r):
-        rows[i] = r.as_dict()  # curve_type comes with every tensile result
+    def row(r):  # what is kept of a fibre: its result keys (curve_type comes with every tensile result)
         if len(curves) < keep_curves:
             curves.append(r.curve)
+        return r.as_dict()
+
+    def interrupted():
+        return Interrupted(partial=Population(scn, count, seed, drawn, [rows.get(i) for i in range(count)],
+                                              reference=reference or reference_for(scn.name)))
 
     todo = [i for i in range(count) if i not in rows]
-    if scheduler is not None:  # batches on a Dask cluster
-        from .distributed import run_batches
-
-        for i, r in zip(todo, run_batches([scenarios[i] for i in todo], [scn.name] * len(todo), scheduler, batch_size)):
-            keep(i, r)
-        todo = []
-    for start in range(0, len(todo), batch_size):
-        idx = todo[start:start + batch_size]
-        try:
-            batch = run_batch([scenarios[i] for i in idx], [scn.name] * len(idx), progress=progress,
-                              raise_on_divergence=False)  # a diverged fibre is kept, marked
-        except Interrupted as exc:
-            for i, r in zip(idx, exc.results):
-                if r is not None:
-                    keep(i, r)
-            raise PopulationInterrupted(rows, drawn) from None
-        for i, r in zip(idx, batch):
-            keep(i, r)
+    try:  # a diverged fibre is kept, marked
+        fresh = execute([scenarios[i] for i in todo], [scn.name] * len(todo), progress=progress, scheduler=scheduler,
+                        batch_size=batch_size, keep=row)
+    except Interrupted as exc:
+        rows.update({i: r for i, r in zip(todo, exc.results) if r is not None})
+        raise interrupted() from None
+    rows.update(zip(todo, fresh))
     results = [rows[i] for i in range(count)]
     pop = Population(scn, count, seed, drawn, results, curves, reference=reference or reference_for(scn.name))
     try:  # Ctrl-C while summarising keeps every fibre
@@ -172,7 +157,7 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
             pop.weibull = weibull_fit(np.array([r["max_stress_MPa"] for r in results
                                                 if r["max_stress_MPa"] is not None], float), seed)
     except KeyboardInterrupt:
-        raise PopulationInterrupted(rows, drawn) from None
+        raise interrupted() from None
     pop.wall_time_s = time.perf_counter() - t0
     return pop
 

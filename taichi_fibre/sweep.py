@@ -148,23 +148,15 @@ def check_outputs(outputs: Sequence[str] | None, source: str) -> None:
                              + f"; choose from {', '.join(keys)}")
 
 
-class SweepInterrupted(Exception):
-    """Ctrl-C during a sweep: ``partial`` holds the points completed so far."""
-
-    exit_code = 130
-
-    def __init__(self, partial: "SweepResult"):
-        super().__init__("interrupted")
-        self.partial = partial
-
-
 def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = False,
               outputs: Sequence[str] | None = None, progress=None, source: str = "--vary",
               done: dict[str, Any] | None = None, scheduler: str | None = None) -> SweepResult:
     """Expand, run every point not in ``done`` (results by point name) as one batch (or as batches
-    on the Dask cluster at ``scheduler``), fit when one number varies."""
+    on the Dask cluster at ``scheduler``), fit when one number varies.
+
+    Ctrl-C raises ``errors.Interrupted`` with the finished points as ``partial`` (a SweepResult)."""
     from .errors import Interrupted
-    from .runner import run_batch
+    from .executor import execute
 
     points = expand(base, vary, zip_, source)
     check_outputs(outputs, source)
@@ -172,19 +164,14 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
     todo = [p for p in points if p.scenario.name not in done]
     outputs = list(outputs or DEFAULT_OUTPUTS)
     paths = [p for p, _ in vary]
-    try:
-        if scheduler is not None and todo:
-            from .distributed import run_batches
-
-            fresh = run_batches([p.scenario for p in todo], [source] * len(todo), scheduler,
-                                batch_size=max(1, -(-len(todo) // 8)))
-        else:
-            fresh = run_batch([p.scenario for p in todo], [source] * len(todo), progress=progress,
-                              raise_on_divergence=False) if todo else []  # a diverged point is kept, marked
+    try:  # a diverged point is kept, marked
+        fresh = execute([p.scenario for p in todo], [source] * len(todo), progress=progress, scheduler=scheduler,
+                        spread=8)
     except Interrupted as exc:
         done.update({p.scenario.name: r for p, r in zip(todo, exc.results) if r is not None})
         kept = [p for p in points if p.scenario.name in done]
-        raise SweepInterrupted(SweepResult(paths, kept, [done[p.scenario.name] for p in kept], outputs=outputs)) from None
+        raise Interrupted(partial=SweepResult(paths, kept, [done[p.scenario.name] for p in kept],
+                                              outputs=outputs)) from None
     done.update({p.scenario.name: r for p, r in zip(todo, fresh)})
     results = [done[p.scenario.name] for p in points]
     sr = SweepResult(paths, points, results, outputs=outputs)
@@ -202,7 +189,7 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
                 if fit is not None:
                     sr.fits[name] = fit
         except KeyboardInterrupt:
-            raise SweepInterrupted(SweepResult(paths, points, results, outputs=outputs)) from None
+            raise Interrupted(partial=SweepResult(paths, points, results, outputs=outputs)) from None
     return sr
 
 

@@ -375,8 +375,9 @@ def calibrate(
     threads: ThreadsOpt = None,
 ):
     """Calibrate a parameter so the simulated elongation matches the measured one (paper Eq. 4)."""
-    from taichi_fibre import folders, output
-    from taichi_fibre.calibration import cache_from_doc, from_spec
+    from taichi_fibre import folders
+    from taichi_fibre import calibration
+    from taichi_fibre.calibration import from_spec
     from taichi_fibre.errors import Interrupted
     from taichi_fibre.scenario import load_scenario, require_units, resolved, validate
 
@@ -409,20 +410,20 @@ def calibrate(
     _init(arch, threads)
     with _locked(folder):
         saved = folder.saved("calibration.json")
-        cache = cache_from_doc(output.read_saved(saved, "calibration")) if saved else None
+        cache = calibration.read_saved(saved) if saved else None
         try:
             with render.progress(not (quiet or as_json), None, f"{scn.name} calibration") as update:
                 cal = from_spec(scn, spec, grid_values, force_solve=solve, progress=update, source=src, cache=cache,
                                 scheduler=scheduler)
         except Interrupted as exc:
             with folder.staging("partial") as tmp:
-                output.write_partial_calibration(tmp, exc.partial, scn)
+                calibration.write_partial_calibration(tmp, exc.partial, scn)
             _interrupted(f"interrupted: kept {len(exc.partial)} evaluated candidates in {folder.path}/calibration.json "
                          f"(partial); rerun with --resume to continue")
         with folder.staging() as tmp:
-            output.write_calibration(tmp, cal, scn)
+            calibration.write_calibration(tmp, cal, scn)
     if as_json:
-        _emit_json(output.calibration_doc(cal))
+        _emit_json(calibration.calibration_doc(cal))
         return
     p = cal.parameters
     rows = [[*(r.values[k] for k in p), cal.measured_elongation_m * 1e3, r.simulated_elongation_m * 1e3,
@@ -439,9 +440,8 @@ def calibrate(
 
 def _calibrate_population(scn, scenario, count, max_evaluations, reference, measured_file, group, out, as_json,
                           force, arch, threads):
-    from taichi_fibre import folders, output
-    from taichi_fibre.population import FIT_STATS, fit_population, reference_for, table1_targets
-    from taichi_fibre.results import atomic_write, to_json
+    from taichi_fibre import folders
+    from taichi_fibre.population import FIT_STATS, fit_doc, fit_population, reference_for, table1_targets, write_fit
     from taichi_fibre.scenario import resolved
 
     if measured_file is not None:
@@ -464,15 +464,10 @@ def _calibrate_population(scn, scenario, count, max_evaluations, reference, meas
         with render.progress(not as_json, None, f"{scn.name} population fit") as update:
             fit = fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations,
                                  progress=update)
-        doc = {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets,
-               "simulated": fit.simulated, "errors_percent": fit.errors_percent,
-               "worst_error_percent": fit.worst_percent, "within_10_percent": fit.worst_percent <= 10.0,
-               "evaluations": fit.evaluations, "count": fit.count, "seed": fit.seed}
         with folder.staging() as tmp:
-            atomic_write(tmp / "calibration.json", to_json({**doc, "provenance": output.provenance(scn.seed)}))
-            output.write_resolved(tmp, scn)
+            write_fit(tmp, fit, scn)
     if as_json:
-        _emit_json(doc)
+        _emit_json(fit_doc(fit))
         return
     rows = [[k, q, fit.targets[k][q], fit.simulated[k][q], fit.errors_percent[k][q]] for k in FIT_STATS for q in ("mean", "sd")]
     render.console.print(render.rows_table(f"{scn.name}: population fit ({fit.evaluations} populations of {count})",
@@ -500,10 +495,10 @@ def sweep(
     max_time: MaxTimeOpt = "24 h",
 ):
     """Run a parameter sweep as one batch; fit a line when one number varies."""
-    from taichi_fibre import folders, output
-    from taichi_fibre.results import Result
+    from taichi_fibre import folders
     from taichi_fibre.runner import check_wall_time, derive_plans
     from taichi_fibre.scenario import get_path, load_scenario, resolved
+    from taichi_fibre import sweep as sweep_module
     from taichi_fibre.errors import Interrupted
     from taichi_fibre.sweep import (check_outputs, display, expand, parse_vary, run_sweep,
                                     spec_from_scenario)
@@ -524,8 +519,7 @@ def sweep(
     _init(arch, threads)
     with _locked(folder):
         saved = folder.saved("sweep.json")
-        done = {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"})
-                for p in output.read_saved(saved, "sweep")["points"]} if saved else {}
+        done = sweep_module.read_saved(saved) if saved else {}
         try:
             with render.progress(not (quiet or as_json), len(points) - len(done), f"{scn.name} sweep") as update:
                 sw = run_sweep(scn, pairs, zip_ or block_zip, chosen, progress=update, source=src, done=done,
@@ -534,13 +528,13 @@ def sweep(
             kept = {pt.scenario.name for pt in exc.partial.points}
             missing = [pt.scenario.name for pt in points if pt.scenario.name not in kept]
             with folder.staging("partial") as tmp:
-                output.write_sweep(tmp, exc.partial, scn, missing=missing)
+                sweep_module.write_sweep(tmp, exc.partial, scn, missing=missing)
             _interrupted(f"interrupted: kept {len(kept)} of {len(points)} points in {folder.path}/sweep.json "
                          f"(partial); rerun with --resume to complete it")
         with folder.staging() as tmp:
-            output.write_sweep(tmp, sw, scn)
+            sweep_module.write_sweep(tmp, sw, scn)
     if as_json:
-        _emit_json(output.sweep_doc(sw))
+        _emit_json(sweep_module.sweep_doc(sw))
         return _unfinished(sw.results, "points")
     cols = [f"{p} [{display(p, 0.0)[1]}]" for p in sw.paths] + sw.outputs
     rows = [[display(p, pt.params[p])[0] if p in pt.params else pt.scenario for p in sw.paths]
@@ -566,8 +560,9 @@ def reproduce(
     threads: ThreadsOpt = None,
 ):
     """Reproduce the paper's Table 3 and Figure 8 in one batch; paper, ours and difference side by side."""
-    from taichi_fibre import folders, output
+    from taichi_fibre import folders
     from taichi_fibre.reproduce import reproduce as run_reproduce
+    from taichi_fibre.reproduce import write_reproduction
 
     folder = folders.check(out, "reproduce", {}, force=force)
     _init(arch, threads)
@@ -575,7 +570,7 @@ def reproduce(
         with render.progress(not (quiet or as_json), 20, "reproduce") as update:
             rep = run_reproduce(progress=update)
         with folder.staging() as tmp:
-            output.write_reproduction(tmp, rep)
+            write_reproduction(tmp, rep)
     if as_json:
         _emit_json(rep.as_dict())
         return
@@ -605,7 +600,7 @@ def measure(
     force: ForceOpt = False,
 ):
     """Table 1 from lab files: per-sample properties, group means and SDs, Student's t-tests."""
-    from taichi_fibre import folders, output
+    from taichi_fibre import folders
     from taichi_fibre import measure as M
 
     gl = _quantity("--gauge-length", gauge_length, "length", "25 mm")
@@ -618,7 +613,7 @@ def measure(
                            input_files=[samples, *(curves or [])])
     m = M.measure(samples, curves or [], gauge_length=gl, density=rho, fmt=fmt)
     with _locked(folder), folder.staging() as tmp:
-        output.write_measurement(tmp, m)
+        M.write_measurement(tmp, m)
     for w in m.warnings:
         render.err_console.print(f"[yellow]note:[/] {w}", highlight=False, soft_wrap=True)
     if as_json:
@@ -660,7 +655,8 @@ def population(
     max_time: MaxTimeOpt = "24 h",
 ):
     """Draw a population of fibres from the scenario's distributions and describe it like Table 1."""
-    from taichi_fibre import folders, output
+    from taichi_fibre import folders
+    from taichi_fibre import population as population_module
     from taichi_fibre.errors import Interrupted
     from taichi_fibre.population import (draw, paper_curve_fractions, run_population,
                                          table1_comparison)
@@ -679,21 +675,21 @@ def population(
     _init(arch, threads)
     with _locked(folder):
         saved = folder.saved("population.json")
-        done = {int(i): r for i, r in output.read_saved(saved, "population").get("done", {}).items()} if saved else {}
+        done = population_module.read_saved(saved) if saved else {}
         try:
             with render.progress(not (quiet or as_json), count - len(done), f"{scn.name} population") as update:
                 pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
                                      done=done, scheduler=scheduler)
         except Interrupted as exc:
-            rows = {i: r for i, r in enumerate(exc.partial.results) if r is not None}
             with folder.staging("partial") as tmp:
-                output.write_partial_population(tmp, scn, count, seed, rows, exc.partial.drawn)
-            _interrupted(f"interrupted: kept {len(rows)} of {count} fibres in {folder.path}/population.json "
+                population_module.write_partial_population(tmp, exc.partial)
+            kept = sum(r is not None for r in exc.partial.results)
+            _interrupted(f"interrupted: kept {kept} of {count} fibres in {folder.path}/population.json "
                          f"(partial); rerun with --resume to complete it")
         with folder.staging() as tmp:
-            output.write_population(tmp, pop)
+            population_module.write_population(tmp, pop)
     if as_json:
-        _emit_json(output.population_doc(pop))
+        _emit_json(population_module.population_doc(pop))
         return _unfinished(pop.results, "fibres")
     rows = [[k, v["mean"], v["sd"], v["p5"], v["p50"], v["p95"]] for k, v in pop.stats.items()]
     render.console.print(render.rows_table(f"{scn.name}: {count} virtual fibres (seed {seed})",

@@ -11,6 +11,7 @@ stress and elongation together.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -294,11 +295,88 @@ def get_path_safe(base: Scenario, path: str, source: str):
         raise ScenarioError(source, "calibrate.parameter", f"{path!r}: no such parameter") from None
 
 
-def cache_from_doc(doc: dict) -> dict[tuple, Row]:
-    """Rows saved in a calibration.json (complete or partial) as an Evaluator cache."""
-    saved = doc.get("evaluated") or []
+# ------------------------------------------------------------------ its files
+FILE = "calibration.json"  # also read back for --resume
+
+
+def row_doc(r: Row) -> dict[str, Any]:
+    """A candidate as calibration.json keeps it."""
+    return {"values": r.values, "simulated_elongation_mm": r.simulated_elongation_m * 1e3,
+            "simulated_max_stress_MPa": r.simulated_max_stress_Pa * 1e-6,
+            "relative_error_percent": r.relative_error_percent,
+            **({"stress_error_percent": r.stress_error_percent} if r.stress_error_percent is not None else {})}
+
+
+def calibration_doc(cal: Calibration) -> dict[str, Any]:
+    """calibration.json without its provenance (what ``fibre calibrate --json`` prints)."""
+    doc: dict[str, Any] = {
+        "mode": cal.mode, "parameters": cal.parameters, "calibrated": cal.calibrated,
+        "relative_error_percent": cal.best.relative_error_percent,
+        "measured_elongation_mm": cal.measured_elongation_m * 1e3,
+        "measured_max_stress_MPa": cal.measured_max_stress_Pa * 1e-6,
+        "tolerance_percent": cal.tolerance_percent,
+    }
+    if cal.best.stress_error_percent is not None:
+        doc["stress_error_percent"] = cal.best.stress_error_percent
+    if cal.mode == "grid":
+        doc["rows"] = [row_doc(r) for r in cal.rows]
+    else:
+        doc["rounds"] = [[row_doc(r) for r in rnd] for rnd in cal.rounds]
+    doc["partial"] = False
+    doc["evaluated"] = [row_doc(r) for r in cal.rows]
+    return doc
+
+
+def write_calibration(out: Path, cal: Calibration, scn: Scenario) -> None:
+    """calibration.json, calibration.csv and calibration.png (simulated elongation against the parameter)."""
+    from . import plots
+    from .output import provenance, write_resolved
+    from .results import atomic_write, csv_text, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = calibration_doc(cal)
+    doc["provenance"] = provenance(scn.seed)
+    atomic_write(out / FILE, to_json(doc))
+    cols = [*cal.parameters, "round", "measured_elongation_mm", "simulated_elongation_mm",
+            "simulated_max_stress_MPa", "relative_error_percent"]
+    rows = []
+    for k, rnd in enumerate(cal.rounds):
+        for row in rnd:
+            rows.append([*(row.values[p] for p in cal.parameters), k, cal.measured_elongation_m * 1e3,
+                         row.simulated_elongation_m * 1e3, row.simulated_max_stress_Pa * 1e-6,
+                         row.relative_error_percent])
+    atomic_write(out / "calibration.csv", csv_text(cols, rows))
+    write_resolved(out, scn)
+    plots.save(plots.calibration_figure(cal, scn.name), out / "calibration.png")
+
+
+def write_partial_calibration(out: Path, rows: Sequence[Row], scn: Scenario) -> None:
+    """An interrupted calibration: every candidate evaluated so far, for --resume."""
+    from .output import provenance, write_resolved
+    from .results import atomic_write, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"partial": True, "evaluated": [row_doc(r) for r in rows], "provenance": provenance(scn.seed)}
+    atomic_write(out / FILE, to_json(doc))
+    write_resolved(out, scn)
+
+
+def read_saved(path: Path) -> dict[tuple, Row]:
+    """The candidates a calibration.json (complete or partial) holds, checked, as an Evaluator cache."""
+    from .output import Saved
+    from .output import read_saved as read
+
+    class SavedRow(Saved):
+        values: dict[str, float]
+        simulated_elongation_mm: float
+        simulated_max_stress_MPa: float
+        relative_error_percent: float
+        stress_error_percent: float | None = None
+
     cache = {}
-    for r in saved:
+    for r in read(path, evaluated=(list[SavedRow], ...))["evaluated"]:
         values = {k: float(v) for k, v in r["values"].items()}
         cache[_key(values)] = Row(values, r["simulated_elongation_mm"] * 1e-3, r["simulated_max_stress_MPa"] * 1e6,
                                   r["relative_error_percent"], r.get("stress_error_percent"), None)

@@ -925,3 +925,26 @@ def population_targets(summary: dict, group: str, source: str) -> dict[str, dict
                                  f" (n = {n})")
         out[ours] = {"mean": float(st["mean"]), "sd": float(st["sd"])}
     return out
+
+
+def write_measurement(out: Path, m: Measurement) -> None:
+    """samples.csv, summary.json (read back by ``load_summary``), summary.csv and curves.png (each group's
+    curves overlaid)."""
+    from .output import provenance
+    from .results import atomic_write, csv_text, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols, rows = samples_rows(m)
+    atomic_write(out / "samples.csv", csv_text(cols, rows))
+    atomic_write(out / "summary.json", to_json({**m.summary(), "provenance": provenance()}))
+    srows = []
+    for g, props in m.groups.items():
+        for p in PROPERTIES:
+            t = m.ttests.get(p, {})
+            srows.append([g, p, props[p]["mean"], props[p]["sd"], props[p]["n"], t.get("t"), t.get("p"),
+                          t.get("significant")])
+    atomic_write(out / "summary.csv", csv_text(["group", "property", "mean", "sd", "n", "t", "p", "significant"], srows))
+    from . import plots
+
+    plots.save(plots.measured_curves_figure(m), out / "curves.png")

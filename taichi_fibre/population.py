@@ -8,6 +8,7 @@ Weibull strengths) from one numpy Generator seeded with ``seed``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -39,7 +40,6 @@ class Population:
     def to_frame(self):
         """One row per fibre as a pandas DataFrame, the columns of population.csv: the drawn
         parameters (SI, units in the names) then the results (``pip install 'taichi-fibre[pandas]'``)."""
-        from .output import population_rows
         from .results import pandas
 
         pd = pandas()
@@ -262,3 +262,96 @@ def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: 
     errors = {k: {q: (best[k][q] - targets[k][q]) / targets[k][q] * 100.0 for q in ("mean", "sd")} for k in FIT_STATS}
     sim = {k: {"mean": best[k]["mean"], "sd": best[k]["sd"]} for k in FIT_STATS}
     return PopulationFit(scenario_for(res.x)[1], targets, sim, errors, len(seen), count, seed)
+
+
+# ------------------------------------------------------------------ its files
+FILE = "population.json"  # also read back for --resume
+
+
+def population_doc(pop: Population) -> dict[str, Any]:
+    """population.json without its provenance (what ``fibre population --json`` prints)."""
+    return {"count": pop.count, "seed": pop.seed, "reference": pop.reference, "stats": pop.stats,
+            "table1": table1_comparison(pop), "curve_types": pop.curve_fractions,
+            "paper_curve_types": paper_curve_fractions(pop), "weibull_strength": pop.weibull,
+            "wall_time_s": pop.wall_time_s, "partial": False}
+
+
+def population_rows(drawn, rows: dict[int, dict]) -> tuple[list[str], list[list[Any]]]:
+    """One row per finished fibre (``rows`` by fibre index), its drawn values first."""
+    keys = ["max_force_N", "max_stress_MPa", "strain_percent", "elongation_mm", "work_of_rupture_mJ",
+            "modulus_GPa", "modulus_cN_per_tex", "failure_mode", "broken_bonds", "curve_type", "status"]
+    cols = ["fibre", "seed", "diameter_m", "bond_modulus_Pa", "bond_tensile_strength_Pa"] + keys
+    out = []
+    for d in drawn:
+        r = rows.get(d["fibre"])
+        if r is None:
+            continue
+        out.append([d["fibre"], d["seed"], d["fibre.diameter"], d["bond.modulus"], d["bond.tensile_strength"]]
+                   + [r.get(k) for k in keys])
+    return cols, out
+
+
+def write_population(out: Path, pop: Population) -> None:
+    """population.csv (one row per fibre, drawn parameters and results), population.json, histograms.png
+    (Table 1's properties), weibull.png (Weibull plot of the strengths), curves.png (curve types, Figure 4)."""
+    from . import plots
+    from .output import provenance, write_resolved
+    from .results import atomic_write, csv_text, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols, rows = population_rows(pop.drawn, dict(enumerate(pop.results)))
+    atomic_write(out / "population.csv", csv_text(cols, rows))
+    atomic_write(out / FILE, to_json({**population_doc(pop), "provenance": provenance(pop.seed)}))
+    write_resolved(out, pop.scenario)
+    plots.save(plots.histograms_figure(pop), out / "histograms.png")
+    plots.save(plots.weibull_figure(pop), out / "weibull.png")
+    plots.save(plots.curve_types_figure(pop), out / "curves.png")
+
+
+def write_partial_population(out: Path, pop: Population) -> None:
+    """An interrupted population (``pop.results`` None for the unfinished fibres): the finished fibres,
+    for --resume."""
+    from .output import provenance, write_resolved
+    from .results import atomic_write, csv_text, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = {i: r for i, r in enumerate(pop.results) if r is not None}
+    cols, table = population_rows(pop.drawn, rows)
+    atomic_write(out / "population.csv", csv_text(cols, table))
+    doc = {"count": pop.count, "seed": pop.seed, "partial": True, "done": {str(i): r for i, r in rows.items()},
+           "provenance": provenance(pop.seed)}
+    atomic_write(out / FILE, to_json(doc))
+    write_resolved(out, pop.scenario)
+
+
+def read_saved(path: Path) -> dict[int, dict[str, Any]]:
+    """The finished fibres a population.json (complete or partial) holds, checked, by fibre index."""
+    from .errors import FibreError
+    from .output import read_saved as read
+    from .output import saved_result
+
+    doc = read(path, count=(int, ...), seed=(int, ...), done=(dict[int, saved_result()], {}))
+    if any(not 0 <= i < doc["count"] for i in doc["done"]):
+        raise FibreError(f"{path}: done: fibre index out of range 0..{doc['count'] - 1}; "
+                         f"use --force to start again")
+    return {int(i): r for i, r in doc["done"].items()}
+
+
+def fit_doc(fit: PopulationFit) -> dict[str, Any]:
+    """The calibration.json of a population fit without its provenance (what ``fibre calibrate
+    --population --json`` prints)."""
+    return {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets,
+            "simulated": fit.simulated, "errors_percent": fit.errors_percent,
+            "worst_error_percent": fit.worst_percent, "within_10_percent": fit.worst_percent <= 10.0,
+            "evaluations": fit.evaluations, "count": fit.count, "seed": fit.seed}
+
+
+def write_fit(out: Path, fit: PopulationFit, scn: Scenario) -> None:
+    """calibration.json and the resolved scenario of a population fit."""
+    from .output import provenance, write_resolved
+    from .results import atomic_write, to_json
+
+    atomic_write(Path(out) / "calibration.json", to_json({**fit_doc(fit), "provenance": provenance(scn.seed)}))
+    write_resolved(out, scn)

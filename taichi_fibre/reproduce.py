@@ -6,6 +6,7 @@ calibration targets); the paper's outputs are only set beside ours.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -139,3 +140,54 @@ def reproduce(progress=None) -> Reproduction:
                              ["The remaining spread comes from rounding n down: (n-1)D differs from l by up to one D."]))
     series["fig8b"] = {"x": diameters, "ours": e.tolist(), "fit": [fitd.slope, fitd.intercept, fitd.r2]}
     return Reproduction(tables, checks, series)
+
+
+# ------------------------------------------------------------------ its files
+def _md_value(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def write_reproduction(out: Path, rep: Reproduction) -> None:
+    """report.md (tables: paper, ours, difference; figures) and reproduce.json."""
+    from . import __version__, plots
+    from .output import provenance, provenance_markdown
+    from .results import atomic_write, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    prov = provenance()
+    atomic_write(out / "reproduce.json", to_json({**rep.as_dict(), "provenance": prov}))
+    from .style import spread_percent
+
+    for fibre in ("unretted", "retted"):
+        plots.save(plots.table3_figure(fibre, rep.series[f"table3_{fibre}"]), out / f"table3_{fibre}.png")
+    plots.save(plots.fig8a_figure(rep.series["fig8a"]), out / "fig8a.png")
+    plots.save(plots.fig8b_figure(rep.series["fig8b"]), out / "fig8b.png")
+    lines = ["# Sadek et al. (2014) reproduced with taichi-fibre", "",
+             f"taichi-fibre {__version__}. Paper values from the packaged reference data; ours from the physics.", ""]
+    for t in rep.tables:
+        lines += [f"## {t.title}", ""]
+        header = [*t.columns, "paper", "ours", "difference"]
+        lines.append("| " + " | ".join(header) + " |")
+        lines.append("|" + "---|" * len(header))
+        for row in t.rows:
+            lines.append("| " + " | ".join(_md_value(row.get(c)) for c in header) + " |")
+        lines.append("")
+        lines += [f"_{n}_" for n in t.notes] + [""]
+    lines += ["## Checks", ""] + [f"- {k}: {'pass' if v else 'FAIL'}" for k, v in rep.checks.items()] + [""]
+    ext = plots.FORMAT
+    spread = spread_percent(rep.series["fig8b"]["ours"])
+    lines += ["## Figures", "",
+              f"![Table 3 unretted](table3_unretted.{ext}) ![Table 3 retted](table3_retted.{ext})", "",
+              "Table 3: simulated elongation at the measured maximum stress and its relative error (Eq. 4) against "
+              "the bond modulus, the paper's values (open squares, hatched bars) beside ours.", "",
+              f"![Figure 8a](fig8a.{ext}) ![Figure 8b](fig8b.{ext})", "",
+              "Figure 8a: elongation against fibre length, with the paper's range and mean strain. "
+              f"Figure 8b: elongation against fibre diameter, flat within {spread:.2g} % (max - min over mean), "
+              "drawn on a range of the mean +- 10 % so that rounding does not look like a trend.", ""]
+    lines += provenance_markdown(prov)
+    atomic_write(out / "report.md", "\n".join(lines))

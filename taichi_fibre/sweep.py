@@ -6,6 +6,7 @@ import difflib
 import itertools
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -215,3 +216,77 @@ def spec_from_scenario(scn: Scenario, source: str) -> tuple[list[tuple[str, list
     if outputs is not None and not (isinstance(outputs, list) and outputs and all(isinstance(o, str) for o in outputs)):
         raise ScenarioError(source, "sweep.outputs", f"must be a non-empty list of result keys, got {outputs!r}")
     return pairs, zip_, outputs
+
+
+# ------------------------------------------------------------------ its files
+FILE = "sweep.json"  # also read back for --resume
+
+
+def sweep_doc(sweep: SweepResult) -> dict[str, Any]:
+    """sweep.json without its partial state and provenance (what ``fibre sweep --json`` prints)."""
+    points = []
+    for pt, r in zip(sweep.points, sweep.results):
+        params = {p: {"value": display(p, v)[0], "unit": display(p, v)[1], "si": v} for p, v in pt.params.items()}
+        points.append({"parameters": params, **r.as_dict()})
+    return {"parameters": sweep.paths, "points": points,
+            "fit": {k: {"slope": f.slope, "intercept": f.intercept, "r2": f.r2} for k, f in sweep.fits.items()}}
+
+
+def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str] | None = None) -> None:
+    """sweep.csv, sweep.json and one plot per output: against the parameter (with the fitted line when
+    there is one) when one number varies, a heat map over a full grid of two.
+
+    With ``missing`` (an interrupted sweep) the files hold the completed points
+    and sweep.json says ``partial: true`` and which points are missing.
+    """
+    from . import plots
+    from .output import provenance, write_resolved
+    from .results import atomic_write, csv_text, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = sweep.rows()
+    cols = list(rows[0]) if rows else ["name"]
+    atomic_write(out / "sweep.csv", csv_text(cols, [[r[c] for c in cols] for r in rows]))
+    doc = {**sweep_doc(sweep), "partial": bool(missing), "missing": missing or [], "provenance": provenance(scn.seed)}
+    atomic_write(out / FILE, to_json(doc))
+    write_resolved(out, scn)
+    if missing or not rows:
+        return
+    from .style import name as display_name
+    from .style import parameter
+
+    numeric = [p for p in sweep.paths if all(p in pt.params for pt in sweep.points)]
+    plotted = [o for o in sweep.outputs  # text outputs (failure_mode, curve_type) are tabulated only
+               if all(v is None or isinstance(v, (int, float)) and not isinstance(v, bool)
+                      for v in (r.as_dict().get(o) for r in sweep.results))]
+    if len(sweep.paths) == 1 and numeric:
+        path = sweep.paths[0]
+        x = [pt.params[path] for pt in sweep.points]
+        for name in plotted:
+            y = [r.as_dict()[name] for r in sweep.results]
+            fit = sweep.fits.get(name)
+            fig = plots.sweep_figure(path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
+                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0])
+            plots.save(fig, out / f"sweep_{name}.png")
+    elif len(sweep.paths) == 2 and len(numeric) == 2:
+        grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]
+        xs, ys = {g[0] for g in grid}, {g[1] for g in grid}
+        if len(set(grid)) == len(grid) == len(xs) * len(ys):  # a full cartesian grid: one heat map per output
+            for name in plotted:
+                values = {g: r.as_dict()[name] for g, r in zip(grid, sweep.results)}
+                fig = plots.heatmap_figure((numeric[0], numeric[1]), [g[0] for g in grid], [g[1] for g in grid],
+                                           values, name,
+                                           f"{scn.name}: {display_name(name)} over {parameter(numeric[0])[0]} "
+                                           f"and {parameter(numeric[1])[0]}")
+                plots.save(fig, out / f"sweep_{name}.png")
+
+
+def read_saved(path: Path) -> dict[str, Any]:
+    """The points a sweep.json (complete or partial) holds, checked, as results by point name."""
+    from .output import read_saved as read
+    from .output import saved_result
+    from .results import Result
+
+    points = read(path, points=(list[saved_result()], ...))["points"]
+    return {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"}) for p in points}

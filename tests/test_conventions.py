@@ -291,7 +291,7 @@ def test_result_and_curve_reprs(retted_result):
 
 
 def test_population_to_frame_and_repr(tmp_path):
-    from taichi_fibre.output import population_rows
+    from taichi_fibre.population import population_rows
     from taichi_fibre.population import run_population
     from taichi_fibre.scenario import load_scenario
 

@@ -11,7 +11,12 @@ from matplotlib.container import ErrorbarContainer
 from matplotlib.patches import Rectangle
 
 from conftest import SCENARIOS, scenario
+from taichi_fibre import calibration as calibration_module
+from taichi_fibre import measure as measure_module
 from taichi_fibre import output, plots, style
+from taichi_fibre import population as population_module
+from taichi_fibre import reproduce as reproduce_module
+from taichi_fibre import sweep as sweep_module
 from taichi_fibre.reference import sadek2014
 from taichi_fibre.results import unfinished
 from taichi_fibre.runner import plan_of, run_batch
@@ -206,7 +211,7 @@ def reproduction():
 def test_reproduce_figures_beside_the_paper(reproduction, tmp_path):
     rep = reproduction
     with plots.capture() as figs:
-        output.write_reproduction(tmp_path, rep)
+        reproduce_module.write_reproduction(tmp_path, rep)
     assert set(figs) == {"table3_unretted.png", "table3_retted.png", "fig8a.png", "fig8b.png"}
     for fibre in ("unretted", "retted"):
         t3 = REF["table3_calibration"][fibre]
@@ -245,7 +250,7 @@ def test_reproduce_figures_beside_the_paper(reproduction, tmp_path):
 
 def test_report_links_the_plot_format(reproduction, tmp_path):
     plots.FORMAT = "svg"
-    output.write_reproduction(tmp_path, reproduction)
+    reproduce_module.write_reproduction(tmp_path, reproduction)
     report = (tmp_path / "report.md").read_text()
     for name in ("table3_unretted", "table3_retted", "fig8a", "fig8b"):
         assert f"({name}.svg)" in report and (tmp_path / f"{name}.svg").is_file()
@@ -267,7 +272,7 @@ def test_calibration_in_display_units(tmp_path):
     grid = [9.0e9, 1.02e10, 1.1e10]
     cal = C.grid(base, "bond.modulus", grid, 0.35e-3, 358e6)
     with plots.capture() as figs:
-        output.write_calibration(tmp_path, cal, base)
+        calibration_module.write_calibration(tmp_path, cal, base)
     fig = figs["calibration.png"]
     names = [base.name]
     top, bottom = fig.axes[:2]
@@ -320,7 +325,7 @@ def test_population_figures(population, tmp_path):
 
     pop = population
     with plots.capture() as figs:
-        output.write_population(tmp_path, pop)
+        population_module.write_population(tmp_path, pop)
     assert set(figs) == {"histograms.png", "weibull.png", "curves.png"}
     # histograms: Table 1 mean and mean +- SD in every panel with a Table 1 property
     hist = figs["histograms.png"]
@@ -386,7 +391,7 @@ def test_sweep_one_parameter_and_heat_maps(tmp_path):
     base = scenario(fibre={"length": "8 mm"})
     one = run_sweep(base, [("fibre.length", ["6 mm", "8 mm", "10 mm"])], outputs=["elongation_mm", "max_force_N"])
     with plots.capture() as figs:
-        output.write_sweep(tmp_path / "one", one, base)
+        sweep_module.write_sweep(tmp_path / "one", one, base)
     ax = figs["sweep_elongation_mm.png"].axes[0]
     assert ax.get_xlabel() == "fibre length $l$ [mm]" and ax.get_ylabel() == "elongation [mm]"
     assert np.allclose(line(ax, "simulated").get_xdata(), [6, 8, 10])
@@ -397,7 +402,7 @@ def test_sweep_one_parameter_and_heat_maps(tmp_path):
                     outputs=["elongation_mm", "max_force_N"])
     plots.FORMAT = "svg"
     with plots.capture() as figs:
-        output.write_sweep(tmp_path / "two", two, base)
+        sweep_module.write_sweep(tmp_path / "two", two, base)
     assert set(figs) == {"sweep_elongation_mm.svg", "sweep_max_force_N.svg"}
     assert (tmp_path / "two" / "sweep_elongation_mm.svg").is_file()
     fig = figs["sweep_elongation_mm.svg"]
@@ -431,7 +436,7 @@ def test_measured_curves_with_maxima_and_group_means(tmp_path):
     (tmp_path / "samples.csv").write_text("\n".join(lines) + "\n")
     m = M.measure(tmp_path / "samples.csv")
     with plots.capture() as figs:
-        output.write_measurement(tmp_path / "out", m)
+        measure_module.write_measurement(tmp_path / "out", m)
     fig = figs["curves.png"]
     ax = fig.axes[0]
     assert ax.get_xlabel() == "extension [mm]" and ax.get_ylabel() == "load [N]"

@@ -107,10 +107,10 @@ def _error(message: str) -> None:
 
 def _wait_for_preload() -> None:
     """Wait for a kernel preload the command did not use (its thread is not a daemon)."""
-    mod = sys.modules.get("taichi_fibre.engine.aot")
-    thread = getattr(mod, "_PRELOAD", {}).get("thread") if mod is not None else None
-    if thread is not None:
-        thread.join()
+    if "taichi_fibre.commands" in sys.modules:  # else no preload was started
+        from taichi_fibre import commands
+
+        commands.wait_for_preload()
 
 
 def _preload(args: list[str]) -> None:
@@ -131,9 +131,6 @@ def _preload(args: list[str]) -> None:
         arch = args[k].split("=", 1)[1] if "=" in args[k] else (args[k + 1:k + 2] or [""])[0]
         if arch != "cpu":
             return
-    try:
-        from taichi_fibre.engine import runtime
+    from taichi_fibre import commands
 
-        runtime.preload()
-    except Exception:  # an optimisation only: init() meets the same problem and says so
-        return
+    commands.preload_kernels()

@@ -1,4 +1,5 @@
-"""Rich presentation only: one console, tables, a progress helper."""
+"""Rich presentation only: one console, tables, a progress display, and what each command shows of
+the outcome the library returns."""
 from __future__ import annotations
 
 import sys
@@ -84,10 +85,11 @@ def rows_table(title: str, columns: list[str], rows: list[list], highlight: int 
 
 
 def rate_text(steps_per_s: float) -> str:
-    """Fibre-steps per second, short: ``812 steps/s``, ``12.3k steps/s``, ``4.56M steps/s``."""
+    """Fibre-steps per second, short: ``812 steps/s``, ``12.3k steps/s``, ``4.56M steps/s`` (at most
+    ``999G``: a first update right after the start would otherwise divide by almost nothing)."""
     for prefix, size in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
         if steps_per_s >= size:
-            return f"{steps_per_s / size:.3g}{prefix} steps/s"
+            return f"{min(steps_per_s / size, 999):.3g}{prefix} steps/s"
     return f"{steps_per_s:.0f} steps/s"
 
 
@@ -137,15 +139,155 @@ def progress(enabled: bool, total: int | None, label: str, console: Console | No
         seen = {"batch": None, "offset": 0, "done": 0, "steps": 0, "steps_offset": 0}
 
         def update(batch):
-            from taichi_fibre.engine import layout as L
-
             if batch is not seen["batch"]:  # a new batch: keep what the previous ones finished
                 seen["offset"] += seen["done"]
                 seen["steps_offset"] += seen["steps"]
                 seen["batch"] = batch
             seen["done"] = int((~batch.running).sum())
-            seen["steps"] = int(batch.fi[:, L.FI_STEP].sum())
+            seen["steps"] = int(batch.steps.sum())
             rate = (seen["steps_offset"] + seen["steps"]) / max(time.perf_counter() - start, 1e-9)
             bar.update(task, completed=seen["offset"] + seen["done"], rate=rate_text(rate))
 
         yield update
+
+
+def display(enabled: bool):
+    """The progress display the library's commands take: ``display(total, label)`` (see ``progress``)."""
+    return lambda total, label: progress(enabled, total, label)
+
+
+def note(message: str) -> None:
+    """What a command found in its results folder (a lock taken over, staging removed)."""
+    err_console.print(f"note: {message}", highlight=False, soft_wrap=True)
+
+
+def try_again(why: str) -> None:
+    """A refused answer at a prompt; it is asked again."""
+    err_console.print(f"[bold red]error:[/] {escape(why)}; try again", highlight=False, soft_wrap=True)
+
+
+def emit_json(doc) -> None:
+    """Only JSON on stdout (--json)."""
+    from taichi_fibre.results import to_json
+
+    sys.stdout.write(to_json(doc))
+
+
+def wrote(folder, what: str) -> None:
+    console.print(f"wrote {folder}/{what}", highlight=False)
+
+
+def run(outcome) -> None:
+    """``fibre run``: the result and the files written."""
+    console.print(result_table(outcome.result))
+    figures = [f for f in outcome.files if f.startswith("curve.") and f != "curve.csv"]
+    named = ["result.json", "curve.csv", "scenario.resolved.yaml", *figures, "vtk/balls.pvd", "vtk/bonds.pvd",
+             "dump.lammpstrj"]
+    wrote(outcome.folder, f" ({', '.join(f for f in named if f in outcome.files)})")
+
+
+def calibration(outcome) -> None:
+    """``fibre calibrate``: every candidate, the best highlighted."""
+    cal, name = outcome.result, outcome.scenario.name
+    p = cal.parameters
+    rows = [[*(r.values[k] for k in p), cal.measured_elongation_m * 1e3, r.simulated_elongation_m * 1e3,
+             r.simulated_max_stress_Pa * 1e-6, r.relative_error_percent] for r in cal.rows]
+    cols = [*p, "measured elongation [mm]", "simulated elongation [mm]", "max stress [MPa]", "RE [%]"]
+    title = f"{name}: {cal.mode} calibration of {', '.join(p)}"
+    if cal.mode == "solve":
+        title += f" ({len(cal.rounds)} rounds, {len(cal.rows)} runs)"
+    console.print(rows_table(title, cols, rows, highlight=cal.rows.index(cal.best)))
+    values = ", ".join(f"{k} = {v:.6g}" for k, v in cal.calibrated.items())
+    console.print(f"calibrated: {values}; RE = {cal.best.relative_error_percent:.3g} %", highlight=False)
+    wrote(outcome.folder, " (calibration.json, calibration.csv, calibration.png)")
+
+
+def population_fit(outcome) -> None:
+    """``fibre calibrate --population``: each fitted statistic beside its target."""
+    from taichi_fibre.population import FIT_STATS
+
+    fit = outcome.result
+    rows = [[k, q, fit.targets[k][q], fit.simulated[k][q], fit.errors_percent[k][q]] for k in FIT_STATS
+            for q in ("mean", "sd")]
+    console.print(rows_table(f"{outcome.scenario.name}: population fit ({fit.evaluations} populations of {fit.count})",
+                             ["statistic", "", "target", "simulated", "error [%]"], rows))
+    console.print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in fit.parameters.items()), highlight=False)
+    wrote(outcome.folder, "calibration.json")
+
+
+def sweep(outcome) -> None:
+    """``fibre sweep``: the points and, when one number varies, the least-squares lines."""
+    from taichi_fibre.sweep import display as unit_value
+
+    sw = outcome.result
+    cols = [f"{p} [{unit_value(p, 0.0)[1]}]" for p in sw.paths] + sw.outputs
+    rows = [[unit_value(p, pt.params[p])[0] if p in pt.params else pt.scenario for p in sw.paths]
+            + [r.as_dict()[o] for o in sw.outputs] for pt, r in zip(sw.points, sw.results)]
+    console.print(rows_table(f"{outcome.scenario.name}: {len(rows)} points", cols, rows))
+    if sw.fits:
+        fit_rows = [[name, f.slope, f.intercept, f.r2] for name, f in sw.fits.items()]
+        unit = unit_value(sw.paths[0], 0.0)[1]
+        console.print(rows_table(f"least-squares lines against {sw.paths[0]} [{unit}]",
+                                 ["output", "slope", "intercept", "R^2"], fit_rows))
+    wrote(outcome.folder, " (sweep.csv, sweep.json, plots)")
+
+
+def population(outcome) -> None:
+    """``fibre population``: the statistics, beside Table 1 and the paper's curve types when it has them."""
+    pop, doc = outcome.result, outcome.doc
+    rows = [[k, v["mean"], v["sd"], v["p5"], v["p50"], v["p95"]] for k, v in pop.stats.items()]
+    console.print(rows_table(f"{outcome.scenario.name}: {pop.count} virtual fibres (seed {pop.seed})",
+                             ["property", "mean", "SD", "p5", "p50", "p95"], rows))
+    if doc["table1"]:
+        console.print(rows_table(f"beside Table 1 of the paper ({pop.reference})",
+                                 ["property", "ours mean", "ours SD", "paper mean", "paper SD"],
+                                 [[r["property"], r["ours_mean"], r["ours_sd"], r["paper_mean"], r["paper_sd"]]
+                                  for r in doc["table1"]]))
+    frac = [[t, f"{v:.0%}"] for t, v in pop.curve_fractions.items()]
+    paper = doc["paper_curve_types"]
+    title = "curve types" + (f" (paper: {', '.join(f'{k} {v:.0%}' for k, v in paper.items())})" if paper else "")
+    console.print(rows_table(title, ["type", "fraction"], frac))
+    w = pop.weibull
+    if w:
+        console.print(f"Weibull fit of the strengths: m = {w['modulus_m']:.3g} "
+                      f"[{w['modulus_ci95'][0]:.3g}, {w['modulus_ci95'][1]:.3g}], scale = {w['scale_MPa']:.4g} MPa "
+                      f"[{w['scale_ci95_MPa'][0]:.4g}, {w['scale_ci95_MPa'][1]:.4g}] (95 % bootstrap)", highlight=False)
+    wrote(outcome.folder, f" (population.csv, population.json, histograms, weibull and curves figures) "
+                          f"in {pop.wall_time_s:.1f} s")
+
+
+def reproduction(outcome) -> None:
+    """``fibre reproduce``: the paper's values, ours and the difference, and the checks."""
+    rep = outcome.result
+    for t in rep.tables:
+        cols = [*t.columns, "paper", "ours", "difference"]
+        console.print(rows_table(t.title, cols, [[row.get(c) for c in cols] for row in t.rows]))
+        for n in t.notes:
+            console.print(f"  {n}", style="dim", highlight=False)
+    checks = [[k, "pass" if v else "FAIL"] for k, v in rep.checks.items()]
+    console.print(rows_table("checks", ["check", "result"], checks))
+    wrote(outcome.folder, "report.md")
+
+
+def measurement(outcome, as_json: bool) -> None:
+    """``fibre measure``: its notes, then the JSON or Table 1, the t-tests, the curve types and what was not
+    measured."""
+    m = outcome.result
+    for w in m.warnings:
+        err_console.print(f"[yellow]note:[/] {w}", highlight=False, soft_wrap=True)
+    if as_json:
+        emit_json(outcome.doc)
+        return
+    cols = ["group", "property", "mean", "SD", "n"]
+    rows = [[g, p, v["mean"], v["sd"], v["n"]] for g, props in m.groups.items() for p, v in props.items()]
+    console.print(rows_table("measured properties (Table 1)", cols, rows))
+    if m.ttests:
+        trows = [[p, t["t"], t["p"], "yes" if t["significant"] else "no"] for p, t in m.ttests.items()]
+        g = next(iter(m.ttests.values()))["groups"]
+        console.print(rows_table(f"Student's t-test, {g[0]} vs {g[1]} (p = 0.05)",
+                                 ["property", "t", "p", "significant"], trows))
+    types = [[g, *(f"{v:.0%}" for v in t.values())] for g, t in m.curve_types.items()]
+    console.print(rows_table("curve types", ["group", "linear-brittle", "polynomial-brittle", "gradual"], types))
+    for e in m.errors:
+        err_console.print(f"[yellow]not measured:[/] {e}", highlight=False, soft_wrap=True)
+    wrote(outcome.folder, " (samples.csv, summary.json, summary.csv, curves.png)")

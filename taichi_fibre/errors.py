@@ -1,4 +1,9 @@
-"""Errors a user can cause, each rendered as one clear line."""
+"""Errors a user can cause, each rendered as one clear line.
+
+``BackendError`` (a Taichi backend this machine lacks; ``option`` names the
+setting at fault) is the engine's, found here too so that a caller need not
+import the engine to catch it.
+"""
 
 
 class FibreError(Exception):
@@ -53,3 +58,11 @@ class Unfinished(FibreError):
     """A test that ended before its stop rule (the step cap). Exit code 4: its numbers are no result."""
 
     exit_code = 4
+
+
+def __getattr__(name: str):
+    if name == "BackendError":  # imported on demand: this module stays light
+        from .engine.runtime import BackendError
+
+        return BackendError
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -183,6 +183,11 @@ class Folder:
         return fingerprint({"command": self.command, "version": __version__, "inputs": self.inputs})
 
     @property
+    def files(self) -> list[str]:
+        """The files the folder's manifest lists (once a command has written: every file it wrote)."""
+        return list(self.previous["files"]) if self.previous else []
+
+    @property
     def resuming(self) -> bool:
         """Whether saved work in this folder is to be continued."""
         return self.resume and self.previous is not None

@@ -386,11 +386,8 @@ def test_init_fails_in_one_line_at_the_end_of_input(tmp_path):
 # ------------------------------------------------------------------ progress, show, animate
 class FakeBatch:
     def __init__(self, n=1000, done=400):
-        from taichi_fibre.engine import layout as L
-
         self.running = np.arange(n) >= done
-        self.fi = np.zeros((n, L.N_FI), dtype=np.int32)
-        self.fi[:, L.FI_STEP] = 12345
+        self.steps = np.full(n, 12345)
 
 
 @pytest.mark.parametrize("width", [40, 60, 80, 120])

@@ -6,11 +6,18 @@ The public API (imported lazily, so ``import taichi_fibre`` is cheap)::
     scn = tf.load_scenario("scenarios/unretted.yaml", ["fibre.length=30 mm"])
     res = tf.run(scn)                      # a Result; res.curve holds NumPy arrays
     many = tf.run_batch([scn, scn.with_overrides({"bond.modulus": 1.05e10})])
+    done = tf.run(scn, out="results/unretted", vtk=True)   # the folder `fibre run --vtk` writes, an Outcome
 
-Also: ``tf.init`` (the one Taichi init; ``run`` calls it with the defaults
-when needed), ``tf.scenario_from_dict``, ``tf.grid_calibration``,
-``tf.solve_calibration``, ``tf.run_sweep``, ``tf.run_population``,
-``tf.reproduce`` and ``tf.measure``.
+Every command of ``fibre`` is a function of ``tf.commands``: ``run``,
+``show``, ``calibrate``, ``sweep``, ``population``, ``reproduce``,
+``measure``, ``animate`` and ``init`` (the scenario wizard), the first three
+also as ``tf.run``, ``tf.show`` and ``tf.calibrate``. Without ``out`` each
+computes and returns its result; with ``out`` it writes the results folder
+as the command does and returns an ``Outcome``. Also: ``tf.init`` (the one
+Taichi init; the commands call it with the defaults when needed),
+``tf.scenario_from_dict``, and the studies themselves,
+``tf.grid_calibration``, ``tf.solve_calibration``, ``tf.run_sweep``,
+``tf.run_population``, ``tf.reproduce`` and ``tf.measure``.
 """
 
 __version__ = "0.1.0"
@@ -19,7 +26,6 @@ _API = {
     "init": ("taichi_fibre.engine.runtime", "init"),
     "load_scenario": ("taichi_fibre.scenario", "load_scenario"),
     "Scenario": ("taichi_fibre.scenario", "Scenario"),
-    "run": ("taichi_fibre.runner", "run"),
     "run_batch": ("taichi_fibre.runner", "run_batch"),
     "Result": ("taichi_fibre.results", "Result"),
     "Curve": ("taichi_fibre.results", "Curve"),
@@ -29,6 +35,11 @@ _API = {
     "run_population": ("taichi_fibre.population", "run_population"),
     "reproduce": ("taichi_fibre.reproduce", "reproduce"),
     "measure": ("taichi_fibre.measure", "measure"),
+    "commands": ("taichi_fibre.commands", None),
+    "run": ("taichi_fibre.commands", "run"),
+    "show": ("taichi_fibre.commands", "show"),
+    "calibrate": ("taichi_fibre.commands", "calibrate"),
+    "Outcome": ("taichi_fibre.commands", "Outcome"),
 }
 
 __all__ = ["__version__", "scenario_from_dict", *_API]
@@ -46,5 +57,6 @@ def __getattr__(name: str):
         import importlib
 
         module, attr = _API[name]
-        return getattr(importlib.import_module(module), attr)
+        module = importlib.import_module(module)
+        return module if attr is None else getattr(module, attr)
     raise AttributeError(f"module 'taichi_fibre' has no attribute {name!r}")

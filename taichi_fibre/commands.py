@@ -198,29 +198,22 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
         raw_spec["targets"] = "stress_and_elongation"
     spec = validate({**scn.model_dump(), "calibrate": raw_spec}, src).calibrate
     grid = None if grid is None else list(grid)
+    def compute(cache):
+        with _progress(display, None, f"{scn.name} calibration") as update:
+            return from_spec(scn, spec, grid, force_solve=solve, progress=update, source=src, cache=cache,
+                             scheduler=scheduler)
+
     path = _out(out, RESULTS / scn.name, resume, force)
     if path is None:
         _init(arch, threads)
-        with _progress(display, None, f"{scn.name} calibration") as update:
-            return from_spec(scn, spec, grid, force_solve=solve, progress=update, source=src, scheduler=scheduler)
+        return compute(None)
     folder = folders.check(path, "calibrate", {"scenario": resolved(scn), "calibrate": spec.model_dump(mode="json"),
                                                "grid": grid, "solve": solve},
                            force=force, resume=resume, input_files=[*inputs, measured])
     _init(arch, threads)
-    with _locked(folder, notify):
-        saved = folder.saved(FILE)
-        cache = read_saved(saved) if saved else None
-        try:
-            with _progress(display, None, f"{scn.name} calibration") as update:
-                cal = from_spec(scn, spec, grid, force_solve=solve, progress=update, source=src, cache=cache,
-                                scheduler=scheduler)
-        except Interrupted as exc:
-            with folder.staging("partial") as tmp:
-                write_partial_calibration(tmp, exc.partial, scn)
-            raise Interrupted(message=f"interrupted: kept {len(exc.partial)} evaluated candidates in "
-                                      f"{folder.path}/{FILE} (partial); rerun with --resume to continue") from None
-        with folder.staging() as tmp:
-            write_calibration(tmp, cal, scn)
+    cal = _resumable(folder, notify, FILE, read_saved, compute, lambda tmp, cal: write_calibration(tmp, cal, scn),
+                     lambda tmp, rows: write_partial_calibration(tmp, rows, scn),
+                     lambda rows: f"{len(rows)} evaluated candidates", "continue")
     return _outcome(folder, cal, calibration_doc(cal), scn)
 
 
@@ -286,31 +279,25 @@ def sweep(scenario, *, overrides: Sequence[str] = (), vary: Sequence | None = No
     points = expand(scn, pairs, zip_, src)  # validates every point before any work
     check_outputs(chosen, src)
     _check_time(derive_plans([pt.scenario for pt in points], src), max_time, src, threads, check_wall_time)
+    def compute(done):
+        with _progress(display, len(points) - len(done or {}), f"{scn.name} sweep") as update:
+            return run_sweep(scn, pairs, zip_, chosen, progress=update, source=src, done=done, scheduler=scheduler)
+
+    def write_partial(tmp, partial):
+        kept = {pt.scenario.name for pt in partial.points}
+        write_sweep(tmp, partial, scn, missing=[pt.scenario.name for pt in points if pt.scenario.name not in kept])
+
     path = _out(out, RESULTS / scn.name, resume, force)
     if path is None:
         _init(arch, threads)
-        with _progress(display, len(points), f"{scn.name} sweep") as update:
-            return run_sweep(scn, pairs, zip_, chosen, progress=update, source=src, scheduler=scheduler)
+        return compute(None)
     paths = [p for p, _ in pairs]
     inputs_doc = {"scenario": resolved(scn), "zip": zip_, "outputs": chosen,
                   "points": [{p: _plain(get_path(pt.scenario, p)) for p in paths} for pt in points]}
     folder = folders.check(path, "sweep", inputs_doc, force=force, resume=resume, input_files=inputs)
     _init(arch, threads)
-    with _locked(folder, notify):
-        saved = folder.saved(FILE)
-        done = read_saved(saved) if saved else {}
-        try:
-            with _progress(display, len(points) - len(done), f"{scn.name} sweep") as update:
-                sw = run_sweep(scn, pairs, zip_, chosen, progress=update, source=src, done=done, scheduler=scheduler)
-        except Interrupted as exc:
-            kept = {pt.scenario.name for pt in exc.partial.points}
-            missing = [pt.scenario.name for pt in points if pt.scenario.name not in kept]
-            with folder.staging("partial") as tmp:
-                write_sweep(tmp, exc.partial, scn, missing=missing)
-            raise Interrupted(message=f"interrupted: kept {len(kept)} of {len(points)} points in {folder.path}/{FILE} "
-                                      f"(partial); rerun with --resume to complete it") from None
-        with folder.staging() as tmp:
-            write_sweep(tmp, sw, scn)
+    sw = _resumable(folder, notify, FILE, read_saved, compute, lambda tmp, sw: write_sweep(tmp, sw, scn), write_partial,
+                    lambda partial: f"{len(partial.points)} of {len(points)} points", "complete it")
     return _outcome(folder, sw, sweep_doc(sw), scn, _unfinished(sw.results, "points"))
 
 
@@ -334,30 +321,20 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     if max_time is not None:
         first = draw(scn, 1, seed)[0]  # the work of one drawn fibre, for the wall-time estimate
         _check_time(derive_plans(first, src), max_time, src, threads, check_wall_time, copies=count)
+    def compute(done):
+        with _progress(display, count - len(done or {}), f"{scn.name} population") as update:
+            return run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
+                                  done=done, scheduler=scheduler)
+
     path = _out(out, RESULTS / f"{scn.name}-population", resume, force)
     if path is None:
         _init(arch, threads)
-        with _progress(display, count, f"{scn.name} population") as update:
-            return run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
-                                  scheduler=scheduler)
+        return compute(None)
     inputs_doc = {"scenario": resolved(scn), "count": count, "seed": seed, "reference": reference}
     folder = folders.check(path, "population", inputs_doc, force=force, resume=resume, input_files=inputs)
     _init(arch, threads)
-    with _locked(folder, notify):
-        saved = folder.saved(FILE)
-        done = read_saved(saved) if saved else {}
-        try:
-            with _progress(display, count - len(done), f"{scn.name} population") as update:
-                pop = run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
-                                     done=done, scheduler=scheduler)
-        except Interrupted as exc:
-            with folder.staging("partial") as tmp:
-                write_partial_population(tmp, exc.partial)
-            kept = sum(r is not None for r in exc.partial.results)
-            raise Interrupted(message=f"interrupted: kept {kept} of {count} fibres in {folder.path}/{FILE} "
-                                      f"(partial); rerun with --resume to complete it") from None
-        with folder.staging() as tmp:
-            write_population(tmp, pop)
+    pop = _resumable(folder, notify, FILE, read_saved, compute, write_population, write_partial_population,
+                     lambda partial: f"{sum(r is not None for r in partial.results)} of {count} fibres", "complete it")
     return _outcome(folder, pop, population_doc(pop), scn, _unfinished(pop.results, "fibres"))
 
 
@@ -616,6 +593,25 @@ def _locked(folder, notify):
             if notify is not None:
                 notify(f"{folder.path}: {note}")
         yield folder
+
+
+def _resumable(folder, notify, file: str, read_saved, compute, write, write_partial, kept, then: str):
+    """A study run into its results folder: ``compute(saved)`` from what a resumed folder's ``file`` holds
+    (``read_saved``; None when there is nothing to resume), ``write(tmp, result)`` once it is done. On
+    Ctrl-C ``write_partial(tmp, partial)`` keeps the finished work, marked partial, and the Interrupted
+    raised says what was kept (``kept(partial)``) and that ``--resume`` will ``then``."""
+    with _locked(folder, notify):
+        saved = folder.saved(file)
+        try:
+            result = compute(read_saved(saved) if saved else None)
+        except Interrupted as exc:
+            with folder.staging("partial") as tmp:
+                write_partial(tmp, exc.partial)
+            raise Interrupted(message=f"interrupted: kept {kept(exc.partial)} in {folder.path}/{file} (partial); "
+                                      f"rerun with --resume to {then}") from None
+        with folder.staging() as tmp:
+            write(tmp, result)
+    return result
 
 
 @contextmanager

@@ -91,8 +91,17 @@ def guarded(fn):
     return wrapper
 
 
+def _show(outcome, as_json: bool, shown) -> None:
+    """The outcome as JSON (--json), else as ``shown`` renders it; then what went wrong with it (a test
+    that did not finish) ends the command."""
+    if as_json:
+        render.emit_json(outcome.doc)
+    else:
+        shown(outcome)
+    _finish(outcome)
+
+
 def _finish(outcome) -> None:
-    """After the outcome is shown: what went wrong with it (a test that did not finish) ends the command."""
     if outcome.problem is not None:
         raise outcome.problem
 
@@ -132,11 +141,7 @@ def run(
                            resume=resume, force=force, plot=plot, force_speedup=force_speedup, max_time=max_time,
                            arch=arch, threads=threads, display=render.display(not (quiet or as_json)),
                            notify=render.note)
-    if as_json:
-        render.emit_json(outcome.doc)
-    else:
-        render.run(outcome)
-    _finish(outcome)
+    _show(outcome, as_json, render.run)
 
 
 @app.command()
@@ -220,12 +225,7 @@ def calibrate(
                                  reference=reference, scheduler=scheduler, out=out or True, force=force,
                                  resume=resume, arch=arch, threads=threads,
                                  display=render.display(not (quiet or as_json)), notify=render.note)
-    if as_json:
-        render.emit_json(outcome.doc)
-    elif population:
-        render.population_fit(outcome)
-    else:
-        render.calibration(outcome)
+    _show(outcome, as_json, render.population_fit if population else render.calibration)
 
 
 @app.command()
@@ -254,11 +254,7 @@ def sweep(
                              scheduler=scheduler, out=out or True, force=force, resume=resume, max_time=max_time,
                              arch=arch, threads=threads, display=render.display(not (quiet or as_json)),
                              notify=render.note)
-    if as_json:
-        render.emit_json(outcome.doc)
-    else:
-        render.sweep(outcome)
-    _finish(outcome)
+    _show(outcome, as_json, render.sweep)
 
 
 @app.command()
@@ -276,10 +272,7 @@ def reproduce(
 
     outcome = commands.reproduce(out=out, force=force, arch=arch, threads=threads,
                                  display=render.display(not (quiet or as_json)), notify=render.note)
-    if as_json:
-        render.emit_json(outcome.doc)
-    else:
-        render.reproduction(outcome)
+    _show(outcome, as_json, render.reproduction)
 
 
 @app.command()
@@ -332,11 +325,7 @@ def population(
                                   reference=reference, scheduler=scheduler, out=out or True, force=force,
                                   resume=resume, max_time=max_time, arch=arch, threads=threads,
                                   display=render.display(not (quiet or as_json)), notify=render.note)
-    if as_json:
-        render.emit_json(outcome.doc)
-    else:
-        render.population(outcome)
-    _finish(outcome)
+    _show(outcome, as_json, render.population)
 
 
 @app.command()

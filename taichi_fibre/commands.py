@@ -74,7 +74,7 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
     Taichi backend (None: the current runtime, or the default).
     """
     from . import folders, output
-    from .runner import check_wall_time, prepare_all, run_batch
+    from .runner import prepare_all, run_batch
     from .scenario import resolved
 
     scn, source, inputs = _scenario(scenario, overrides)
@@ -86,7 +86,7 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         raise FibreError("--dump and --checkpoint-every: choose one (a resumed run cannot continue a dump)")
     plan = prepare_all([scn], [source])[0].plan  # validates time step and the like before any work
     frames = _frame_steps(plan, vtk, vtk_every, dump, dump_every)
-    _check_time([plan], max_time, source, threads, check_wall_time)
+    _check_time([plan], max_time, source, threads)
     path = _out(out, RESULTS / scn.name, vtk, dump, measured, checkpoint_every, resume, force)
     if path is None:
         _init(arch, threads)
@@ -198,6 +198,7 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
         raw_spec["targets"] = "stress_and_elongation"
     spec = validate({**scn.model_dump(), "calibrate": raw_spec}, src).calibrate
     grid = None if grid is None else list(grid)
+
     def compute(cache):
         with _progress(display, None, f"{scn.name} calibration") as update:
             return from_spec(scn, spec, grid, force_solve=solve, progress=update, source=src, cache=cache,
@@ -236,22 +237,21 @@ def _population_fit(scn, src, inputs, count, max_evaluations, reference, measure
             raise FibreError(f"{src}: --population needs --reference unretted|retted or --measured SUMMARY --group G")
         targets = table1_targets(fibre)
 
-    def fit(update):
-        return fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations,
-                              progress=update)
+    def fit():
+        with _progress(display, None, f"{scn.name} population fit") as update:
+            return fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations,
+                                  progress=update)
 
     path = _out(out, RESULTS / f"{scn.name}-population-fit", force)
     if path is None:
         _init(arch, threads)
-        with _progress(display, None, f"{scn.name} population fit") as update:
-            return fit(update)
+        return fit()
     inputs_doc = {"scenario": resolved(scn), "population": {"count": count, "max_evaluations": max_evaluations,
                                                             "targets": targets}}
     folder = folders.check(path, "calibrate", inputs_doc, force=force, input_files=[*inputs, measured])
     _init(arch, threads)
     with _locked(folder, notify):
-        with _progress(display, None, f"{scn.name} population fit") as update:
-            result = fit(update)
+        result = fit()
         with folder.staging() as tmp:
             write_fit(tmp, result, scn)
     return _outcome(folder, result, fit_doc(result), scn)
@@ -266,7 +266,7 @@ def sweep(scenario, *, overrides: Sequence[str] = (), vary: Sequence | None = No
     result keys ``outputs`` fitted; a SweepResult. With ``out``: sweep.csv, sweep.json and the plots
     (and ``resume`` from a partial sweep.json)."""
     from . import folders
-    from .runner import check_wall_time, derive_plans
+    from .runner import derive_plans
     from .scenario import get_path, resolved
     from .sweep import (FILE, check_outputs, expand, parse_vary, read_saved, run_sweep, spec_from_scenario,
                         sweep_doc, write_sweep)
@@ -278,7 +278,7 @@ def sweep(scenario, *, overrides: Sequence[str] = (), vary: Sequence | None = No
     zip_ = zip_ or block_zip
     points = expand(scn, pairs, zip_, src)  # validates every point before any work
     check_outputs(chosen, src)
-    _check_time(derive_plans([pt.scenario for pt in points], src), max_time, src, threads, check_wall_time)
+    _check_time(derive_plans([pt.scenario for pt in points], src), max_time, src, threads)
     def compute(done):
         with _progress(display, len(points) - len(done or {}), f"{scn.name} sweep") as update:
             return run_sweep(scn, pairs, zip_, chosen, progress=update, source=src, done=done, scheduler=scheduler)
@@ -311,7 +311,7 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     from . import folders
     from .population import FILE, draw, population_doc, read_saved, run_population, write_partial_population
     from .population import write_population
-    from .runner import check_wall_time, derive_plans
+    from .runner import derive_plans
     from .scenario import resolved
 
     scn, src, inputs = _scenario(scenario, overrides)
@@ -320,7 +320,7 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     seed = scn.seed if seed is None else seed
     if max_time is not None:
         first = draw(scn, 1, seed)[0]  # the work of one drawn fibre, for the wall-time estimate
-        _check_time(derive_plans(first, src), max_time, src, threads, check_wall_time, copies=count)
+        _check_time(derive_plans(first, src), max_time, src, threads, copies=count)
     def compute(done):
         with _progress(display, count - len(done or {}), f"{scn.name} population") as update:
             return run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
@@ -663,8 +663,10 @@ def _quantity(option: str, value, kind: str, example: str) -> float:
     return si
 
 
-def _check_time(plans, max_time, source: str, threads: int | None, check_wall_time, copies: int = 1) -> None:
+def _check_time(plans, max_time, source: str, threads: int | None, copies: int = 1) -> None:
     """Refuse, before any work, what would run longer than ``max_time`` (None: no limit)."""
+    from .runner import check_wall_time
+
     if max_time is not None:
         check_wall_time(plans, _quantity("--max-time", max_time, "time", "24 h"), source, threads, copies=copies)
 

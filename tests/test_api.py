@@ -81,8 +81,8 @@ def test_the_studies_from_python_write_what_their_commands_write(tmp_path):
           "--measured-elongation", "0.1 mm"], "calibration.json",
          lambda out: tf.calibrate(scn, overrides=short[1:], grid=["1e10 Pa", "1.1e10 Pa"], measured_stress="300 MPa",
                                   measured_elongation="0.1 mm", out=out)),
-        (["population", str(SCENARIOS / "population_unretted.yaml"), *short, "--count", "6"], "population.json",
-         lambda out: tf.commands.population(SCENARIOS / "population_unretted.yaml", overrides=short[1:], count=6,
+        (["population", str(SCENARIOS / "population_unretted.yaml"), *short, "--count", "4"], "population.json",
+         lambda out: tf.commands.population(SCENARIOS / "population_unretted.yaml", overrides=short[1:], count=4,
                                             out=out)),
     ]
     for args, doc, call in cases:

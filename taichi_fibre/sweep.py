@@ -6,6 +6,7 @@ import difflib
 import itertools
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -148,23 +149,15 @@ def check_outputs(outputs: Sequence[str] | None, source: str) -> None:
                              + f"; choose from {', '.join(keys)}")
 
 
-class SweepInterrupted(Exception):
-    """Ctrl-C during a sweep: ``partial`` holds the points completed so far."""
-
-    exit_code = 130
-
-    def __init__(self, partial: "SweepResult"):
-        super().__init__("interrupted")
-        self.partial = partial
-
-
 def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = False,
               outputs: Sequence[str] | None = None, progress=None, source: str = "--vary",
               done: dict[str, Any] | None = None, scheduler: str | None = None) -> SweepResult:
     """Expand, run every point not in ``done`` (results by point name) as one batch (or as batches
-    on the Dask cluster at ``scheduler``), fit when one number varies."""
+    on the Dask cluster at ``scheduler``), fit when one number varies.
+
+    Ctrl-C raises ``errors.Interrupted`` with the finished points as ``partial`` (a SweepResult)."""
     from .errors import Interrupted
-    from .runner import run_batch
+    from .executor import execute
 
     points = expand(base, vary, zip_, source)
     check_outputs(outputs, source)
@@ -172,19 +165,14 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
     todo = [p for p in points if p.scenario.name not in done]
     outputs = list(outputs or DEFAULT_OUTPUTS)
     paths = [p for p, _ in vary]
-    try:
-        if scheduler is not None and todo:
-            from .distributed import run_batches
-
-            fresh = run_batches([p.scenario for p in todo], [source] * len(todo), scheduler,
-                                batch_size=max(1, -(-len(todo) // 8)))
-        else:
-            fresh = run_batch([p.scenario for p in todo], [source] * len(todo), progress=progress,
-                              raise_on_divergence=False) if todo else []  # a diverged point is kept, marked
+    try:  # a diverged point is kept, marked
+        fresh = execute([p.scenario for p in todo], [source] * len(todo), progress=progress, scheduler=scheduler,
+                        spread=8)
     except Interrupted as exc:
         done.update({p.scenario.name: r for p, r in zip(todo, exc.results) if r is not None})
         kept = [p for p in points if p.scenario.name in done]
-        raise SweepInterrupted(SweepResult(paths, kept, [done[p.scenario.name] for p in kept], outputs=outputs)) from None
+        raise Interrupted(partial=SweepResult(paths, kept, [done[p.scenario.name] for p in kept],
+                                              outputs=outputs)) from None
     done.update({p.scenario.name: r for p, r in zip(todo, fresh)})
     results = [done[p.scenario.name] for p in points]
     sr = SweepResult(paths, points, results, outputs=outputs)
@@ -202,7 +190,7 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
                 if fit is not None:
                     sr.fits[name] = fit
         except KeyboardInterrupt:
-            raise SweepInterrupted(SweepResult(paths, points, results, outputs=outputs)) from None
+            raise Interrupted(partial=SweepResult(paths, points, results, outputs=outputs)) from None
     return sr
 
 
@@ -228,3 +216,77 @@ def spec_from_scenario(scn: Scenario, source: str) -> tuple[list[tuple[str, list
     if outputs is not None and not (isinstance(outputs, list) and outputs and all(isinstance(o, str) for o in outputs)):
         raise ScenarioError(source, "sweep.outputs", f"must be a non-empty list of result keys, got {outputs!r}")
     return pairs, zip_, outputs
+
+
+# ------------------------------------------------------------------ its files
+FILE = "sweep.json"  # also read back for --resume
+
+
+def sweep_doc(sweep: SweepResult) -> dict[str, Any]:
+    """sweep.json without its partial state and provenance (what ``fibre sweep --json`` prints)."""
+    points = []
+    for pt, r in zip(sweep.points, sweep.results):
+        params = {p: {"value": display(p, v)[0], "unit": display(p, v)[1], "si": v} for p, v in pt.params.items()}
+        points.append({"parameters": params, **r.as_dict()})
+    return {"parameters": sweep.paths, "points": points,
+            "fit": {k: {"slope": f.slope, "intercept": f.intercept, "r2": f.r2} for k, f in sweep.fits.items()}}
+
+
+def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str] | None = None) -> None:
+    """sweep.csv, sweep.json and one plot per output: against the parameter (with the fitted line when
+    there is one) when one number varies, a heat map over a full grid of two.
+
+    With ``missing`` (an interrupted sweep) the files hold the completed points
+    and sweep.json says ``partial: true`` and which points are missing.
+    """
+    from . import plots
+    from .output import provenance, write_resolved
+    from .results import atomic_write, csv_text, to_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = sweep.rows()
+    cols = list(rows[0]) if rows else ["name"]
+    atomic_write(out / "sweep.csv", csv_text(cols, [[r[c] for c in cols] for r in rows]))
+    doc = {**sweep_doc(sweep), "partial": bool(missing), "missing": missing or [], "provenance": provenance(scn.seed)}
+    atomic_write(out / FILE, to_json(doc))
+    write_resolved(out, scn)
+    if missing or not rows:
+        return
+    from .style import name as display_name
+    from .style import parameter
+
+    numeric = [p for p in sweep.paths if all(p in pt.params for pt in sweep.points)]
+    plotted = [o for o in sweep.outputs  # text outputs (failure_mode, curve_type) are tabulated only
+               if all(v is None or isinstance(v, (int, float)) and not isinstance(v, bool)
+                      for v in (r.as_dict().get(o) for r in sweep.results))]
+    if len(sweep.paths) == 1 and numeric:
+        path = sweep.paths[0]
+        x = [pt.params[path] for pt in sweep.points]
+        for name in plotted:
+            y = [r.as_dict()[name] for r in sweep.results]
+            fit = sweep.fits.get(name)
+            fig = plots.sweep_figure(path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
+                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0])
+            plots.save(fig, out / f"sweep_{name}.png")
+    elif len(sweep.paths) == 2 and len(numeric) == 2:
+        grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]
+        xs, ys = {g[0] for g in grid}, {g[1] for g in grid}
+        if len(set(grid)) == len(grid) == len(xs) * len(ys):  # a full cartesian grid: one heat map per output
+            for name in plotted:
+                values = {g: r.as_dict()[name] for g, r in zip(grid, sweep.results)}
+                fig = plots.heatmap_figure((numeric[0], numeric[1]), [g[0] for g in grid], [g[1] for g in grid],
+                                           values, name,
+                                           f"{scn.name}: {display_name(name)} over {parameter(numeric[0])[0]} "
+                                           f"and {parameter(numeric[1])[0]}")
+                plots.save(fig, out / f"sweep_{name}.png")
+
+
+def read_saved(path: Path) -> dict[str, Any]:
+    """The points a sweep.json (complete or partial) holds, checked, as results by point name."""
+    from .output import read_saved as read
+    from .output import saved_result
+    from .results import Result
+
+    points = read(path, points=(list[saved_result()], ...))["points"]
+    return {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"}) for p in points}

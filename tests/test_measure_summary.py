@@ -5,10 +5,10 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from cli.app import app
+from taichi_fibre_cli.app import app
 from conftest import SCENARIOS
 from taichi_fibre import measure as M
-from taichi_fibre.output import write_measurement
+from taichi_fibre.measure import write_measurement
 from test_measure import lab
 
 runner = CliRunner()

@@ -159,31 +159,7 @@ def show(scenario: ScenarioArg, set_: SetOpt = None, as_json: JsonOpt = False):
     # the YAML exactly as dumped, never wrapped at the terminal's width: it parses as it is printed
     render.console.print(yaml.safe_dump(shown.doc["scenario"], sort_keys=False, width=float("inf")), markup=False,
                          highlight=False, soft_wrap=True)
-    p = shown.result
-    rows = [
-        ("balls n = floor(l/D) + 1", p.n_balls),
-        ("gauge length (n-1)D [mm]", p.gauge_length_m * 1e3),
-        ("ball mass [kg]", p.ball_mass_kg),
-        ("bond kn_bar [Pa/m]", p.bond_kn_bar_Pa_per_m),
-        ("bond ks_bar [Pa/m]", p.bond_ks_bar_Pa_per_m),
-        ("bond axial stiffness kn_bar A [N/m]", p.bond_axial_stiffness_N_per_m),
-        ("critical time step [s]", p.critical_timestep_s),
-        ("time step used [s]", p.timestep_s),
-        ("slowest transit time (quasi-static clock) [s]", p.wave_transit_time_s),
-    ]
-    if p.kind == "tensile":
-        rows += [
-            ("pull velocity [mm/min]", p.pull_velocity_m_per_s * 6e4),
-            ("quasi-static speed-up", p.speedup),
-            ("simulated pull velocity [m/s]", p.simulated_pull_velocity_m_per_s),
-            ("expected extension at the end [mm]", p.expected_extension_m * 1e3),
-        ]
-    rows += [("expected steps", p.expected_steps), ("record every [steps]", p.record_every),
-             ("work: balls x expected steps", p.ball_steps),
-             ("estimated wall time, one thread [s]", p.estimated_wall_time_s)]
-    if p.derived_from_section:
-        rows.append(("time step derived from", "a short section of the fibre (not laid out)"))
-    render.console.print(render.key_value_table(f"{shown.scenario.name}: derived quantities", rows))
+    render.console.print(render.plan_table(shown.result, f"{shown.scenario.name}: derived quantities"))
     _finish(shown)  # says, as 'fibre run' would, when the test cannot finish
 
 

@@ -23,8 +23,10 @@ def fmt(value, digits: int = 4) -> str:
 
 
 def result_table(result) -> Table:
+    from taichi_fibre import kinds
+
     r = result
-    t = Table(title=f"{r.name}: virtual {r.kind} test", show_header=True, header_style="bold")
+    t = Table(title=f"{r.name}: virtual {kinds.get(r.kind).title}", show_header=True, header_style="bold")
     t.add_column("quantity")
     t.add_column("value", justify="right")
     rows = [
@@ -33,27 +35,7 @@ def result_table(result) -> Table:
         ("gauge length (n-1)D [mm]", r.gauge_length_mm),
         ("diameter [mm]", r.diameter_mm),
     ]
-    if r.kind == "tensile":
-        rows += [
-            ("maximum force [N]", r.max_force_N),
-            ("maximum stress [MPa]", r.max_stress_MPa),
-            ("elongation at maximum force [mm]", r.elongation_mm),
-            ("closed form (n-1)D σc/Ē [mm]", r.extra.get("theory_elongation_mm")),
-            ("extension at break [mm]", r.extension_at_break_mm),
-            ("strain (on fibre length) [%]", r.strain_percent),
-            ("work of rupture [mJ]", r.work_of_rupture_mJ),
-            ("initial modulus [GPa]", r.modulus_GPa),
-            ("initial modulus [cN/tex]", r.modulus_cN_per_tex),
-            ("failed bond (0 = at the fixed end)", r.failed_bond),
-            ("failure mode", r.failure_mode),
-            ("quasi-static imbalance |F_pull-F_fixed|/F", r.quasi_static_imbalance),
-            ("speed-up of the pull", r.speedup),
-        ]
-    elif r.kind == "cantilever":
-        rows += [("tip deflection [mm]", r.extra["tip_deflection_mm"]),
-                 ("beam theory (bending + shear) [mm]", r.extra["theory_tip_deflection_mm"])]
-    else:
-        rows += [("twist [rad]", r.extra["twist_rad"]), ("theory T l/(G J) [rad]", r.extra["theory_twist_rad"])]
+    rows += kinds.get(r.kind).result_rows(r)
     rows += [
         ("status", r.status),
         ("steps", r.steps),
@@ -64,6 +46,31 @@ def result_table(result) -> Table:
     for name, value in rows:
         t.add_row(escape(name), fmt(value, 5))
     return t
+
+
+def plan_table(p, title: str) -> Table:
+    """The quantities ``fibre show`` derives from a scenario: the plan, with the rows its kind adds."""
+    from taichi_fibre import kinds
+    from taichi_fibre.units import display
+
+    rows = [
+        ("balls n = floor(l/D) + 1", p.n_balls),
+        ("gauge length (n-1)D [mm]", display(p.gauge_length_m, "length")),
+        ("ball mass [kg]", p.ball_mass_kg),
+        ("bond kn_bar [Pa/m]", p.bond_kn_bar_Pa_per_m),
+        ("bond ks_bar [Pa/m]", p.bond_ks_bar_Pa_per_m),
+        ("bond axial stiffness kn_bar A [N/m]", p.bond_axial_stiffness_N_per_m),
+        ("critical time step [s]", p.critical_timestep_s),
+        ("time step used [s]", p.timestep_s),
+        ("slowest transit time (quasi-static clock) [s]", p.wave_transit_time_s),
+        *kinds.get(p.kind).plan_rows(p),
+        ("expected steps", p.expected_steps), ("record every [steps]", p.record_every),
+        ("work: balls x expected steps", p.ball_steps),
+        ("estimated wall time, one thread [s]", p.estimated_wall_time_s),
+    ]
+    if p.derived_from_section:
+        rows.append(("time step derived from", "a short section of the fibre (not laid out)"))
+    return key_value_table(title, rows)
 
 
 def key_value_table(title: str, rows: list[tuple[str, object]]) -> Table:

@@ -183,7 +183,7 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
             raw_spec[key] = value
     targets = dict(raw_spec.get("measured") or {})
     if measured is not None:
-        from .measure import load_summary, targets_from_summary
+        from .lab import load_summary, targets_from_summary
 
         if group is None:
             raise FibreError("--measured needs --group (e.g. --group unretted)")
@@ -226,7 +226,7 @@ def _population_fit(scn, src, inputs, count, max_evaluations, reference, measure
     from .scenario import resolved
 
     if measured is not None:
-        from .measure import load_summary, population_targets
+        from .lab import load_summary, population_targets
 
         if group is None:
             raise FibreError("--measured needs --group (e.g. --group unretted)")
@@ -343,8 +343,8 @@ def reproduce(progress: Callable | None = None, *, out=None, force: bool = False
     """The paper's Table 3 and Figure 8 in one batch (``fibre reproduce``): a Reproduction; with ``out``
     (True: results/reproduce) report.md, reproduce.json and the figures, and an Outcome."""
     from . import folders
-    from .reproduce import reproduce as compute
-    from .reproduce import write_reproduction
+    from .reproduction import reproduce as compute
+    from .reproduction import write_reproduction
 
     path = _out(out, RESULTS / "reproduce", force)
     if path is None:
@@ -368,8 +368,8 @@ def measure(samples: Path | str, curves: Sequence[Path | str] = (), gauge_length
     file (read as ``fmt``, a CurveFormat, or as the column options say), a Measurement; with ``out``
     (True: results/measure) samples.csv, summary.json, summary.csv and curves.png, and an Outcome."""
     from . import folders
-    from .measure import CurveFormat, samples_rows, write_measurement
-    from .measure import measure as compute
+    from .lab import CurveFormat, samples_rows, write_measurement
+    from .lab import measure as compute
 
     gl = _quantity("--gauge-length", gauge_length, "length", "25 mm")
     rho = _quantity("--density", density, "density", "1480 kg/m^3")
@@ -686,7 +686,7 @@ def _frame_steps(plan, vtk: bool, vtk_every: int | None, dump: bool, dump_every:
 
 def _measured_curves(samples: Path, group: str | None) -> dict:
     """The curves of a ``fibre measure`` sample table (those of ``group``), to overlay on curve.png."""
-    from .measure import measure as measure_samples
+    from .lab import measure as measure_samples
 
     m = measure_samples(samples)
     keep = {r.id for r in m.samples if group is None or r.group == group}

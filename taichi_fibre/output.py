@@ -238,7 +238,9 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
     atomic_write(out / "result.json", to_json(doc))
     atomic_write(out / "curve.csv", curve_csv(result.curve))
     write_resolved(out, scn)
-    if plot and result.kind == "tensile":
+    from . import kinds
+
+    if plot and kinds.get(result.kind).plots_curve:
         from . import plots
 
         plots.save(plots.curve_figure(result, measured=measured), out / "curve.png")

@@ -180,7 +180,7 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
     """Load-extension curve of one test, as the paper's Figures 4 and 7.
 
     ``primary``: "stress" [MPa] (default) or "force" [N] on the left axis, the other on the
-    right; "force" when ``measured`` curves (sample id -> measure.Curve, loads in N) are
+    right; "force" when ``measured`` curves (sample id -> lab.Curve, loads in N) are
     overlaid, since their stresses would need each sample's diameter. Strain [%] over the
     fibre length is on the top axis. The maximum is marked (value and elongation) unless the
     test is unfinished (status other than done: no maximum is claimed). Where the scenario is
@@ -211,6 +211,12 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
     ax.plot(c.extension_mm, c.reaction_N / k if stress else c.reaction_N, lw=0.9, ls="--", color="C1", zorder=4,
             label="simulated, reaction at the fixed ball")
     ys.append(float(np.nanmax(y)) if len(y) else 0.0)
+    turns = [t for t in (result.extra.get("cycles") or []) if t.get("turn_extension_mm") is not None]
+    if turns:  # a cyclic test: where the grip turned round (the unloading runs back down the curve)
+        tx = [t["turn_extension_mm"] for t in turns]
+        ty = [t["turn_force_N"] / k if stress else t["turn_force_N"] for t in turns]
+        ax.plot(tx, ty, "^", color=style.OURS, mfc="white", ms=7, zorder=5,
+                label=f"turned round and unloaded to zero force ({len(turns)} cycles)")
     xmax = float(np.nanmax(c.extension_mm)) if len(c.extension_mm) else 1.0
     if band is not None:
         ax.axvspan(band[0], band[1], color=style.REFERENCE_FILL, zorder=0, label="measured elongation range")

@@ -94,7 +94,7 @@ def test_linear_fit_exact_line():
 
 
 def test_reproduce_meets_the_papers_tables():
-    from taichi_fibre.reproduce import reproduce
+    from taichi_fibre.reproduction import reproduce
 
     rep = reproduce()
     assert all(rep.checks.values()), rep.checks

@@ -12,10 +12,10 @@ from matplotlib.patches import Rectangle
 
 from conftest import SCENARIOS, scenario
 from taichi_fibre import calibration as calibration_module
-from taichi_fibre import measure as measure_module
+from taichi_fibre import lab as measure_module
 from taichi_fibre import output, plots, style
 from taichi_fibre import population as population_module
-from taichi_fibre import reproduce as reproduce_module
+from taichi_fibre import reproduction as reproduce_module
 from taichi_fibre import sweep as sweep_module
 from taichi_fibre.reference import sadek2014
 from taichi_fibre.results import unfinished
@@ -179,7 +179,7 @@ def test_curve_of_an_unfinished_test_claims_no_maximum(unretted_run):
 
 
 def test_curve_with_measured_curves_is_in_newtons(unretted_run):
-    from taichi_fibre.measure import Curve
+    from taichi_fibre.lab import Curve
 
     _, r, _ = unretted_run
     e = np.linspace(0, 0.8e-3, 50)
@@ -203,7 +203,7 @@ def test_curve_without_a_paper_fibre_has_no_reference():
 # ------------------------------------------------------------------ fibre reproduce
 @pytest.fixture(scope="module")
 def reproduction():
-    from taichi_fibre.reproduce import reproduce
+    from taichi_fibre.reproduction import reproduce
 
     return reproduce()
 
@@ -424,7 +424,7 @@ def test_sweep_one_parameter_and_heat_maps(tmp_path):
 
 # ------------------------------------------------------------------ fibre measure
 def test_measured_curves_with_maxima_and_group_means(tmp_path):
-    from taichi_fibre import measure as M
+    from taichi_fibre import lab as M
 
     lines = ["id,group,mass (mg),length (mm)"]
     for i, (group, tex, f_max, e_max) in enumerate([("unretted", 139, 30, 0.8), ("unretted", 139, 34, 0.9),

@@ -188,7 +188,7 @@ def test_the_fibre_area_has_one_home(monkeypatch):
     assert after.max_force_N == pytest.approx(2 * before.max_force_N, rel=1e-2)
     assert after.modulus_GPa == pytest.approx(before.modulus_GPa / 2, rel=1e-6)
     # and the lab side: a sample's diameter from its fineness (paper Eq. 1) and its stress
-    from taichi_fibre import measure
+    from taichi_fibre import lab as measure
 
     tex = 0.3
     d_before = measure.diameter_from_fineness(tex)
@@ -211,3 +211,12 @@ def test_display_units_have_one_home(monkeypatch):
     np.testing.assert_allclose(after.curve.extension_mm, 2 * before.curve.extension_mm)
     assert after.max_stress_MPa == before.max_stress_MPa
     assert math.isclose(after.strain_percent, before.strain_percent)
+
+
+def test_every_package_is_installed():
+    """pyproject lists the packages explicitly: a new subpackage left off would be missing from a wheel."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in PACKAGE.rglob("__init__.py")}
+    assert found <= listed, found - listed

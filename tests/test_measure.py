@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from taichi_fibre_cli.app import app
 from conftest import SCENARIOS, close
-from taichi_fibre import measure as M
+from taichi_fibre import lab as M
 
 runner = CliRunner()
 GAUGE = 25e-3

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from conftest import close
-from taichi_fibre import measure as M
+from taichi_fibre import lab as M
 
 E = np.linspace(0.0, 0.8, 41)           # mm
 F = 30.0 * E / 0.8                      # N, a linear rise to 30 N at 0.8 mm

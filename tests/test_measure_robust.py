@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import close
-from taichi_fibre import measure as M
+from taichi_fibre import lab as M
 
 GAUGE = 25e-3
 TEX = 139.0

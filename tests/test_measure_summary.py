@@ -7,8 +7,8 @@ from typer.testing import CliRunner
 
 from taichi_fibre_cli.app import app
 from conftest import SCENARIOS
-from taichi_fibre import measure as M
-from taichi_fibre.measure import write_measurement
+from taichi_fibre import lab as M
+from taichi_fibre.lab import write_measurement
 from test_measure import lab
 
 runner = CliRunner()

@@ -4,7 +4,7 @@ from typer.testing import CliRunner
 
 from taichi_fibre_cli.app import app
 from conftest import close
-from taichi_fibre import measure as M
+from taichi_fibre import lab as M
 from test_measure import linear_curve, write_export
 
 runner = CliRunner()

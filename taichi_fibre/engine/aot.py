@@ -281,8 +281,9 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None) -> tuple[P
         elif why is None:
             return final, sig, False
         strays = _sweep(parent, key, own_are_dead=held)  # holding the lock, this key's builds are dead
-        if why == _MISSING and strays:
-            why = f"an interrupted build left {strays[0]}"
+        own = sorted(x for x in strays if x.startswith(f"{BUILD_PREFIX}{key}-"))  # an old one of another key is no cause
+        if why == _MISSING and own:
+            why = f"an interrupted build left {own[0]}"
         try:
             tmp = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-", dir=parent))
         except OSError as exc:

@@ -121,7 +121,7 @@ class Cyclic(Tensile):
         return out
 
     def outcome(self, batch, f: int, prepared, reading, records, curve) -> Outcome:
-        from ..measure import initial_slope
+        from ..lab import initial_slope
         from ..specimen import fibre_area
 
         scn, plan = prepared.scenario, prepared.plan

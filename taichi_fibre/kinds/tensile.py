@@ -124,7 +124,7 @@ class Tensile(TestKind):
 
     # ---- results -----------------------------------------------------
     def outcome(self, batch, f: int, prepared, reading, records, curve) -> Outcome:
-        from ..measure import initial_slope
+        from ..lab import initial_slope
         from ..specimen import fibre_area
 
         scn, plan = prepared.scenario, prepared.plan
@@ -175,11 +175,11 @@ class Tensile(TestKind):
 
         gradual when the first break leaves the clamps joined (another strand
         still carries load), else brittle, linear or polynomial by the shape of
-        the rise (measure.rise_shape). The load path decides rather than the
+        the rise (lab.rise_shape). The load path decides rather than the
         curve after the break: there local damping acts on fragments in motion
         and the dynamic aftermath is no quasi-static measurement.
         """
-        from ..measure import rise_shape
+        from ..lab import rise_shape
 
         if self.load_path_survives_first_break(batch, f, reading):
             return "gradual"

@@ -36,6 +36,8 @@ class Specimen:
     spin: np.ndarray = field(default=None)      # (n, 3) prescribed spin [rad/s]
     force: np.ndarray = field(default=None)     # (n, 3) external force [N]
     moment: np.ndarray = field(default=None)    # (n, 3) external moment [N m]
+    force_rate: np.ndarray = field(default=None)   # (n, 3) rate at which the external force rises [N/s]
+    moment_rate: np.ndarray = field(default=None)  # (n, 3) rate at which the external moment rises [N m/s]
     vel0: np.ndarray = field(default=None)      # (n, 3) initial velocity [m/s]
 
     def __post_init__(self):
@@ -43,7 +45,7 @@ class Specimen:
         for name in ("fix_translation", "fix_rotation"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros(n, dtype=bool))
-        for name in ("velocity", "spin", "force", "moment", "vel0"):
+        for name in ("velocity", "spin", "force", "moment", "force_rate", "moment_rate", "vel0"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros((n, 3)))
 

@@ -25,8 +25,10 @@ _columns("BP", "MASS INERTIA RADIUS INV_MASS INV_INERTIA")
 # free, unloaded ball, else its row in load_bc (K,) and load_ext (K, N_EXT)
 # load_bc: bit mask of prescribed degrees of freedom
 BC_TRANSLATION, BC_ROTATION = 1, 2
-# load_ext of vec3: prescribed velocity, prescribed spin, external force, external moment
-_columns("EXT", "VEL SPIN FORCE MOMENT")
+# load_ext of vec3: prescribed velocity, prescribed spin, external force, external moment, and the
+# rates at which the force and the moment rise [N/s, N m/s]: the load at step s is
+# FORCE + FORCE_RATE * min(s, FI_RAMP_END) * dt (the rates act only where they are non-zero)
+_columns("EXT", "VEL SPIN FORCE MOMENT FORCE_RATE MOMENT_RATE")
 
 # --- parallel bonds ----------------------------------------------------
 # bond_table (distinct rows, N_BOND_SHARED), bond_type (M,) each bond's row:
@@ -53,11 +55,14 @@ _columns("CV", "SHEAR NORMAL")
 # bond_cshear (M,) of vec3 its shear force; its last normal is BV_NORMAL.
 
 # --- fibres (one row per specimen in the batch) --------------------------
-# fi: integer columns. Topology; the stop rules (STOP_ON_BREAK, the watch: a
-# quantity crossing a level, then DONE or PAUSED; STATIC: a quantity at rest;
-# ENERGY_CHECK: the runaway bound of a pulled fibre); the state of the run; outcomes.
+# fi: integer columns. Topology; the stop rules (STOP_ON_BREAK, AFTER_BREAK steps
+# later; the watch: a quantity crossing a level, then DONE or PAUSED; STATIC: a
+# quantity at rest, from the step RAMP_END on; ENERGY_CHECK: the runaway bound of a
+# pulled fibre); RAMP_END: the step from which ramped loads hold (-1: they rise to
+# the end); the state of the run; outcomes.
 _columns("FI", "BALL0 NBALL BOND0 NBOND CON0 NCON NGRIP "
-               "STOP_ON_BREAK WATCH WATCH_SENSE WATCH_PEAK WATCH_THEN STATIC ENERGY_CHECK MAX_STEPS REC_EVERY "
+               "STOP_ON_BREAK AFTER_BREAK WATCH WATCH_SENSE WATCH_PEAK WATCH_THEN STATIC ENERGY_CHECK MAX_STEPS "
+               "REC_EVERY RAMP_END "
                "STATUS STEP REC_COUNT REC_LAST STATIC_HITS "
                "BROKEN_BOND BREAK_MODE BREAK_STEP PEAK_STEP N_BROKEN")
 # ff: float columns. Inputs; stop-rule memory; running measurements; outcomes.

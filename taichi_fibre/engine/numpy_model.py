@@ -62,6 +62,8 @@ class NumpyChains:
         self.cvec = np.concatenate([r(cvec[bonded]), r(batch.con_vec)], axis=1)
         self.dt = batch.ff[:, L.FF_DT][:, None]
         self.alpha = batch.ff[:, L.FF_DAMPING][:, None, None]
+        self.steps = batch.fi[:, L.FI_STEP].astype(np.int64)  # per fibre, for the ramped loads
+        self.ramp_end = batch.fi[:, L.FI_RAMP_END].astype(np.int64)
 
     @property
     def shear_force(self) -> np.ndarray:
@@ -144,11 +146,13 @@ class NumpyChains:
                               (moment, cb, np.cross(xc - xb, f_c)), (moment, ca, -np.cross(xc - xa, f_c))):
             np.add.at(arr, (slice(None), idx), val)
 
-        # law of motion with local damping and prescribed dofs
+        # law of motion with local damping and prescribed dofs; loads rise at their rates up to the ramp's end
         a = self.alpha
-        ftot = force + self.ext[:, :, L.EXT_FORCE]
+        ramp = np.where(self.ramp_end >= 0, np.minimum(self.steps, self.ramp_end), self.steps)
+        t = (ramp * dt[:, 0])[:, None, None]
+        ftot = force + (self.ext[:, :, L.EXT_FORCE] + self.ext[:, :, L.EXT_FORCE_RATE] * t)
         ftot = ftot - a * np.abs(ftot) * np.sign(self.vel)
-        mtot = moment + self.ext[:, :, L.EXT_MOMENT]
+        mtot = moment + (self.ext[:, :, L.EXT_MOMENT] + self.ext[:, :, L.EXT_MOMENT_RATE] * t)
         mtot = mtot - a * np.abs(mtot) * np.sign(self.spin)
         trans = (self.bc & L.BC_TRANSLATION).astype(bool)[..., None]
         rot = (self.bc & L.BC_ROTATION).astype(bool)[..., None]
@@ -157,3 +161,4 @@ class NumpyChains:
         self.spin = np.where(rot, self.ext[:, :, L.EXT_SPIN],
                              self.spin + mtot * (dt[..., None] / self.prop[..., L.BP_INERTIA, None]))
         self.pos = self.pos + self.vel * dt[..., None]
+        self.steps = self.steps + 1

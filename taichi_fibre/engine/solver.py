@@ -206,9 +206,10 @@ def _grip(f: ti.i32, step: ti.i32, ext: ti.f64, b0: ti.i32, last: ti.i32, axis: 
 
 @ti.func
 def _stop_rule(f: ti.i32, step: ti.i32, ext: ti.f64, ext_prev: ti.f64, f_pull: ti.f64, f_prev: ti.f64,
-               span: ti.f64, fi: ti.template(), ff: ti.template()) -> ti.i32:
-    """The status after this step's readings: diverged, the watched quantity across its level
-    (DONE or PAUSED), a broken bond, the step cap, or still running."""
+               span: ti.f64, displacement: ti.f64, fi: ti.template(), ff: ti.template()) -> ti.i32:
+    """The status after this step's readings: diverged, the free end flown off, the watched quantity
+    across its level (DONE or PAUSED), a broken bond (``AFTER_BREAK`` steps ago), the step cap, or
+    still running. ``displacement``: how far the last ball is from where it started, in any direction [m]."""
     status = RUNNING
     watch = fi[f, FI_WATCH]
     q, q_prev = ext, ext_prev
@@ -223,15 +224,22 @@ def _stop_rule(f: ti.i32, step: ti.i32, ext: ti.f64, ext_prev: ti.f64, f_pull: t
             crossed = 1
         elif fi[f, FI_WATCH_SENSE] < 0 and q < level:
             crossed = 1
-    if _finite(f_pull) == 0 or _finite(ext) == 0 or ti.abs(ext) > 100.0 * span:
-        status = DIVERGED  # non-finite, or the free end flew a hundred fibre lengths
+    if _finite(f_pull) == 0 or _finite(ext) == 0:
+        status = DIVERGED  # non-finite
+    elif displacement > 100.0 * span:
+        # the free end flew a hundred fibre lengths, in whatever direction: a fragment a broken bond
+        # let go (the test is over: its kind reads the break), or else a runaway
+        status = DIVERGED
+        if fi[f, FI_N_BROKEN] > 0:
+            status = DONE
     elif crossed == 1:
         frac = 1.0
         if step > 0 and (q - q_prev) * fi[f, FI_WATCH_SENSE] > 0.0:
             frac = (level - q_prev) / (q - q_prev)
         ff[f, FF_EXT_CROSS] = ext_prev + frac * (ext - ext_prev)
         status = fi[f, FI_WATCH_THEN]
-    elif fi[f, FI_STOP_ON_BREAK] == 1 and fi[f, FI_N_BROKEN] > 0:
+    elif fi[f, FI_STOP_ON_BREAK] == 1 and fi[f, FI_N_BROKEN] > 0 and \
+            step >= fi[f, FI_BREAK_STEP] + fi[f, FI_AFTER_BREAK]:
         status = DONE
     elif step >= fi[f, FI_MAX_STEPS]:
         status = MAX_STEPS
@@ -271,7 +279,7 @@ def _record(f: ti.i32, step: ti.i32, status: ti.i32, first_break: ti.i32, ext: t
             kinetic_free > 100.0 * (ff[f, FF_KE0] + ti.abs(ff[f, FF_WORK])) + 1e-30
         if _finite(kinetic) == 0 or runaway:
             status = DIVERGED
-        if fi[f, FI_STATIC] != Q_NONE and status == RUNNING:
+        if fi[f, FI_STATIC] != Q_NONE and status == RUNNING and step >= fi[f, FI_RAMP_END]:
             q = tip
             if fi[f, FI_STATIC] == Q_TWIST:
                 q = twist
@@ -301,11 +309,16 @@ def _record(f: ti.i32, step: ti.i32, status: ti.i32, first_break: ti.i32, ext: t
 
 
 @ti.func
-def _motion(f: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: ti.i32, last: ti.i32, axis: vec3,
+def _motion(f: ti.i32, step: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: ti.i32, last: ti.i32, axis: vec3,
             pos: ti.template(), vel: ti.template(), spin: ti.template(), force: ti.template(),
             moment: ti.template(), ball_table: ti.template(), ball_type: ti.template(), ball_load: ti.template(),
-            load_bc: ti.template(), load_ext: ti.template(), ff: ti.template()):
-    """The law of motion: central differences with local damping; prescribed velocities and spins."""
+            load_bc: ti.template(), load_ext: ti.template(), fi: ti.template(), ff: ti.template()):
+    """The law of motion: central differences with local damping; prescribed velocities and spins;
+    external loads, each rising at its rate (where it has one) up to the ramp's end."""
+    ramp = step
+    if fi[f, FI_RAMP_END] >= 0 and ramp > fi[f, FI_RAMP_END]:
+        ramp = fi[f, FI_RAMP_END]
+    t_ramp = ramp * dt  # the time the load rates have acted [s]
     speed2 = 0.0
     for i in range(b0, b0 + nb):
         t = ball_type[i]
@@ -319,6 +332,9 @@ def _motion(f: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: ti.i32, last: 
             f_i = force[i]
             if j >= 0:
                 f_i += load_ext[j, EXT_FORCE]
+                rate = load_ext[j, EXT_FORCE_RATE]
+                if rate.norm_sqr() > 0.0:  # no arithmetic at all for a load without a rate
+                    f_i += rate * t_ramp
             vel[i] = vel[i] + laws.local_damping(f_i, vel[i], alpha) * (dt * ball_table[t, BP_INV_MASS])
         pos[i] = pos[i] + vel[i] * dt
         speed2 = ti.max(speed2, vel[i].norm_sqr())
@@ -328,6 +344,9 @@ def _motion(f: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: ti.i32, last: 
             m_i = moment[i]
             if j >= 0:
                 m_i += load_ext[j, EXT_MOMENT]
+                rate = load_ext[j, EXT_MOMENT_RATE]
+                if rate.norm_sqr() > 0.0:
+                    m_i += rate * t_ramp
             spin[i] = spin[i] + laws.local_damping(m_i, spin[i], alpha) * (dt * ball_table[t, BP_INV_INERTIA])
     ff[f, FF_TWIST] += spin[last].dot(axis) * dt
     ff[f, FF_TRAVEL] += ti.sqrt(speed2) * dt
@@ -376,7 +395,8 @@ def advance(
             ext_prev = ff[f, FF_EXT]
             f_prev = ff[f, FF_FORCE]
             f_pull, f_fixed = _grip(f, step, ext, b0, last, axis, force, fi, ff)
-            status = _stop_rule(f, step, ext, ext_prev, f_pull, f_prev, span, fi, ff)
+            displacement = (pos[last] - x0_last).norm()
+            status = _stop_rule(f, step, ext, ext_prev, f_pull, f_prev, span, displacement, fi, ff)
             first_break = 0
             if broken_before == 0 and fi[f, FI_N_BROKEN] > 0:
                 first_break = 1
@@ -385,8 +405,8 @@ def advance(
             if status != RUNNING:
                 fi[f, FI_STATUS] = status
                 break
-            _motion(f, dt, alpha, b0, nb, last, axis, pos, vel, spin, force, moment, ball_table, ball_type,
-                    ball_load, load_bc, load_ext, ff)
+            _motion(f, step, dt, alpha, b0, nb, last, axis, pos, vel, spin, force, moment, ball_table, ball_type,
+                    ball_load, load_bc, load_ext, fi, ff)
             fi[f, FI_STEP] = step + 1
 
 

@@ -49,10 +49,14 @@ class Control:
     record_every: int           # steps between curve records
     tdir: np.ndarray            # transverse direction for tip deflection
     stop_on_break: bool = False  # done at the first broken bond
+    after_break: int = 0        # with stop_on_break: done this many steps after the first break
     watch: Watch | None = None
     static: str | None = None   # done when this ("tip" or "twist") is at rest: static_tol, three records running
     static_tol: float = 1e-7
     energy_check: bool = True   # diverged when free kinetic energy exceeds 100 x (initial + grip work)
+    # the step up to which the specimen's load rates act (force + rate * t, t = min(step, ramp_steps) dt);
+    # the loads hold from then on, and a static rule counts only from then on. None: they rise to the end.
+    ramp_steps: int | None = None
 
 
 def _watch_columns(fi: np.ndarray, ff: np.ndarray, watch: Watch | None) -> None:
@@ -67,6 +71,13 @@ def _watch_columns(fi: np.ndarray, ff: np.ndarray, watch: Watch | None) -> None:
     fi[L.FI_WATCH_PEAK] = int(watch.relative_to_peak)
     fi[L.FI_WATCH_THEN] = L.DONE if watch.then == "done" else L.PAUSED
     ff[L.FF_WATCH_LEVEL] = watch.level
+
+
+def _step_count(n: int, name: str) -> int:
+    """A count of steps for an int32 column."""
+    if not 0 <= int(n) < 2**31:
+        raise ValueError(f"Control.{name} must be a step count from 0 to 2^31 - 1, got {n}")
+    return int(n)
 
 
 def _offsets(counts: Sequence[int]) -> np.ndarray:
@@ -126,7 +137,8 @@ class Batch:
             np.stack([s.mass, s.inertia, s.radius, 1.0 / s.mass, 1.0 / s.inertia], axis=1) for s in specimens]))
         bc = cat([s.fix_translation * L.BC_TRANSLATION | s.fix_rotation * L.BC_ROTATION
                   for s in specimens]).astype(np.int32)
-        ext = cat([np.stack([s.velocity, s.spin, s.force, s.moment], axis=1) for s in specimens]).astype(np.float64)
+        ext = cat([np.stack([s.velocity, s.spin, s.force, s.moment, s.force_rate, s.moment_rate], axis=1)
+                   for s in specimens]).astype(np.float64)
         loaded = np.flatnonzero((bc != 0) | (ext != 0.0).any(axis=(1, 2)))
         self.ball_load = np.full(len(bc), -1, dtype=np.int32)
         self.ball_load[loaded] = np.arange(len(loaded), dtype=np.int32)
@@ -183,6 +195,8 @@ class Batch:
         for f, (s, c) in enumerate(zip(specimens, controls)):
             self.fi[f, L.FI_NGRIP] = s.strands
             self.fi[f, L.FI_STOP_ON_BREAK] = int(c.stop_on_break)
+            self.fi[f, L.FI_AFTER_BREAK] = _step_count(c.after_break, "after_break")
+            self.fi[f, L.FI_RAMP_END] = -1 if c.ramp_steps is None else _step_count(c.ramp_steps, "ramp_steps")
             _watch_columns(self.fi[f], self.ff[f], c.watch)
             self.fi[f, L.FI_STATIC] = L.QUANTITIES[c.static] if c.static else L.Q_NONE
             self.fi[f, L.FI_ENERGY_CHECK] = int(c.energy_check)

@@ -264,7 +264,8 @@ def extract(batch, f: int, prepared, wall_time: float) -> Result:
 # What a test that did not reach its stop rule cannot claim: the properties derived from its curve.
 DERIVED = ("max_force_N", "max_stress_MPa", "elongation_mm", "extension_at_break_mm", "strain_percent",
            "gauge_strain_percent", "work_of_rupture_mJ", "modulus_GPa", "modulus_cN_per_tex")
-DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_MPa", "cycles")
+DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_MPa", "cycles", "failure_tip_force_N",
+                 "failure_end_torque_N_m")
 
 
 def unfinished(result: Result) -> Result:

@@ -155,28 +155,59 @@ class Bond(_Strict):
         return v
 
 
+def _choices(annotation) -> tuple | None:
+    """The values of a ``Literal[...]`` field type, else None."""
+    return get_args(annotation) if get_origin(annotation) is Literal else None
+
+
+def _shared_field(name: str, specs: dict[str, tuple]) -> tuple:
+    """One field of the test: block that several kinds declare: the same, or choices of each
+    kind's own (``Literal``) merged, with the one default they share."""
+    first = next(iter(specs.values()))
+    if len(specs) == 1:
+        return first
+    choices = [_choices(annotation) for annotation, _ in specs.values()]
+    defaults = {repr(getattr(default, "default", default)) for _, default in specs.values()}
+    if any(c is None for c in choices) or len(defaults) > 1:
+        if len({repr(spec) for spec in specs.values()}) > 1:
+            raise TypeError(f"test.{name} is declared differently by {', '.join(specs)}: only choices "
+                            f"(Literal) with one default may be merged")
+        return first
+    merged = tuple(dict.fromkeys(v for c in choices for v in c))
+    return (Literal[merged], first[1])
+
+
 def _test_model():
     """The test: block: ``kind`` and the fields every kind declares (``kinds/``), each kind's checks.
 
-    A field of another kind that has no default (a quantity only that kind reads) is refused.
+    A field of another kind that has no default (a quantity only that kind reads) is refused. A
+    field of choices several kinds declare takes each kind's choices, and refuses for a kind
+    the choices only others have.
     """
     from pydantic import create_model
 
     from . import kinds
 
-    fields: dict = {}
+    declared: dict[str, dict[str, tuple]] = {}
     owners: dict[str, list[str]] = {}
     for kind in kinds.KINDS.values():
         for name, spec in kind.fields.items():
-            fields.setdefault(name, spec)
+            declared.setdefault(name, {})[kind.name] = spec
         for name in kind.uses:
             owners.setdefault(name, []).append(kind.name)
+    fields = {name: _shared_field(name, specs) for name, specs in declared.items()}
 
     def check(self):
         kind = kinds.get(self.kind)
         for name, users in owners.items():
             if self.kind not in users and getattr(self, name) is not None and type(self).model_fields[name].default is None:
                 raise ValueError(f"{name} belongs to {' and '.join(users)} tests, not {self.kind}")
+        for name, specs in declared.items():
+            own = _choices(specs[self.kind][0]) if self.kind in specs else None
+            if own is not None and getattr(self, name) not in own:
+                names = [str(c) for c in own]
+                choices = f"{', '.join(names[:-1])} or {names[-1]}" if len(names) > 1 else names[0]
+                raise ValueError(f"{name} {getattr(self, name)!r} is not for {self.kind} tests; choose {choices}")
         kind.check(self)
         return self
 
@@ -194,11 +225,14 @@ class Solver(_Strict):
     speedup: Union[Literal["auto"], Number] = Field("auto", description="pull speed-up factor; 1 = the real speed")
     quasi_static_ratio: Number = Field(15.0, ge=1e-3, le=1e6, description="auto speed-up: test time in axial wave transit times")
     min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the expected end")
-    affine_start: bool = Field(True, description="start with the steady affine velocity profile")
+    affine_start: bool = Field(True, description="start on the steady quasi-static velocity field (tensile: affine; "
+                                                 "cantilever/torsion: the rate of the static response to the ramp)")
     force_speedup: bool = Field(False, description="run an explicit speed-up that leaves fewer than min_steps steps")
     record_points: Integer = Field(400, ge=10, le=100_000, description="curve points recorded per test")
     max_steps: Integer = Field(200_000_000, gt=0, le=MAX_STEPS, description="hard cap on steps per test")
     static_tolerance: Number = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")
+    ramp_periods: Number = Field(20.0, ge=1, le=1e6, description="cantilever/torsion: the load rises over this many "
+                                                                 "periods of the beam's slowest mode (an upper bound)")
 
     @field_validator("speedup")
     @classmethod

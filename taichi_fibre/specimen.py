@@ -39,13 +39,14 @@ class Specimen:
     force_rate: np.ndarray = field(default=None)   # (n, 3) rate at which the external force rises [N/s]
     moment_rate: np.ndarray = field(default=None)  # (n, 3) rate at which the external moment rises [N m/s]
     vel0: np.ndarray = field(default=None)      # (n, 3) initial velocity [m/s]
+    spin0: np.ndarray = field(default=None)     # (n, 3) initial spin [rad/s]
 
     def __post_init__(self):
         n = len(self.radius)
         for name in ("fix_translation", "fix_rotation"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros(n, dtype=bool))
-        for name in ("velocity", "spin", "force", "moment", "force_rate", "moment_rate", "vel0"):
+        for name in ("velocity", "spin", "force", "moment", "force_rate", "moment_rate", "vel0", "spin0"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros((n, 3)))
 

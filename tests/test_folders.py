@@ -484,13 +484,19 @@ def test_a_target_stress_above_the_strength_is_never_reached(tmp_path):
     assert doc["status"] == "broken_before_target" and doc["elongation_mm"] is None
 
 
-def test_a_diverged_point_does_not_discard_the_sweep(tmp_path):
+def test_a_diverged_point_does_not_discard_the_sweep(tmp_path, monkeypatch):
+    # With the critical step estimated three times too long, safety 1 diverges and safety 0.3 (0.9 of the
+    # real critical step) does not. (A cantilever under 1e9 N used to diverge here: its broken end flew a
+    # hundred lengths along the axis, which now ends the test as broken, in whatever direction it flies.)
+    from taichi_fibre import loading
+
+    real = loading.critical_timestep
+    monkeypatch.setattr(loading, "critical_timestep", lambda spec: 3.0 * real(spec))
     out = tmp_path / "s"
-    r = invoke("sweep", UNRETTED, "--set", "fibre.length=3 mm", "--set", "test.kind=cantilever",
-               "--set", "test.tip_force=1e-4 N", "--vary", "test.tip_force=1e-4 N,1e9 N", "--out", out)
+    r = invoke("sweep", UNRETTED, "--set", "fibre.length=3 mm", "--vary", "solver.timestep_safety=0.3,1.0", "--out", out)
     assert r.exit_code == 3 and "diverged" in r.stderr, r.output
     points = json.loads((out / "sweep.json").read_text())["points"]
-    assert [p["status"] for p in points] == ["done", "diverged"] and points[0]["tip_deflection_mm"] > 0
+    assert [p["status"] for p in points] == ["done", "diverged"] and points[0]["elongation_mm"] > 0
 
 
 def test_sweep_outputs_are_checked_first_and_text_ones_tabulated(tmp_path):

@@ -48,3 +48,25 @@ def test_numpy_model_matches_the_kernels_with_local_damping_over_few_steps():
     batch.advance(3)
     np.testing.assert_allclose(batch.vel.reshape(ref.vel.shape), ref.vel, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(batch.spin.reshape(ref.spin.shape), ref.spin, rtol=1e-9, atol=1e-9)
+
+
+def test_numpy_model_matches_the_kernels_under_ramped_loads():
+    """Loads rising at a rate up to the ramp's end and held after it, local damping from a given step on,
+    the beams' quasi-static start: the two implementations step alike."""
+    scns = [scenario(fibre={"length": "3 mm", "direction": [1, 2, 3]}, test={"kind": "cantilever", "tip_force": "1e-2 N"}),
+            scenario(fibre={"length": "3 mm", "direction": [0, 0, 1]}, test={"kind": "torsion", "end_torque": "1e-4 N m"})]
+    prepared = prepare_all(scns)
+    steps = 400
+    controls = [dataclasses.replace(p.loading.control, max_steps=10**9, ramp_steps=150, damping_from=steps - 3)
+                for p in prepared]
+    batch = Batch([p.specimen for p in prepared], controls, record_capacity=64)
+    ref = NumpyChains(batch)
+    x0 = batch.pos.copy().reshape(ref.pos.shape)
+    for _ in range(steps):
+        ref.step()
+    batch.advance(steps)
+    scale = np.abs(ref.pos - x0).max()
+    np.testing.assert_allclose(batch.pos.reshape(ref.pos.shape), ref.pos, rtol=0, atol=1e-9 * scale)
+    spin = batch.spin.reshape(ref.spin.shape)
+    np.testing.assert_allclose(spin, ref.spin, rtol=0, atol=1e-9 * np.abs(ref.spin).max())
+    assert np.abs(ref.spin).max() > 0 and np.abs(batch.vel).max() > 0

@@ -59,10 +59,11 @@ _columns("CV", "SHEAR NORMAL")
 # later; the watch: a quantity crossing a level, then DONE or PAUSED; STATIC: a
 # quantity at rest, from the step RAMP_END on; ENERGY_CHECK: the runaway bound of a
 # pulled fibre); RAMP_END: the step from which ramped loads hold (-1: they rise to
-# the end); the state of the run; outcomes.
+# the end); DAMP_FROM: the step from which local damping acts; the state of the
+# run; outcomes.
 _columns("FI", "BALL0 NBALL BOND0 NBOND CON0 NCON NGRIP "
                "STOP_ON_BREAK AFTER_BREAK WATCH WATCH_SENSE WATCH_PEAK WATCH_THEN STATIC ENERGY_CHECK MAX_STEPS "
-               "REC_EVERY RAMP_END "
+               "REC_EVERY RAMP_END DAMP_FROM "
                "STATUS STEP REC_COUNT REC_LAST STATIC_HITS "
                "BROKEN_BOND BREAK_MODE BREAK_STEP PEAK_STEP N_BROKEN")
 # ff: float columns. Inputs; stop-rule memory; running measurements; outcomes.

@@ -64,6 +64,7 @@ class NumpyChains:
         self.alpha = batch.ff[:, L.FF_DAMPING][:, None, None]
         self.steps = batch.fi[:, L.FI_STEP].astype(np.int64)  # per fibre, for the ramped loads
         self.ramp_end = batch.fi[:, L.FI_RAMP_END].astype(np.int64)
+        self.damp_from = batch.fi[:, L.FI_DAMP_FROM].astype(np.int64)
 
     @property
     def shear_force(self) -> np.ndarray:
@@ -147,7 +148,7 @@ class NumpyChains:
             np.add.at(arr, (slice(None), idx), val)
 
         # law of motion with local damping and prescribed dofs; loads rise at their rates up to the ramp's end
-        a = self.alpha
+        a = np.where((self.steps < self.damp_from)[:, None, None], 0.0, self.alpha)
         ramp = np.where(self.ramp_end >= 0, np.minimum(self.steps, self.ramp_end), self.steps)
         t = (ramp * dt[:, 0])[:, None, None]
         ftot = force + (self.ext[:, :, L.EXT_FORCE] + self.ext[:, :, L.EXT_FORCE_RATE] * t)

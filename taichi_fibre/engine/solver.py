@@ -313,8 +313,12 @@ def _motion(f: ti.i32, step: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: 
             pos: ti.template(), vel: ti.template(), spin: ti.template(), force: ti.template(),
             moment: ti.template(), ball_table: ti.template(), ball_type: ti.template(), ball_load: ti.template(),
             load_bc: ti.template(), load_ext: ti.template(), fi: ti.template(), ff: ti.template()):
-    """The law of motion: central differences with local damping; prescribed velocities and spins;
-    external loads, each rising at its rate (where it has one) up to the ramp's end."""
+    """The law of motion: central differences with local damping (from the step ``DAMP_FROM`` on);
+    prescribed velocities and spins; external loads, each rising at its rate (where it has one) up
+    to the ramp's end."""
+    a = alpha
+    if step < fi[f, FI_DAMP_FROM]:
+        a = 0.0
     ramp = step
     if fi[f, FI_RAMP_END] >= 0 and ramp > fi[f, FI_RAMP_END]:
         ramp = fi[f, FI_RAMP_END]
@@ -335,7 +339,7 @@ def _motion(f: ti.i32, step: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: 
                 rate = load_ext[j, EXT_FORCE_RATE]
                 if rate.norm_sqr() > 0.0:  # no arithmetic at all for a load without a rate
                     f_i += rate * t_ramp
-            vel[i] = vel[i] + laws.local_damping(f_i, vel[i], alpha) * (dt * ball_table[t, BP_INV_MASS])
+            vel[i] = vel[i] + laws.local_damping(f_i, vel[i], a) * (dt * ball_table[t, BP_INV_MASS])
         pos[i] = pos[i] + vel[i] * dt
         speed2 = ti.max(speed2, vel[i].norm_sqr())
         if bc & BC_ROTATION:
@@ -347,7 +351,7 @@ def _motion(f: ti.i32, step: ti.i32, dt: ti.f64, alpha: ti.f64, b0: ti.i32, nb: 
                 rate = load_ext[j, EXT_MOMENT_RATE]
                 if rate.norm_sqr() > 0.0:
                     m_i += rate * t_ramp
-            spin[i] = spin[i] + laws.local_damping(m_i, spin[i], alpha) * (dt * ball_table[t, BP_INV_INERTIA])
+            spin[i] = spin[i] + laws.local_damping(m_i, spin[i], a) * (dt * ball_table[t, BP_INV_INERTIA])
     ff[f, FF_TWIST] += spin[last].dot(axis) * dt
     ff[f, FF_TRAVEL] += ti.sqrt(speed2) * dt
 

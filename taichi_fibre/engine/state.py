@@ -57,6 +57,7 @@ class Control:
     # the step up to which the specimen's load rates act (force + rate * t, t = min(step, ramp_steps) dt);
     # the loads hold from then on, and a static rule counts only from then on. None: they rise to the end.
     ramp_steps: int | None = None
+    damping_from: int = 0       # local damping acts from this step on (before it, none)
 
 
 def _watch_columns(fi: np.ndarray, ff: np.ndarray, watch: Watch | None) -> None:
@@ -166,7 +167,7 @@ class Batch:
         # dynamic state
         self.pos = cat([s.pos for s in specimens]).astype(np.float64)
         self.vel = cat([s.vel0 for s in specimens]).astype(np.float64)
-        self.spin = np.zeros_like(self.pos)
+        self.spin = cat([s.spin0 for s in specimens]).astype(np.float64)
         self.force = np.zeros_like(self.pos)
         self.moment = np.zeros_like(self.pos)
 
@@ -197,6 +198,7 @@ class Batch:
             self.fi[f, L.FI_STOP_ON_BREAK] = int(c.stop_on_break)
             self.fi[f, L.FI_AFTER_BREAK] = _step_count(c.after_break, "after_break")
             self.fi[f, L.FI_RAMP_END] = -1 if c.ramp_steps is None else _step_count(c.ramp_steps, "ramp_steps")
+            self.fi[f, L.FI_DAMP_FROM] = _step_count(c.damping_from, "damping_from")
             _watch_columns(self.fi[f], self.ff[f], c.watch)
             self.fi[f, L.FI_STATIC] = L.QUANTITIES[c.static] if c.static else L.Q_NONE
             self.fi[f, L.FI_ENERGY_CHECK] = int(c.energy_check)

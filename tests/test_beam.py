@@ -68,13 +68,13 @@ def test_the_ramp_period_bounds_are_above_the_chains_slowest_periods(m):
     k, mm = chain_matrices(m, spacing, kni, ksa, mass, inertia)
     first = 2 * math.pi / math.sqrt(eigh(k, mm, eigvals_only=True)[0])
     bound = bending_period_bound(m, spacing, kni, ksa, mass, inertia)
-    assert first <= bound <= 1.2 * first
+    assert first <= bound <= 1.03 * first  # 1.5-2 % above
     # torsion: a chain of twist springs ks_bar J and ball inertias (tridiagonal)
     ksj = E_BAR / D * POLAR
     kt = ksj * (2 * np.eye(m) - np.eye(m, k=1) - np.eye(m, k=-1))
     kt[-1, -1] = ksj
     first_t = 2 * math.pi / math.sqrt(np.linalg.eigvalsh(kt / inertia)[0])
-    assert first_t <= twist_period_bound(m, ksj, inertia) <= 1.3 * first_t
+    assert first_t <= twist_period_bound(m, ksj, inertia) <= 1.12 * first_t  # up to 11 % above
 
 
 @pytest.mark.parametrize("n_balls", [3, 11])

@@ -282,6 +282,8 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None) -> tuple[P
             return final, sig, False
         strays = _sweep(parent, key, own_are_dead=held)  # holding the lock, this key's builds are dead
         if why == _MISSING and strays:
+            # this key's own interrupted build first (the scan's order is the file system's)
+            strays.sort(key=lambda name: not name.startswith(f"{BUILD_PREFIX}{key}-"))
             why = f"an interrupted build left {strays[0]}"
         try:
             tmp = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-", dir=parent))

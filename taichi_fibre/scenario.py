@@ -180,7 +180,8 @@ def _shared_field(name: str, specs: dict[str, tuple]) -> tuple:
 def _test_model():
     """The test: block: ``kind`` and the fields every kind declares (``kinds/``), each kind's checks.
 
-    A field of another kind that has no default (a quantity only that kind reads) is refused. A
+    A field of another kind is refused when it has no default (a quantity only that kind reads) or
+    is set to another value than its default (``load: ramp_to_failure`` on a tensile test). A
     field of choices several kinds declare takes each kind's choices, and refuses for a kind
     the choices only others have.
     """
@@ -200,8 +201,11 @@ def _test_model():
     def check(self):
         kind = kinds.get(self.kind)
         for name, users in owners.items():
-            if self.kind not in users and getattr(self, name) is not None and type(self).model_fields[name].default is None:
-                raise ValueError(f"{name} belongs to {' and '.join(users)} tests, not {self.kind}")
+            value, default = getattr(self, name), type(self).model_fields[name].default
+            if self.kind not in users and value is not None and (
+                    default is None or (name in self.model_fields_set and value != default)):
+                who = f"{', '.join(users[:-1])} and {users[-1]}" if len(users) > 1 else users[0]
+                raise ValueError(f"{name} belongs to {who} tests, not {self.kind}")
         for name, specs in declared.items():
             own = _choices(specs[self.kind][0]) if self.kind in specs else None
             if own is not None and getattr(self, name) not in own:

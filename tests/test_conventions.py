@@ -79,7 +79,8 @@ def test_every_option_taking_a_value_shows_its_default():
 
 
 def test_shell_completion_through_the_entry_point():
-    script = fibre("--show-completion", "bash")
+    # the shell named, not detected from the parent processes (which need not include a shell)
+    script = fibre("--show-completion", "bash", env={"_TYPER_COMPLETE_TEST_DISABLE_SHELL_DETECTION": "1"})
     assert script.returncode == 0 and "_FIBRE_COMPLETE=complete_bash" in script.stdout
     assert "--install-completion" in invoke("--help").stdout
     env = {"_FIBRE_COMPLETE": "complete_bash", "COMP_WORDS": "fibre ru", "COMP_CWORD": "1"}

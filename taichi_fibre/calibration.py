@@ -56,12 +56,19 @@ class Calibration:
         return calibration_summary(self)
 
 
+def _tensile(base: Scenario, **test) -> Scenario:
+    """The scenario's fibre in a tensile test (what a calibration measures), whatever its own test."""
+    from . import kinds
+
+    return base.with_overrides({**kinds.as_kind(base.test, "tensile"), **{f"test.{k}": v for k, v in test.items()}})
+
+
 def _stress_target(base: Scenario, max_stress: float) -> Scenario:
-    return base.with_overrides({"test.kind": "tensile", "test.stop": "target_stress", "test.target_stress": max_stress})
+    return _tensile(base, stop="target_stress", target_stress=max_stress)
 
 
 def _first_break(base: Scenario) -> Scenario:
-    return base.with_overrides({"test.kind": "tensile", "test.stop": "first_break", "test.target_stress": None})
+    return _tensile(base, stop="first_break", target_stress=None)
 
 
 def _key(values: dict[str, float]) -> tuple:

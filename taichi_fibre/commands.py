@@ -111,8 +111,19 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         if frames:
             chunk = min(frames.values())
         with _progress(display, 1, scn.name) as update:
-            def due(every, batch):  # a frame every ``every`` steps, and the last one
-                return batch.steps[0] % every == 0 or not batch.running[0]
+            last_frame = {}
+
+            def due(every, batch):
+                """A frame each time the step passes a multiple of ``every`` (a paused test's launches end
+                off the multiples), at a pause, and the last one."""
+                step = int(batch.steps[0])
+                before = last_frame.get(every, -1)
+                if step == before:
+                    return False
+                if step // every > before // every or not batch.running[0]:
+                    last_frame[every] = step
+                    return True
+                return False
 
             def on_chunk(batch):
                 if series is not None and due(frames["vtk"], batch):

@@ -341,16 +341,20 @@ class Folder:
             for name in new:
                 (self.path / name).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(tmp / name, self.path / name)
-            for name in sorted(old - set(new)):
-                target = self.path / name
-                if self._no_link(target.parent) and (target.is_file() or target.is_symlink()):
-                    target.unlink()
-                    _prune(target.parent, self.path)
+            self._remove_listed(old - set(new))
             self._manifest(state, new)
         except OSError as exc:
             raise WriteError(f"{exc.filename or self.path}: cannot write the results: {exc.strerror or exc}; "
                              f"the folder holds part of them (marked 'writing'): use --force to replace "
                              f"them") from None
+
+    def _remove_listed(self, names: set[str]) -> None:
+        """Delete files the manifest lists (fibre's own), never through a link; empty folders go too."""
+        for name in sorted(names):
+            target = self.path / name
+            if self._no_link(target.parent) and (target.is_file() or target.is_symlink()):
+                target.unlink()
+                _prune(target.parent, self.path)
 
     def _no_link(self, folder: Path) -> bool:
         """Whether no folder below this results folder, down to ``folder`` (a path inside it), is a link."""
@@ -376,6 +380,14 @@ class Folder:
         assert self._fd is not None, "lock the folder first"
         old = set(self.previous["files"]) if self.previous else set()
         try:
+            if self.previous and self.previous.get("fingerprint") != self.fingerprint:
+                # --force over another run's results: they are replaced now, so that none is ever
+                # listed under this run's inputs (the new run's own come at its end)
+                self._check_target(name, old)
+                self._manifest("writing", sorted(old))
+                self._remove_listed(old - {name})
+                self._manifest("partial", sorted(old & {name}))
+                old = old & {name}
             self._check_target(name, old)
             # the file on disk until the rename below may still be the one before: both are fibre's
             before = (self.previous or {}).get("checksums", {}).get(name, [])[:1]

@@ -652,6 +652,8 @@ def resolved(scn: Scenario) -> dict[str, Any]:
                 out[key] = walk(value)
             elif kind is not None and isinstance(value, float):
                 out[key] = units.format_si(value, units.KINDS[kind][0])
+            elif isinstance(value, (list, tuple)) and _element_kind(info) is not None:  # a list of quantities
+                out[key] = [units.format_si(v, units.KINDS[_element_kind(info)][0]) for v in value]
             elif isinstance(value, tuple):
                 out[key] = list(value)
             else:
@@ -682,6 +684,14 @@ def quantity_kind(dotted: str) -> str | None:
     if model is None or key not in model.model_fields:
         return None
     return _kind_of(model.model_fields[key])
+
+
+def _element_kind(info) -> str | None:
+    """The quantity kind of the items of a list field (``list[Length] | None``), or None."""
+    for arg in _members(info.annotation):
+        if get_origin(arg) is list:
+            return next((k for a in get_args(arg) for k in _quantity_kinds(a)), None)
+    return None
 
 
 def _kind_of(info) -> str | None:

@@ -88,6 +88,10 @@ def expand(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = F
     twice = next((p for i, p in enumerate(paths) if p in paths[:i]), None)
     if twice is not None:
         raise ScenarioError(source, twice, "varied twice; give all its values in one --vary PATH=V1,V2,...")
+    listed = next((p for p in paths if isinstance(_value_or_none(base, p), (list, tuple))), None)
+    if listed is not None:
+        raise ScenarioError(source, listed, "is a list: a sweep varies one value at a time "
+                                            "(sweep a number or a section, or run each list on its own)")
     lists = [vs for _, vs in vary]
     if zip_:
         if len({len(v) for v in lists}) != 1:
@@ -109,6 +113,13 @@ def expand(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = F
         scn = scn.with_overrides({"name": name}, source)
         points.append(Point({p: float(get_path(scn, p)) for p in paths if _is_number(get_path(scn, p))}, scn))
     return points
+
+
+def _value_or_none(scn: Scenario, path: str) -> Any:
+    try:
+        return get_path(scn, path)
+    except (KeyError, AttributeError, ScenarioError):
+        return None
 
 
 def _is_number(v: Any) -> bool:

@@ -239,6 +239,23 @@ def test_checkpointed_run_resumes_bitwise(interrupt_after, tmp_path):
     assert (cut / "lab-notes.txt").read_text() == "mine"
 
 
+def test_an_interrupted_force_run_leaves_no_old_result_under_its_inputs(interrupt_after, tmp_path):
+    """--force over other inputs, cut short after its first checkpoint: the earlier results are gone (they
+    were replaced), never listed beside the new inputs; a user's file stays."""
+    out = tmp_path / "o"
+    assert invoke("run", UNRETTED, "--out", out, "--no-plot").exit_code == 0
+    (out / "mine.txt").write_text("mine")
+    interrupt_after(4)
+    r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--force", "--set", "bond.modulus=1.1e10 Pa",
+               "--checkpoint-every", "500")
+    assert r.exit_code == 130, r.output
+    m = manifest(out)
+    assert m["state"] == "partial" and m["files"] == ["checkpoint.npz"]
+    assert "1.1e+10" in json.dumps(m["inputs"])
+    assert not (out / "result.json").exists() and not (out / "curve.csv").exists()
+    assert (out / "mine.txt").read_text() == "mine"
+
+
 def test_a_killed_command_is_recognised_and_cleaned(tmp_path):
     out = tmp_path / "o"
     assert invoke("run", UNRETTED, "--out", out).exit_code == 0

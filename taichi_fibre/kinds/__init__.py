@@ -14,7 +14,7 @@ from .tensile import Tensile
 
 KINDS: dict[str, TestKind] = {k.name: k for k in (Tensile(), Cantilever(), Torsion(), Cyclic())}
 
-__all__ = ["KINDS", "Loading", "Outcome", "Setup", "TestKind", "get", "names"]
+__all__ = ["KINDS", "Loading", "Outcome", "Setup", "TestKind", "as_kind", "get", "names"]
 
 
 def names() -> tuple[str, ...]:
@@ -26,3 +26,12 @@ def get(name: str) -> TestKind:
         return KINDS[name]
     except KeyError:
         raise ValueError(f"unknown test kind {name!r}; choose one of {', '.join(KINDS)}") from None
+
+
+def as_kind(test, name: str) -> dict:
+    """``--set``-style overrides that make the test: block ``test`` a test of kind ``name``: its kind, and
+    every field that kind does not read back to its default (a calibration pulls tensile tests)."""
+    uses = set(get(name).uses)
+    fields = type(test).model_fields
+    return {"test.kind": name, **{f"test.{k}": info.default for k, info in fields.items()
+                                  if k != "kind" and k not in uses and getattr(test, k) != info.default}}

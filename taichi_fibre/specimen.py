@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .scenario import Scenario
+from .scenario import Scenario, typical
 
 
 @dataclass
@@ -50,6 +50,12 @@ class Specimen:
     @property
     def n_balls(self) -> int:
         return len(self.radius)
+
+    def axial_strengths(self) -> np.ndarray:
+        """(strands, bonds per strand) tensile strengths of the bonds along each strand [Pa]
+        (``build_chain`` lays them first, strand by strand)."""
+        per_strand = self.n_balls // self.strands - 1
+        return self.bond_prop["tensile_strength"][: self.strands * per_strand].reshape(self.strands, per_strand)
 
     def clamp(self, balls) -> None:
         """Fix ``balls`` (an index or slice) in translation and rotation, at rest."""
@@ -144,18 +150,72 @@ def axial_positions(scn: Scenario, d: float) -> np.ndarray:
     if scn.fibre.crimp is None:
         n = ball_count(scn.fibre.length, d)
         return np.column_stack([np.arange(n) * d, np.zeros(n)])
-    x, y, arc = _crimp_curve(scn)
+    x, y, arc = crimp_curve(scn)
     n = ball_count(arc[-1], d)
     a = np.arange(n) * d
     return np.column_stack([np.interp(a, arc, x), np.interp(a, arc, y)])
 
 
-def _crimp_curve(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The crimp sine sampled along the axis: x, y and the arc length at each sample."""
-    crimp = scn.fibre.crimp
-    x = np.linspace(0.0, scn.fibre.length, 20_001)
-    y = crimp.amplitude * np.sin(2.0 * math.pi * x / crimp.wavelength)
+# The crimp at the grips: the fibre runs straight along the axis for this many ball diameters
+# from each grip, then its crimp rises over at most one wavelength (CRIMP_RAMP_WAVELENGTHS).
+CRIMP_LEAD_IN_DIAMETERS = 2.0
+CRIMP_RAMP_WAVELENGTHS = 1.0
+CRIMP_SAMPLES = 20_001
+
+
+def _smootherstep(t: np.ndarray) -> np.ndarray:
+    """0 below 0, 1 above 1, and 6t^5 - 15t^4 + 10t^3 between: value, slope and curvature continuous."""
+    t = np.clip(t, 0.0, 1.0)
+    return t**3 * (10.0 + t * (6.0 * t - 15.0))
+
+
+def crimp_curve(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The crimp's centre line sampled along the axis: x, y and the arc length at each sample [m].
+
+    The slope is the sine's, y' = A k sin(k (x - l/2)) with k = 2 pi / wavelength, times a
+    window W that is 0 over a straight lead-in of ``CRIMP_LEAD_IN_DIAMETERS`` D at each grip,
+    rises smoothly (smootherstep) over at most ``CRIMP_RAMP_WAVELENGTHS`` wavelengths and is 1
+    in between; W is symmetric about the middle and the sine odd about it, so the fibre leaves
+    both grips on the axis, along it, without curvature (y = y' = y'' = 0 there), and the grips
+    hold it as a tester's jaws do: pulled straight, nothing bends it at a grip. Every full crest
+    has the sine's curvature A k^2 (the one in the middle always does); nowhere is it larger.
+    """
+    crimp, length = scn.fibre.crimp, scn.fibre.length
+    x = np.linspace(0.0, length, CRIMP_SAMPLES)
+    k = 2.0 * math.pi / crimp.wavelength
+    lead = CRIMP_LEAD_IN_DIAMETERS * typical(scn.fibre.diameter)
+    ramp = min(CRIMP_RAMP_WAVELENGTHS * crimp.wavelength, 0.5 * length - lead)
+    if ramp > 0.0:
+        window = _smootherstep((x - lead) / ramp) * _smootherstep((length - lead - x) / ramp)
+    else:  # too short for a crimp beside its lead-ins: straight
+        window = np.zeros_like(x)
+    slope = crimp.amplitude * k * np.sin(k * (x - 0.5 * length)) * window
+    y = np.concatenate([[0.0], np.cumsum(0.5 * (slope[1:] + slope[:-1]) * np.diff(x))])
+    y -= np.linspace(0.0, y[-1], len(y))  # rounding: both grips exactly on the axis
     return x, y, np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+
+
+def weakest_links(scn: Scenario, spec: Specimen, balls_per_strand: int) -> np.ndarray:
+    """(strands,) the tensile strength of each strand's weakest bond [Pa]: a strand pulled straight
+    first breaks there. With Weibull strengths and ``spec`` a short section of the fibre (a plan
+    derived without laying it out), the expected weakest of the whole strand's draws instead,
+    scale Gamma(1 + 1/m) N^(-1/m) for N bonds."""
+    weakest = spec.axial_strengths().min(axis=1)
+    m = scn.bond.weibull_modulus
+    if m and spec.n_balls // spec.strands < balls_per_strand:
+        links = balls_per_strand - 1
+        weakest = np.full(spec.strands, scn.bond.tensile_strength * math.gamma(1.0 + 1.0 / m) * links ** (-1.0 / m))
+    return weakest
+
+
+def crimp_peak_curvature(scn: Scenario) -> float:
+    """kappa_0, the largest initial curvature of the crimp [1/m] (A k^2 at a full crest; 0 without crimp)."""
+    if scn.fibre.crimp is None:
+        return 0.0
+    x, y, _ = crimp_curve(scn)
+    dy = np.gradient(y, x)
+    curvature = np.gradient(dy, x) / (1.0 + dy**2) ** 1.5
+    return float(np.max(np.abs(curvature)))
 
 
 def strand_extent(scn: Scenario, d: float) -> tuple[int, float]:
@@ -163,7 +223,7 @@ def strand_extent(scn: Scenario, d: float) -> tuple[int, float]:
     if scn.fibre.crimp is None:
         n = ball_count(scn.fibre.length, d)
         return n, (n - 1) * d
-    x, _, arc = _crimp_curve(scn)
+    x, _, arc = crimp_curve(scn)
     n = ball_count(arc[-1], d)
     return n, float(np.interp((n - 1) * d, arc, x))
 

@@ -15,7 +15,8 @@ from dataclasses import asdict, dataclass
 from . import kinds, specimen
 from .errors import ScenarioError
 from .scenario import Scenario
-from .specimen import Specimen, ball_count, bond_properties, build_chain, critical_timestep, perpendicular, strand_extent
+from .specimen import (Specimen, ball_count, bond_properties, build_chain, critical_timestep, perpendicular,
+                       strand_extent, weakest_links)
 
 
 @dataclass(frozen=True)
@@ -77,19 +78,50 @@ def check_size(scn: Scenario, source: str) -> int:
     return n
 
 
+# A bundle's peak force exceeds the quasi-static one by about t_side / t_test, t_side the
+# sideways transit below (measured on scenarios/bundle_retted.yaml: 0.97 t_side / t_test at
+# speed-ups 18485 and 4860, 0.95 with interface bonds 4 times stiffer). Its clock is
+# BUNDLE_SETTLE times t_side, so that the default quasi_static_ratio keeps that excess to
+# BUNDLE_PEAK_EXCESS (and a ratio r to 0.3 / r).
+BUNDLE_PEAK_EXCESS = 0.02
+DEFAULT_QUASI_STATIC_RATIO = 15.0  # Solver.quasi_static_ratio's default
+BUNDLE_SETTLE = 1.0 / (DEFAULT_QUASI_STATIC_RATIO * BUNDLE_PEAK_EXCESS)
+
+
+def sideways_transit(scn: Scenario, spec: Specimen, n: int) -> float:
+    """The transit of a transverse wave along a strand under the tension at which its weakest
+    bond breaks [s]: (n-1) D / c_t, c_t = sqrt(T / mu), mu = m / D (sqrt(E_bar / sigma) times the
+    axial transit: 8.8 times for the retted bundle)."""
+    d = scn.fibre.diameter
+    tension = float(weakest_links(scn, spec, n).min()) * spec.bond_prop["area"][0]
+    return (n - 1) * d * math.sqrt(spec.mass[0] / d / tension)
+
+
 def slowest_transit(scn: Scenario, spec: Specimen, n: int, k_axial: float) -> float:
     """The slowest of the fibre's own time scales that a quasi-static pull must outlast [s].
 
-    The axial wave's transit of a strand, (n-1) sqrt(m / kn_bar A); for a bundle
-    the transit of shear coupling through the interface bonds, (n-1) sqrt(m / ks A);
-    for a crimped fibre the flexural period of one crimp wavelength,
-    2 pi / ((2 pi / lambda)^2 sqrt(E_bar I / mu)).
+    - The axial wave's transit of a strand, (n-1) sqrt(m / kn_bar A).
+    - A bundle: the transit of shear coupling through the interface bonds,
+      (n-1) sqrt(m / ks A); and its settling after a strand breaks,
+      ``BUNDLE_SETTLE`` (3.3) times the sideways transit (``sideways_transit``):
+      the load path is then off the grips' line and the bundle moves sideways as
+      a string under the tension at which its weakest strand broke, while the
+      grip goes on pulling. The peak force exceeds the quasi-static one by about
+      that transit over the test's time (without this clock the retted bundle's
+      peak was a dynamic spike: 12.99 N, 8.82 N at a 4x slower pull).
+    - A crimped fibre: the flexural period of one crimp wavelength at zero
+      tension, 2 pi / ((2 pi / lambda)^2 sqrt(E_bar I / mu)) (tension only
+      shortens it).
+
+    A single straight strand pulled along its axis has no sideways force at all:
+    its axial transit is its only time scale.
     """
     m = spec.mass[0]
     times = [(n - 1) * math.sqrt(m / k_axial)]
     if spec.strands > 1:
         row = bond_properties(scn.interface, spec.radius[0], spec.radius[0], scn.fibre.diameter)
         times.append((n - 1) * math.sqrt(m / row["ks_area"]))
+        times.append(BUNDLE_SETTLE * sideways_transit(scn, spec, n))
     if scn.fibre.crimp is not None:
         ei = scn.bond.modulus * spec.bond_prop["inertia"][0]
         mu = m / scn.fibre.diameter

@@ -80,6 +80,7 @@ class TestKind:
     bundles: ClassVar[bool] = False       # supports fibre.strands > 1
     extra_keys: ClassVar[tuple[str, ...]] = ()  # the keys it adds to a result
     plots_curve: ClassVar[bool] = False   # a load-extension curve worth a figure (curve.png)
+    paced: ClassVar[bool] = False         # loaded at a pace (a speed-up) that ``slower`` can halve
 
     def check(self, test) -> None:
         """Raise ValueError when the test: block is incomplete or inconsistent for this kind."""
@@ -94,6 +95,11 @@ class TestKind:
     def theory(self, scn, plan) -> dict[str, float]:
         """Closed forms for this test of the chain's own bond stiffnesses (SI)."""
         return {}
+
+    def slower(self, scn, plan):
+        """The same test at half the pace (``runner.run_batch(check_convergence=...)``), or None when
+        this kind has no pace to halve (static loads)."""
+        return None
 
     def record_capacity(self, scn, plan) -> int:
         ceiling = plan.max_steps // plan.record_every + 2

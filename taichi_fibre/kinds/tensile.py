@@ -1,13 +1,17 @@
 """The paper's test: the first balls fixed, the last ones pulled along the axis until a stop rule.
 
-Quasi-static scheme: the grip moves faster than the real 2 mm/min by a
-speed-up factor S. With ``speedup: auto`` the test is made to last
-``quasi_static_ratio`` times the slowest transit time up to the expected end
-of the test, and at least ``min_steps`` steps, which bounds the resolution
-of the elongation to 1/min_steps; the balls start on the steady affine
-velocity profile (v_i = v s_i / s_last), so no start-up wave has to die
-out. The measured quasi-static indicator is the imbalance
-|F_pulled - F_fixed| / F_pulled at peak force.
+Both grips hold their balls in translation and rotation, as a tester's jaws
+hold the fibre. Quasi-static scheme: the grip moves faster than the real
+2 mm/min by a speed-up factor S. With ``speedup: auto`` the test is made to
+last ``quasi_static_ratio`` times the slowest time scale (``loading.
+slowest_transit``) up to the expected first break (each fibre's own weakest
+bond, less a crimp's crest bending, plus its straightening), and at least
+``min_steps`` steps, which bounds the resolution of the elongation to
+1/min_steps; the balls start on the steady affine velocity profile (v_i = v
+s_i / s_last), so no start-up wave has to die out. The measured indicators
+(``quasi_static_measures``): the imbalance |F_pulled - F_fixed| / F_pulled
+at peak force and its largest value over the loading, the kinetic energy
+at peak over the grip's work, and a verdict.
 """
 from __future__ import annotations
 
@@ -43,9 +47,10 @@ class Tensile(TestKind):
     }
     uses = ("pull_velocity", "stop", "target_stress", "load_drop")
     bundles = True
-    extra_keys = ("break_step", "break_time_s", "curve_type", "quasi_static", "target_stress_MPa",
-                  "theory_elongation_mm")
+    extra_keys = ("break_step", "break_time_s", "curve_type", "quasi_static", "quasi_static_max_imbalance",
+                  "kinetic_energy_fraction_at_peak", "target_stress_MPa", "theory_elongation_mm")
     plots_curve = True
+    paced = True
 
     def check(self, test) -> None:
         if test.stop == "target_stress" and test.target_stress is None:
@@ -54,17 +59,34 @@ class Tensile(TestKind):
             raise ValueError(f"target_stress is given but stop is {test.stop!r}; use stop: target_stress")
 
     # ---- loads -------------------------------------------------------
-    def travel(self, setup: Setup) -> float:
-        """The grip's travel to the expected end of the test [m]: a crimped strand straightens first."""
+    @staticmethod
+    def breaking_stresses(setup: Setup) -> np.ndarray:
+        """Each strand's expected axial stress at its first break [Pa]: that of its weakest bond
+        (with Weibull strengths, its own draws), less the bending stress E_bar R kappa_0 that a
+        crimp's sharpest crest takes when pulled straight (never below zero)."""
+        from ..specimen import crimp_peak_curvature, weakest_links
+
+        scn, spec = setup.scenario, setup.specimen
+        weakest = weakest_links(scn, spec, setup.balls_per_strand)
+        if scn.fibre.crimp is not None:
+            bend = scn.bond.modulus * spec.bond_prop["radius"][0] * crimp_peak_curvature(scn)
+            weakest = np.maximum(weakest - bend, 0.0)
+        return weakest
+
+    def travel(self, setup: Setup, stress: float | None = None) -> float:
+        """The grip's travel until the fibre carries the axial ``stress`` [m] (default: the first
+        break's, or the target stress): a crimped strand straightens first."""
         scn = setup.scenario
-        end_stress = scn.test.target_stress if scn.test.stop == "target_stress" else scn.bond.tensile_strength
+        if stress is None:
+            stress = scn.test.target_stress if scn.test.stop == "target_stress" else \
+                float(self.breaking_stresses(setup).min())
         arc = (setup.balls_per_strand - 1) * setup.diameter
-        return setup.gauge_length * end_stress / scn.bond.modulus + (arc - setup.gauge_length)
+        return setup.gauge_length * stress / scn.bond.modulus + (arc - setup.gauge_length)
 
     def pull(self, setup: Setup, expected_ext: float, travel: float) -> tuple[float, float, float, int]:
-        """Pull the last balls (one per strand) along the axis: (real velocity, simulated velocity,
-        speed-up, expected steps) for a test whose monotone pull reaches ``expected_ext`` and whose
-        grip travels ``travel`` in all."""
+        """Pull the last balls (one per strand) along the axis, held in rotation as a grip holds
+        them: (real velocity, simulated velocity, speed-up, expected steps) for a test whose
+        monotone pull reaches ``expected_ext`` and whose grip travels ``travel`` in all."""
         scn, spec, dt = setup.scenario, setup.specimen, setup.timestep
         solver, k = scn.solver, setup.strands
         v_real = scn.test.pull_velocity
@@ -76,10 +98,17 @@ class Tensile(TestKind):
         v_sim = v_real * speedup
         expected_steps = max(1, math.ceil(travel / (v_sim * dt)))
         spec.fix_translation[-k:] = True
+        spec.fix_rotation[-k:] = True
         spec.velocity[-k:] = v_sim * spec.axis
         if solver.affine_start:
             spec.vel0[:] = affine_profile(spec.pos, spec.axis, v_sim, k)
         return v_real, v_sim, speedup, expected_steps
+
+    def slower(self, scn, plan):
+        """The same pull at half the speed-up (at least the real speed); None at the real speed already."""
+        if plan.speedup <= 1.0:
+            return None
+        return scn.with_overrides({"solver.speedup": max(1.0, plan.speedup / 2.0)})
 
     def max_steps(self, setup: Setup, expected_steps: int) -> int:
         return min(setup.scenario.solver.max_steps,
@@ -87,8 +116,10 @@ class Tensile(TestKind):
 
     def load(self, setup: Setup) -> Loading:
         scn = setup.scenario
-        expected_ext = self.travel(setup)
-        v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, expected_ext)
+        expected_ext = self.travel(setup)  # to the first break (or the target): the quasi-static part
+        end = self.travel(setup, float(self.breaking_stresses(setup).max())) \
+            if scn.test.stop == "load_drop" else expected_ext  # a bundle's last strand breaks last
+        v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, max(end, expected_ext))
         record_every = max(1, expected_steps // scn.solver.record_points)
         max_steps = self.max_steps(setup, expected_steps)
         test = scn.test

@@ -36,6 +36,57 @@ def affine_profile(pos: np.ndarray, axis: np.ndarray, v: float, k: int) -> np.nd
     return vel
 
 
+# Quasi-static verdict: a test is quasi_static when (beside running at least solver.min_steps
+# steps) its largest force imbalance over the loading and its kinetic energy at peak stay below these.
+IMBALANCE_LIMIT = 0.05    # |F_pull - F_fixed| / F_pull over the loading (after one axial transit, to the peak)
+KINETIC_LIMIT = 0.01      # free kinetic energy at peak / the grip's work up to the peak
+GRADUAL_LOAD = 0.2        # a curve is gradual when this much of the peak force is still carried after the first break
+
+
+def grip_kinetic_energy(spec) -> float:
+    """The kinetic energy of the prescribed degrees of freedom (the grips) [J]."""
+    held_v = spec.fix_translation
+    held_w = spec.fix_rotation
+    return float(0.5 * (spec.mass[held_v] * (spec.velocity[held_v] ** 2).sum(axis=1)).sum()
+                 + 0.5 * (spec.inertia[held_w] * (spec.spin[held_w] ** 2).sum(axis=1)).sum())
+
+
+def quasi_static_measures(prepared, reading, records) -> dict:
+    """How far from quasi-static the loading was (result keys):
+
+    - ``quasi_static_max_imbalance``: the largest |F_pull - F_fixed| / F_pull over
+      the loading: the records after one axial transit (before it the load has not
+      crossed the fibre), up to the peak, where the force is at least a tenth of
+      the peak. Zero for a uniform chain on its affine start at any speed (that
+      motion is exactly static); a start-up wave, a crimp straightening too fast
+      or a bundle's peak overshooting after a break shows in it.
+    - ``kinetic_energy_fraction_at_peak``: the free balls' kinetic energy at the
+      record at (or just before) the peak, over the grip's work up to the peak. It
+      does not vanish with the affine start: for a chain pulled steadily it is
+      (t_transit / t_test)^2 / 3, so it shows a pull too fast for the fibre's
+      slowest time scale even where the forces balance.
+    - ``quasi_static``: both at most their limits (IMBALANCE_LIMIT, KINETIC_LIMIT)
+      and no forced speed-up below ``solver.min_steps``.
+    """
+    scn, plan = prepared.scenario, prepared.plan
+    steps, force, reaction = records["step"], records["force"], records["reaction"]
+    peak = reading.peak_force_N or 0.0
+    axial = (plan.n_balls // plan.strands - 1) * math.sqrt(plan.ball_mass_kg / plan.bond_axial_stiffness_N_per_m)
+    loading = (steps * plan.timestep_s >= axial) & (steps <= reading.peak_step) & (force >= 0.1 * peak) \
+        & (force > 0.0)
+    imbalance = float(np.max(np.abs(force[loading] - reaction[loading]) / force[loading])) if loading.any() else None
+    kinetic = None
+    at = np.flatnonzero(steps <= reading.peak_step)
+    if len(at) and reading.work_at_peak_J > 0.0:
+        free = records["kinetic"][at[-1]] - grip_kinetic_energy(prepared.specimen)
+        kinetic = max(float(free), 0.0) / reading.work_at_peak_J
+    forced = scn.solver.speedup != "auto" and plan.expected_steps < scn.solver.min_steps  # --force-speedup
+    verdict = not forced and imbalance is not None and kinetic is not None \
+        and imbalance <= IMBALANCE_LIMIT and kinetic <= KINETIC_LIMIT
+    return {"quasi_static_max_imbalance": finite_or_none(imbalance),
+            "kinetic_energy_fraction_at_peak": finite_or_none(kinetic), "quasi_static": bool(verdict)}
+
+
 class Tensile(TestKind):
     name = "tensile"
     title = "tensile test"
@@ -171,9 +222,9 @@ class Tensile(TestKind):
         force = records["force"]
         strain, stress = records["extension"] / plan.length_m, force / fibre_area(plan.diameter_m, plan.strands)
         modulus = initial_slope(strain[rise], stress[rise], force[rise])
-        extra["curve_type"] = self.curve_type(batch, f, reading, curve, rise) if len(curve.step) > 2 else None
-        if scn.solver.speedup != "auto" and plan.expected_steps < scn.solver.min_steps:  # --force-speedup
-            extra["quasi_static"] = False
+        extra["curve_type"] = self.curve_type(batch, f, prepared, reading, records, curve, rise) \
+            if len(curve.step) > 2 else None
+        extra.update(quasi_static_measures(prepared, reading, records))
         peak = reading.peak_force_N or 0.0
         imbalance = abs(peak - reading.reaction_at_peak_N) / peak if peak > 0 else None
         if scn.fibre.strands == 1 and scn.fibre.crimp is None and not scn.bond.weibull_modulus:
@@ -183,9 +234,9 @@ class Tensile(TestKind):
 
     @staticmethod
     def load_path_survives_first_break(batch, f: int, reading) -> bool | None:
-        """Whether the clamps are still joined by intact bonds with only the first broken bond removed."""
-        first = reading.first_broken_bond
-        if first is None:
+        """Whether the clamps are still joined by intact bonds once every bond broken by the end of
+        the first break's step is removed (a test that stops at its first break: every broken bond)."""
+        if reading.first_broken_bond is None:
             return None
         k = reading.grip_balls
         if k == 1:
@@ -193,26 +244,46 @@ class Tensile(TestKind):
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
-        pairs = batch.bonds(f).pairs
-        keep = np.ones(len(pairs), dtype=bool)
-        keep[first] = False
+        bonds = batch.bonds(f)
+        keep = ~bonds.broken
         n = len(batch.balls(f).pos)
-        g = coo_matrix((np.ones(keep.sum()), (pairs[keep, 0], pairs[keep, 1])), shape=(n, n))
+        g = coo_matrix((np.ones(keep.sum()), (bonds.pairs[keep, 0], bonds.pairs[keep, 1])), shape=(n, n))
         _, label = connected_components(g, directed=False)
         return bool(set(label[:k]) & set(label[-k:]))
 
-    def curve_type(self, batch, f: int, reading, curve, rise: np.ndarray) -> str:
-        """The paper's three curve types for a virtual fibre.
+    @staticmethod
+    def load_carried_after_first_break(prepared, reading, records) -> bool | None:
+        """For a test that ran on past its first break: whether the fibre still carried at least
+        ``GRADUAL_LOAD`` of the peak force one slowest transit after the first break's step (its
+        last record before then, if the test ended sooner), once the break's news had reached the
+        grip: something besides the broken strand held the clamps together."""
+        if reading.break_step is None:
+            return None
+        after = reading.break_step + prepared.plan.wave_transit_time_s / prepared.plan.timestep_s
+        steps, force = records["step"], records["force"]
+        later = np.flatnonzero(steps >= after)
+        at = later[0] if len(later) else len(steps) - 1
+        return bool(force[at] >= GRADUAL_LOAD * (reading.peak_force_N or 0.0))
 
-        gradual when the first break leaves the clamps joined (another strand
-        still carries load), else brittle, linear or polynomial by the shape of
-        the rise (measure.rise_shape). The load path decides rather than the
-        curve after the break: there local damping acts on fragments in motion
-        and the dynamic aftermath is no quasi-static measurement.
+    def curve_type(self, batch, f: int, prepared, reading, records, curve, rise: np.ndarray) -> str:
+        """The paper's three curve types for a virtual fibre, from what carries load after the first break.
+
+        gradual when something still holds the clamps together after the first
+        break: for a test that stopped there, intact bonds joining the clamps once
+        every bond broken in that step is removed (strands that all broke in the
+        same step leave none); for a test that ran on (``load_drop``), at least
+        ``GRADUAL_LOAD`` of the peak force one slowest transit after that step.
+        Else brittle, linear or polynomial by the shape of the rise
+        (measure.rise_shape). The load path and the force once the break's
+        aftermath reached the grip decide, rather than the first records after
+        it: there local damping acts on fragments in motion.
         """
         from ..measure import rise_shape
 
-        if self.load_path_survives_first_break(batch, f, reading):
+        stopped_at_break = reading.break_step is not None and reading.steps <= reading.break_step
+        survives = self.load_path_survives_first_break(batch, f, reading) if stopped_at_break \
+            else self.load_carried_after_first_break(prepared, reading, records)
+        if survives:
             return "gradual"
         return f"{rise_shape(curve.extension_mm[rise], curve.force_N[rise])}-brittle"
 

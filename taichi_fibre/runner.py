@@ -83,6 +83,46 @@ def build_batch(prepared: Sequence[Prepared]) -> Batch:
     return Batch([p.specimen for p in prepared], [p.loading.control for p in prepared], record_capacity=capacity)
 
 
+# check_convergence: a result is converged when halving its pace changes its peak force and its
+# elongation by at most this much [%] (about 2 % from the quasi-static limit if the error is
+# linear in the pull speed).
+CONVERGENCE_LIMIT_PERCENT = 1.0
+
+
+class ConvergenceWarning(UserWarning):
+    """A result that changes by more than CONVERGENCE_LIMIT_PERCENT when its test runs at half the pace."""
+
+
+def _checked(check_convergence, count: int) -> list[int]:
+    """The indices of the scenarios whose convergence is checked: all (True), none (False), or those given."""
+    if check_convergence is True:
+        return list(range(count))
+    if not check_convergence:
+        return []
+    chosen = sorted({int(i) for i in check_convergence})
+    if chosen and not 0 <= chosen[0] <= chosen[-1] < count:
+        raise ValueError(f"check_convergence indices must be within 0..{count - 1}, got {chosen}")
+    return chosen
+
+
+def convergence(result: Result, slower: Result | None) -> dict:
+    """The result keys of a convergence check: the change of the peak force and of the elongation
+    between the test and the same test at half the pace, relative to the slower one [%], the
+    larger of the two as ``convergence_percent``, and ``converged`` (at most CONVERGENCE_LIMIT_PERCENT)."""
+    def change(a, b):
+        return 100.0 * abs(a - b) / abs(b) if a is not None and b is not None and b != 0.0 else None
+
+    if slower is None:  # at the real speed already: nothing slower to run
+        return {"convergence_percent": 0.0, "convergence_force_percent": 0.0,
+                "convergence_elongation_percent": 0.0, "convergence_speedup": result.speedup, "converged": True}
+    force = change(result.max_force_N, slower.max_force_N)
+    elong = change(result.elongation_mm, slower.elongation_mm)
+    worst = None if force is None or elong is None else max(force, elong)
+    return {"convergence_percent": worst, "convergence_force_percent": force,
+            "convergence_elongation_percent": elong, "convergence_speedup": slower.speedup,
+            "converged": worst is not None and worst <= CONVERGENCE_LIMIT_PERCENT}
+
+
 def run_batch(
     scenarios: Sequence[Scenario],
     sources: Sequence[str] | None = None,
@@ -90,20 +130,46 @@ def run_batch(
     chunk_steps: int | None = None,
     raise_on_divergence: bool = True,
     restore: dict | None = None,
+    check_convergence: bool | Sequence[int] = False,
 ) -> list[Result]:
     """Run every scenario as one batch; results in the same order.
 
     The kernel advances ``chunk_steps`` steps per launch (default: 2 000 when
     ``progress`` is called between launches, else 20 000); the numbers do not
     depend on it. ``wall_time_s`` of each result is the wall time of the whole batch.
-    ``restore`` continues from a checkpoint (``Batch.state()`` of the same scenarios).
+    ``restore`` continues from a checkpoint (``Batch.state()`` of the same scenarios,
+    with the same ``check_convergence``).
+
+    ``check_convergence``: True, or the indices of the scenarios to check (a sample of a
+    population, say). Each checked test runs a second time at half its pace (its kind's
+    ``slower``: half the speed-up for a pull) in the same batch, and its result gets
+    ``convergence_percent`` (the larger relative change of the peak force and the
+    elongation), ``convergence_force_percent``, ``convergence_elongation_percent``,
+    ``convergence_speedup`` (of the slower run) and ``converged`` (at most
+    CONVERGENCE_LIMIT_PERCENT); a result that is not converged also raises a
+    ``ConvergenceWarning``. A kind with no pace (static loads) is not checked.
     """
+    import warnings
+
     chunk_steps = chunk_steps or (2_000 if progress is not None else 20_000)
     from .engine import runtime
 
     if runtime.current() is None:
         runtime.init()
+    sources = list(sources or [s.name for s in scenarios])
     prepared = prepare_all(scenarios, sources)
+    n = len(prepared)
+    twins: dict[int, int | None] = {}  # checked scenario -> its slower twin's index in the batch (None: none needed)
+    slower = []
+    for i in _checked(check_convergence, n):
+        p = prepared[i]
+        if not p.kind.paced:
+            continue
+        twin = p.kind.slower(p.scenario, p.plan)
+        twins[i] = None if twin is None else n + len(slower)
+        if twin is not None:
+            slower.append(twin)
+    prepared += prepare_all(slower, [f"{sources[i]} (half pace)" for i, t in twins.items() if t is not None])
     batch = build_batch(prepared)
     if restore is not None:
         try:
@@ -126,13 +192,24 @@ def run_batch(
     except KeyboardInterrupt:
         # kernels return between launches: every fibre that had stopped is complete
         partial = [r if r is None or r.status != "diverged" else None
-                   for r in results_of(~(batch.running | batch.paused))]
+                   for r in results_of(~(batch.running | batch.paused))[:n]]
         raise Interrupted(partial) from None
-    results = results_of([True] * len(prepared))
+    everything = results_of([True] * len(prepared))
+    results = everything[:n]
     if raise_on_divergence:
-        for f, (p, r) in enumerate(zip(prepared, results)):
+        for f, (p, r) in enumerate(zip(prepared, everything)):
             if r.status == "diverged":
                 raise DivergedError(diagnose(batch, f, p))
+    for i, t in twins.items():
+        r = results[i]
+        r.extra.update(convergence(r, None if t is None else everything[t]))
+        if not r.extra["converged"]:
+            change = r.extra["convergence_percent"]
+            warnings.warn(f"{r.name}: not converged: halving the pace (speed-up {r.speedup:.4g} -> "
+                          f"{r.extra['convergence_speedup']:.4g}) changes the peak force or the elongation by "
+                          + (f"{change:.3g} %" if change is not None else "an unknown amount (no result)")
+                          + f", more than {CONVERGENCE_LIMIT_PERCENT:g} %; pull slower (solver.quasi_static_ratio)",
+                          ConvergenceWarning, stacklevel=2)
     return results
 
 
@@ -144,6 +221,7 @@ def diagnose(batch: Batch, f: int, p: Prepared) -> str:
             f"likely cause: {cause} (dt = {p.plan.timestep_s:.3g} s, critical {p.plan.critical_timestep_s:.3g} s)")
 
 
-def run(scenario: Scenario, progress: Callable[[Batch], None] | None = None) -> Result:
-    """Run one scenario: a batch of one."""
-    return run_batch([scenario], progress=progress)[0]
+def run(scenario: Scenario, progress: Callable[[Batch], None] | None = None,
+        check_convergence: bool = False) -> Result:
+    """Run one scenario: a batch of one (of two with ``check_convergence``: see ``run_batch``)."""
+    return run_batch([scenario], progress=progress, check_convergence=check_convergence)[0]

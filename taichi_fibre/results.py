@@ -264,7 +264,8 @@ def extract(batch, f: int, prepared, wall_time: float) -> Result:
 # What a test that did not reach its stop rule cannot claim: the properties derived from its curve.
 DERIVED = ("max_force_N", "max_stress_MPa", "elongation_mm", "extension_at_break_mm", "strain_percent",
            "gauge_strain_percent", "work_of_rupture_mJ", "modulus_GPa", "modulus_cN_per_tex")
-DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_MPa", "cycles")
+# (the quasi-static verdict too: there is no result for it to vouch for; the measures stay, they describe the run)
+DERIVED_EXTRA = ("curve_type", "tip_deflection_mm", "twist_rad", "target_stress_MPa", "cycles", "quasi_static")
 
 
 def unfinished(result: Result) -> Result:

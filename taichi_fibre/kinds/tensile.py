@@ -38,7 +38,7 @@ def affine_profile(pos: np.ndarray, axis: np.ndarray, v: float, k: int) -> np.nd
 
 # Quasi-static verdict: a test is quasi_static when (beside running at least solver.min_steps
 # steps) its largest force imbalance over the loading and its kinetic energy at peak stay below these.
-IMBALANCE_LIMIT = 0.05    # |F_pull - F_fixed| / F_pull over the loading (after one axial transit, to the peak)
+IMBALANCE_LIMIT = 0.05    # |F_pull - F_fixed| / F_pull over the loading (one axial transit to the first break)
 KINETIC_LIMIT = 0.01      # free kinetic energy at peak / the grip's work up to the peak
 GRADUAL_LOAD = 0.2        # a curve is gradual when this much of the peak force is still carried after the first break
 
@@ -55,11 +55,14 @@ def quasi_static_measures(prepared, reading, records) -> dict:
     """How far from quasi-static the loading was (result keys):
 
     - ``quasi_static_max_imbalance``: the largest |F_pull - F_fixed| / F_pull over
-      the loading: the records after one axial transit (before it the load has not
-      crossed the fibre), up to the peak, where the force is at least a tenth of
-      the peak. Zero for a uniform chain on its affine start at any speed (that
-      motion is exactly static); a start-up wave, a crimp straightening too fast
-      or a bundle's peak overshooting after a break shows in it.
+      the loading: the records (and the peak) after one axial transit (before it
+      the load has not crossed the fibre) up to the peak or the first break,
+      whichever comes first, where the force is at least a tenth of the peak.
+      After a break the forces are out of balance by nature (its news travels),
+      so a peak after the first break (``load_drop``) is not in it: its rate
+      effect is what ``check_convergence`` measures. Zero for a uniform chain on
+      its affine start at any speed (that motion is exactly static); a start-up
+      wave or a crimp straightened too fast shows in it.
     - ``kinetic_energy_fraction_at_peak``: the free balls' kinetic energy at the
       record at (or just before) the peak, over the grip's work up to the peak. It
       does not vanish with the affine start: for a chain pulled steadily it is
@@ -72,9 +75,13 @@ def quasi_static_measures(prepared, reading, records) -> dict:
     steps, force, reaction = records["step"], records["force"], records["reaction"]
     peak = reading.peak_force_N or 0.0
     axial = (plan.n_balls // plan.strands - 1) * math.sqrt(plan.ball_mass_kg / plan.bond_axial_stiffness_N_per_m)
-    loading = (steps * plan.timestep_s >= axial) & (steps <= reading.peak_step) & (force >= 0.1 * peak) \
-        & (force > 0.0)
-    imbalance = float(np.max(np.abs(force[loading] - reaction[loading]) / force[loading])) if loading.any() else None
+    start = axial / plan.timestep_s
+    end = reading.peak_step if reading.break_step is None else min(reading.peak_step, reading.break_step)
+    loading = (steps >= start) & (steps <= end) & (force >= 0.1 * peak) & (force > 0.0)
+    imbalances = list(np.abs(force[loading] - reaction[loading]) / force[loading])
+    if start <= reading.peak_step <= end and peak > 0.0:  # the peak itself, between records or not
+        imbalances.append(abs(peak - reading.reaction_at_peak_N) / peak)
+    imbalance = float(max(imbalances)) if imbalances else None
     kinetic = None
     at = np.flatnonzero(steps <= reading.peak_step)
     if len(at) and reading.work_at_peak_J > 0.0:
@@ -85,6 +92,19 @@ def quasi_static_measures(prepared, reading, records) -> dict:
         and imbalance <= IMBALANCE_LIMIT and kinetic <= KINETIC_LIMIT
     return {"quasi_static_max_imbalance": finite_or_none(imbalance),
             "kinetic_energy_fraction_at_peak": finite_or_none(kinetic), "quasi_static": bool(verdict)}
+
+
+def quasi_static_line(r) -> str:
+    """A result's quasi-static measures in one summary line."""
+    from ..results import _g
+
+    verdict = {True: "yes", False: "no", None: "-"}[r.extra.get("quasi_static")]
+    fraction = r.extra.get("kinetic_energy_fraction_at_peak")
+    line = (f"  quasi-static {verdict}: largest imbalance {_g(r.extra.get('quasi_static_max_imbalance'), 2)}, "
+            f"kinetic energy {_g(None if fraction is None else 100 * fraction, 2)} % of the work at peak")
+    if "convergence_percent" in r.extra:
+        line += f"; {_g(r.extra['convergence_percent'], 2)} % change at half the speed-up"
+    return line
 
 
 class Tensile(TestKind):
@@ -302,6 +322,11 @@ class Tensile(TestKind):
             ("failed bond (0 = at the fixed end)", r.failed_bond),
             ("failure mode", r.failure_mode),
             ("quasi-static imbalance |F_pull-F_fixed|/F", r.quasi_static_imbalance),
+            ("largest imbalance over the loading", r.extra.get("quasi_static_max_imbalance")),
+            ("kinetic energy / grip work at peak", r.extra.get("kinetic_energy_fraction_at_peak")),
+            ("quasi-static", r.extra.get("quasi_static")),
+            *([("change at half the speed-up [%]", r.extra["convergence_percent"])]
+              if "convergence_percent" in r.extra else []),
             ("speed-up of the pull", r.speedup),
         ]
 
@@ -323,4 +348,5 @@ class Tensile(TestKind):
                 f"extension at break {_g(r.extension_at_break_mm)} mm",
                 f"  modulus     {_g(r.modulus_GPa)} GPa ({_g(r.modulus_cN_per_tex)} cN/tex); "
                 f"work of rupture {_g(r.work_of_rupture_mJ)} mJ",
-                f"  failure     {failure}; curve type {r.extra.get('curve_type') or '-'}"]
+                f"  failure     {failure}; curve type {r.extra.get('curve_type') or '-'}",
+                quasi_static_line(r)]

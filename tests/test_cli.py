@@ -78,7 +78,9 @@ def test_every_scenario_file_runs(path, tmp_path):
         assert r.exit_code == 0, r.output
         assert json.loads(r.stdout)["count"] == 4
         return
-    r = invoke("run", path, "--out", tmp_path / "o", "--json", "--no-plot")
+    # the shipped bundle is paced to settle after each break (614 000 steps, minutes): a 5 mm piece of it here
+    short = ["--set", "fibre.length=5 mm"] if path.name == "bundle_retted.yaml" else []
+    r = invoke("run", path, "--out", tmp_path / "o", "--json", "--no-plot", *short)
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["status"] == "done"
 

@@ -85,7 +85,9 @@ def test_crimp_gives_a_stiffening_polynomial_rise():
     assert c.extension_mm[half] > 0.5 * r.elongation_mm
 
 
+@pytest.mark.slow
 def test_bundle_fails_gradually_in_steps():
+    """The shipped bundle, paced to settle after each break (614 000 steps: minutes)."""
     scn = load_scenario(SCENARIOS / "bundle_retted.yaml")
     r = run_batch([scn])[0]
     assert r.extra["curve_type"] == "gradual"

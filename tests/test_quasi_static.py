@@ -1,0 +1,223 @@
+"""Mechanics beyond the straight fibre that can be trusted (issue 17): crimp held by grips, an
+honest quasi-static indicator and convergence check, curve types from what carries load, and
+Weibull fibres paced on their weakest bond."""
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS, scenario
+from taichi_fibre import specimen
+from taichi_fibre.kinds.tensile import KINETIC_LIMIT
+from taichi_fibre.runner import CONVERGENCE_LIMIT_PERCENT, ConvergenceWarning, prepare_all, run, run_batch
+from taichi_fibre.scenario import load_scenario
+
+E_BAR, SIGMA_C = 1.02e10, 358e6
+THIN = {"length": "25 mm", "diameter": "0.1 mm"}  # 251 balls: a 5 mm crimp wavelength has 50 of them
+
+
+def crimped(amplitude: str, wavelength: str = "5 mm", **fibre):
+    return scenario(fibre={**THIN, **fibre, "crimp": {"amplitude": amplitude, "wavelength": wavelength}})
+
+
+def crest_stress(scn) -> float:
+    """sigma_c - E_bar R kappa_0: the axial stress at which the sharpest crest, bent straight, breaks [Pa]."""
+    return SIGMA_C - E_BAR * scn.fibre.diameter / 2 * specimen.crimp_peak_curvature(scn)
+
+
+def crests(scn) -> np.ndarray:
+    """Where along the axis the crimp's crests of the largest curvature lie [m]."""
+    x, y, _ = specimen.crimp_curve(scn)
+    curvature = np.abs(np.gradient(np.gradient(y, x), x))
+    peaks = (curvature[1:-1] >= curvature[:-2]) & (curvature[1:-1] >= curvature[2:])
+    sharp = peaks & (curvature[1:-1] >= 0.99 * curvature.max())
+    return x[1:-1][sharp]
+
+
+# ---- 3. the crimp at the grips -----------------------------------------------------------------
+@pytest.mark.parametrize("wavelength", ["2 mm", "5 mm", "25 mm", "60 mm"])
+def test_the_crimp_leaves_each_grip_straight_along_the_axis(wavelength):
+    """y, y' and y'' vanish at both grips; the sharpest curvature is the sine's A k^2, at a crest
+    (the middle one always has it), nowhere near a grip."""
+    scn = crimped("0.05 mm", wavelength)
+    x, y, _ = specimen.crimp_curve(scn)
+    slope = np.gradient(y, x)
+    curvature = np.gradient(slope, x)
+    k = 2 * math.pi / scn.fibre.crimp.wavelength
+    kappa0 = scn.fibre.crimp.amplitude * k**2
+    lead = x <= 2 * scn.fibre.diameter
+    for end in (lead, lead[::-1]):
+        assert np.abs(y[end]).max() < 1e-12 and np.abs(slope[end]).max() < 1e-9
+        assert np.abs(curvature[end]).max() < 1e-6 * kappa0
+    assert specimen.crimp_peak_curvature(scn) == pytest.approx(kappa0, rel=2e-3)
+    middle = len(x) // 2
+    assert abs(curvature[middle]) == pytest.approx(kappa0, rel=2e-3)
+    assert abs(slope[middle]) < 1e-9
+    # the laid-out balls: both grips' bonds along the axis, the last ball on it
+    spec = prepare_all([scn])[0].specimen
+    pos = spec.pos
+    assert abs(pos[-1, 1]) < 1e-12 and abs(pos[1, 1]) < 1e-12 and abs(pos[-2, 1]) < 1e-12
+    assert spec.fix_rotation[0] and spec.fix_rotation[-1]  # both grips hold their ball's rotation
+
+
+def test_a_gentle_crimp_breaks_at_a_crest_at_the_straight_fibres_strength():
+    """A gentle crimp (E R kappa_0 = 2.7 % of sigma_c): the fibre breaks at sigma_c - E R kappa_0,
+    i.e. within 5 % of the straight fibre's strength, at a crest, not at a grip (it broke at
+    bond 0, at 92 % of it, when the crimp met the clamp tilted)."""
+    scn = crimped("0.012 mm")
+    r = run(scn)
+    assert abs(r.max_stress_MPa * 1e6 / crest_stress(scn) - 1) < 0.05
+    assert abs(r.max_stress_MPa / 358.0 - 1) < 0.05
+    x = prepare_all([scn])[0].specimen.pos[r.failed_bond:r.failed_bond + 2, 0].mean()
+    assert np.min(np.abs(crests(scn) - x)) < 1.5 * scn.fibre.diameter
+    assert min(x, r.gauge_length_mm * 1e-3 - x) > scn.fibre.crimp.wavelength
+
+
+def test_a_crimp_breaks_at_sigma_c_less_its_crest_bending_and_regains_its_contour():
+    """E R kappa_0 = 100 MPa: the fibre breaks at 258 MPa (within 5 %), at a crest, once pulled
+    straight: its elongation holds at least 80 % of the extra contour length beside the bonds'
+    own stretch."""
+    scn = crimped("0.124 mm")
+    p = prepare_all([scn])[0]
+    r = run(scn)
+    expected = crest_stress(scn)
+    assert 0.25 < 1 - expected / SIGMA_C < 0.3  # the crest bending matters here
+    assert abs(r.max_stress_MPa * 1e6 / expected - 1) < 0.05
+    x = p.specimen.pos[r.failed_bond:r.failed_bond + 2, 0].mean()
+    assert np.min(np.abs(crests(scn) - x)) < 1.5 * scn.fibre.diameter
+    arc = (p.plan.n_balls - 1) * scn.fibre.diameter
+    excess = arc - p.plan.gauge_length_m
+    assert excess > 0.1e-3
+    stretch = arc * r.max_stress_MPa * 1e6 / E_BAR
+    assert (r.elongation_mm * 1e-3 - stretch) / excess >= 0.8
+    assert r.extra["curve_type"] == "polynomial-brittle"
+
+
+# ---- 4. quasi-static honesty -------------------------------------------------------------------
+def four_times_slower(scn):
+    """The scenario and the same pull at a quarter of its auto speed-up."""
+    speedup = prepare_all([scn])[0].plan.speedup
+    return [scn, scn.with_overrides({"solver.speedup": speedup / 4})]
+
+
+def test_a_crimped_fibre_converges():
+    """The auto speed-up outlasts the crimp's flexural period: a 4 times slower pull gives the
+    same peak force and elongation within 2 %."""
+    auto, slow = run_batch(four_times_slower(crimped("0.06 mm", "2.5 mm", length="10 mm")))
+    assert abs(auto.max_force_N / slow.max_force_N - 1) < 0.02
+    assert abs(auto.elongation_mm / slow.elongation_mm - 1) < 0.02
+    assert auto.extra["quasi_static"] is True
+
+
+BUNDLE = {"seed": 7, "fibre": {"length": "8 mm", "diameter": "0.1 mm", "strands": 3},
+          "bond": {"modulus": "1.05e10 Pa", "tensile_strength": "700 MPa", "shear_strength": "700 MPa",
+                   "weibull_modulus": 4.0},
+          "interface": {"modulus": "2e9 Pa", "tensile_strength": "40 MPa", "shear_strength": "40 MPa",
+                        "radius_multiplier": 0.5},
+          "test": {"stop": "load_drop", "load_drop": 0.9}}
+
+
+def test_a_bundle_fails_gradually_in_steps():
+    """Three strands of Weibull bonds joined by weak interface bonds: after the first break the
+    others still carry the load, which falls in steps (a small cousin of bundle_retted)."""
+    b = {**BUNDLE, "fibre": {**BUNDLE["fibre"], "length": "5 mm"}}
+    r = run(scenario(**b))
+    assert r.extra["curve_type"] == "gradual" and r.broken_bonds > 3
+    after = r.curve.force_N[np.argmax(r.curve.force_N):]
+    assert after[-1] < 0.1 * r.max_force_N and np.sum(after > 0.3 * r.max_force_N) > 3
+    assert r.extra["quasi_static"] is True
+
+
+@pytest.mark.slow
+def test_a_bundles_peak_force_converges():
+    """After a strand breaks the bundle settles sideways while the grip pulls on: the peak
+    overshoots the quasi-static one by about the sideways transit over the test time. The clock
+    makes that 2 %: a 4 times slower pull gives the same peak force within 2 % (about a minute)."""
+    auto, slow = run_batch(four_times_slower(scenario(**BUNDLE)))
+    assert abs(auto.max_force_N / slow.max_force_N - 1) < 0.02
+    assert auto.extra["curve_type"] == slow.extra["curve_type"]
+
+
+@pytest.mark.slow
+def test_the_shipped_bundle_converges():
+    """scenarios/bundle_retted.yaml: 12.99 N at the old speed-up, 8.82 N at a 4 times slower pull;
+    now within 2 % of a 4 times slower pull (about half an hour on 2 cores)."""
+    auto, slow = run_batch(four_times_slower(load_scenario(SCENARIOS / "bundle_retted.yaml")))
+    assert abs(auto.max_force_N / slow.max_force_N - 1) < 0.02
+
+
+def test_the_kinetic_indicator_shows_a_pull_too_fast_where_the_forces_balance():
+    """On its affine start a uniform chain is exactly static at any speed: the force imbalance is
+    ~1e-12 even at 752 m/s in 35 steps. The kinetic energy at peak over the grip's work does not
+    vanish: (t_transit / t_test)^2 / 3 for a steady pull, 1/675 at the auto speed-up (15 transits),
+    far above 1 at 752 m/s; the verdict says so."""
+    base = scenario()
+    fast = base.with_overrides({"solver.speedup": 752.0 / (2e-3 / 60), "solver.force_speedup": True})
+    auto, quick = run_batch([base, fast])
+    assert quick.steps < 40 and quick.quasi_static_imbalance < 1e-9  # the old indicator sees nothing
+    assert auto.extra["kinetic_energy_fraction_at_peak"] == pytest.approx(1 / 3 / 15**2, rel=0.05)
+    assert auto.extra["quasi_static_max_imbalance"] < 1e-6 and auto.extra["quasi_static"] is True
+    assert quick.extra["kinetic_energy_fraction_at_peak"] > 100 * KINETIC_LIMIT
+    assert quick.extra["quasi_static"] is False
+
+
+def test_the_imbalance_over_the_loading_shows_a_start_up_wave():
+    """Without the affine start the pull sends a wave down the fibre that local damping hardly
+    takes out (every free ball keeps moving forwards): at 30 transits the imbalance at peak is
+    2 %, over the loading it is near 1. The same pull on the affine start balances throughout."""
+    base = scenario(fibre={"length": "10 mm"}, solver={"quasi_static_ratio": 30, "min_steps": 200})
+    wave, steady = run_batch([base.with_overrides({"solver.affine_start": False}), base])
+    assert wave.quasi_static_imbalance < 0.05
+    assert wave.extra["quasi_static_max_imbalance"] > 0.5 and wave.extra["quasi_static"] is False
+    assert steady.extra["quasi_static_max_imbalance"] < 1e-6 and steady.extra["quasi_static"] is True
+
+
+def test_check_convergence_runs_the_test_at_half_the_pace_in_the_same_batch():
+    base = scenario(fibre={"length": "5 mm"})
+    fast = base.with_overrides({"solver.affine_start": False, "solver.quasi_static_ratio": 1, "solver.min_steps": 50})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        good, bad, plain = run_batch([base, fast, base], check_convergence=[0, 1])
+    assert good.extra["converged"] is True and good.extra["convergence_percent"] < 1e-3
+    assert good.extra["convergence_speedup"] == pytest.approx(good.speedup / 2)
+    assert bad.extra["converged"] is False and bad.extra["convergence_percent"] > CONVERGENCE_LIMIT_PERCENT
+    assert "convergence_percent" not in plain.extra
+    assert plain.max_force_N == good.max_force_N  # the twin changes nothing of the test itself
+    messages = [str(w.message) for w in caught if issubclass(w.category, ConvergenceWarning)]
+    assert len(messages) == 1 and "not converged" in messages[0]
+    assert run(base, check_convergence=True).extra["converged"] is True
+
+
+# ---- 5. curve types from what carries load after the first break -------------------------------
+TWO = {"fibre": {"length": "5 mm", "diameter": "0.1 mm", "strands": 2},
+       "interface": {"modulus": "2e9 Pa", "tensile_strength": "1000 MPa", "shear_strength": "1000 MPa"}}
+
+
+@pytest.mark.parametrize("stop", ["first_break", "load_drop"])
+def test_strands_that_all_break_in_one_step_fail_brittle(stop):
+    """Two identical strands of uniform bonds break together (every axial bond in the same step):
+    nothing carries load after the first break, so the curve is brittle, not gradual."""
+    r = run(scenario(**TWO, test={"stop": stop}))
+    assert r.broken_bonds >= 2 * 49
+    assert r.extra["curve_type"] == "linear-brittle"
+
+
+def test_a_strand_left_whole_after_the_first_break_fails_gradually():
+    r = run(scenario(**TWO, bond={"weibull_modulus": 3.0}, seed=2))
+    assert r.extra["curve_type"] == "gradual"
+
+
+# ---- 7. Weibull fibres paced on their own weakest bond -----------------------------------------
+def test_a_weibull_fibre_is_paced_on_its_weakest_bond():
+    """The expected extension is that of the fibre's weakest bond, so the pull reaches it in the
+    quasi-static time and at least solver.min_steps steps (428 steps when paced on the scale)."""
+    scn = scenario(bond={"weibull_modulus": 3.0, "tensile_strength": "1000 MPa", "shear_strength": "1000 MPa"})
+    p = prepare_all([scn])[0]
+    weakest = p.specimen.axial_strengths().min()
+    assert weakest < 0.5 * scn.bond.tensile_strength
+    assert p.plan.expected_extension_m == pytest.approx(p.plan.gauge_length_m * weakest / scn.bond.modulus, rel=1e-12)
+    r = run(scn)
+    assert r.extension_at_break_mm * 1e-3 == pytest.approx(p.plan.expected_extension_m, rel=1e-3)
+    assert r.steps >= 0.99 * scn.solver.min_steps
+    assert r.extra["quasi_static"] is True

@@ -78,9 +78,11 @@ def check_size(scn: Scenario, source: str) -> int:
     return n
 
 
-# A bundle's peak force exceeds the quasi-static one by about t_side / t_test, t_side the
-# sideways transit below (measured on scenarios/bundle_retted.yaml: 0.97 t_side / t_test at
-# speed-ups 18485 and 4860, 0.95 with interface bonds 4 times stiffer). Its clock is
+# A bundle's peak force exceeds the quasi-static one (its force at the first break) by about
+# t_side / t_test, t_side the sideways transit below (measured on scenarios/bundle_retted.yaml:
+# 0.99 and 0.97 t_side / t_test at speed-ups 18485 and 4860, 0.88 and 0.95 with interface bonds
+# 4 times stiffer at 18485 and 4621; with a 4 times stiffer bond, whose breaking stress stays,
+# 0.72). Its clock is
 # BUNDLE_SETTLE times t_side, so that the default quasi_static_ratio keeps that excess to
 # BUNDLE_PEAK_EXCESS (and a ratio r to 0.3 / r).
 BUNDLE_PEAK_EXCESS = 0.02

@@ -188,9 +188,9 @@ class Tensile(TestKind):
     def load(self, setup: Setup) -> Loading:
         scn = setup.scenario
         expected_ext = self.travel(setup)  # to the first break (or the target): the quasi-static part
-        end = self.travel(setup, float(self.breaking_stresses(setup).max())) \
+        end = max(expected_ext, self.travel(setup, float(self.breaking_stresses(setup).max()))) \
             if scn.test.stop == "load_drop" else expected_ext  # a bundle's last strand breaks last
-        v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, max(end, expected_ext))
+        v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, end)
         record_every = max(1, expected_steps // scn.solver.record_points)
         max_steps = self.max_steps(setup, expected_steps)
         test = scn.test
@@ -202,7 +202,7 @@ class Tensile(TestKind):
         control = Control(dt=setup.timestep, damping=scn.solver.damping, max_steps=max_steps,
                           record_every=record_every, tdir=setup.tdir, stop_on_break=test.stop != "load_drop",
                           watch=watch)
-        return Loading(control, expected_steps, record_every, max_steps, v_real, v_sim, speedup, expected_ext)
+        return Loading(control, expected_steps, record_every, max_steps, v_real, v_sim, speedup, end)
 
     def refuse(self, plan, scn, source: str) -> None:
         from ..errors import ScenarioError

@@ -718,8 +718,14 @@ def _unfinished(results, what: str) -> Exception | None:
     rows = [r if isinstance(r, dict) else r.as_dict() for r in results]
     fast = [r for r in rows if r.get("quasi_static") is False]
     if fast:
-        return Unfinished(f"{len(fast)} of {len(results)} {what} ran with a forced speed-up below solver.min_steps: "
-                          f"not quasi-static, so the numbers are outside the model's validity")
+        r = fast[0]
+        why = ("ran with a forced speed-up below solver.min_steps" if r.get("quasi_static_max_imbalance") is None
+               and r.get("kinetic_energy_fraction_at_peak") is None else
+               f"ran too fast for its indicators (forced speed-up, or largest imbalance "
+               f"{r.get('quasi_static_max_imbalance')}, kinetic energy fraction at peak "
+               f"{r.get('kinetic_energy_fraction_at_peak')} over their limits: README, Quasi-static scheme)")
+        return Unfinished(f"{len(fast)} of {len(results)} {what} {why}: not quasi-static, so the numbers are "
+                          f"outside the model's validity")
     bad = [r["status"] for r in rows if r["status"] != "done"]
     if bad:
         text = (f"{len(bad)} of {len(results)} {what} {UNFINISHED.get(bad[0], bad[0])} (status {bad[0]}): "

@@ -99,3 +99,16 @@ def test_the_shipped_cyclic_scenario_runs_from_the_cli(tmp_path):
     out = json.loads(r.stdout)
     assert out["kind"] == "cyclic" and out["cycles_completed"] == 3
     assert (tmp_path / "o" / "curve.png").exists()
+
+
+def test_many_short_cycles_all_complete_with_their_slopes():
+    """30 levels a micrometre apart with few curve points: every cycle turns at its own level (the
+    controller does not depend on the curve records) and has enough records for its slopes."""
+    import taichi_fibre as tf
+
+    levels = [f"{0.03 + 0.001 * i:.3f} mm" for i in range(30)]
+    r = tf.run(scenario(fibre={"length": "3 mm"}, test={"kind": "cyclic", "cycle_extensions": levels},
+                        solver={"record_points": 10}))
+    assert r.status == "done" and r.extra["cycles_completed"] == 30 and r.extra["levels_not_reached"] == 0
+    assert all(c["unloading_slope_N_per_mm"] is not None for c in r.extra["cycles"])
+    assert r.extra["curve_type"] is not None  # as a tensile test's, for populations and sweeps

@@ -19,10 +19,11 @@ from pydantic import Field
 from ..engine.state import Control, Watch
 from ..quantities import Length
 from ..units import display
-from .base import Loading, Outcome, Setup
+from .base import Loading, Outcome, Setup, finite_or_none
 from .tensile import Tensile, affine_profile
 
-BRANCH_FIT = (0.2, 0.8)  # the part of a branch fitted for its slope, as fractions of the cycle's peak force
+BRANCH_FIT = (0.2, 0.8)
+BRANCH_RECORDS = 50      # records at least over the shortest branch  # the part of a branch fitted for its slope, as fractions of the cycle's peak force
 
 
 class Cyclic(Tensile):
@@ -31,7 +32,8 @@ class Cyclic(Tensile):
     fields = {"cycle_extensions": (list[Length] | None, Field(
         None, description="cyclic: the extensions [m] at which the grip turns round, rising"))}
     uses = ("pull_velocity", "cycle_extensions")
-    extra_keys = ("break_step", "break_time_s", "curve_type", "quasi_static", "cycles", "cycles_completed")
+    extra_keys = ("break_step", "break_time_s", "curve_type", "quasi_static", "cycles", "cycles_completed",
+                  "levels_not_reached")
 
     def check(self, test) -> None:
         levels = test.cycle_extensions
@@ -49,7 +51,10 @@ class Cyclic(Tensile):
         # the speed-up of a tensile test whose whole pull were the shortest branch: each branch is
         # at least as quasi-static as the paper's test
         v_real, v_sim, speedup, expected_steps = self.pull(setup, min(levels[0], breaking), travel)
-        record_every = max(1, expected_steps // scn.solver.record_points)
+        # records: record_points over the test, and at least BRANCH_RECORDS over the shortest branch (to the
+        # first level), so every branch's slope has points to fit
+        first_branch = min(levels[0], breaking) / (v_sim * setup.timestep)
+        record_every = max(1, min(expected_steps // scn.solver.record_points, int(first_branch // BRANCH_RECORDS)))
         max_steps = self.max_steps(setup, expected_steps)
         control = Control(dt=setup.timestep, damping=scn.solver.damping, max_steps=max_steps,
                           record_every=record_every, tdir=setup.tdir, stop_on_break=True,
@@ -60,8 +65,8 @@ class Cyclic(Tensile):
         return {}
 
     def record_capacity(self, scn, plan) -> int:
-        ceiling = plan.max_steps // plan.record_every + 2
-        turns = 2 * len(scn.test.cycle_extensions)
+        turns = 2 * len(scn.test.cycle_extensions)  # each turn is a record of its own
+        ceiling = plan.max_steps // plan.record_every + 2 + turns
         return int(min(ceiling, 1.25 * (plan.expected_steps // plan.record_every) + 16 + turns))
 
     def on_pause(self, batch, f: int, prepared) -> None:
@@ -74,7 +79,9 @@ class Cyclic(Tensile):
             v = -v
             batch.set_watch(f, Watch("force", above=False, level=0.0, then="pause"))
         else:
-            furthest = float(np.max(batch.records(f)["extension"]))
+            # the turn just made: the peak force so far is at the furthest extension (the levels rise and
+            # the fibre is intact), kept by the kernel whatever the curve records hold
+            furthest = batch.reading(f).extension_at_peak_m
             ahead = [x for x in scn.test.cycle_extensions if x > furthest]
             batch.set_watch(f, Watch("extension", above=True, level=ahead[0], then="pause") if ahead else None)
         batch.set_grip_velocity(f, v * axis)
@@ -133,10 +140,19 @@ class Cyclic(Tensile):
         force = records["force"][first]
         strain = records["extension"][first] / plan.length_m
         modulus = initial_slope(strain, force / fibre_area(plan.diameter_m, plan.strands), force) if len(force) else None
+        runs = self.branches(records["extension"]) if len(records["extension"]) > 1 else []
+        rise = np.zeros(len(records["step"]), dtype=bool)
+        if runs:  # the last pull, to the break: its shape gives the curve type
+            rise[runs[-1]] = True
+        rise &= records["step"] <= reading.peak_step
+        extra["curve_type"] = self.curve_type(batch, f, prepared, reading, records, curve, rise) \
+            if rise.sum() > 2 else None
+        # levels beyond the break (or within a step of the one before): no cycle there
+        extra["levels_not_reached"] = len(scn.test.cycle_extensions) - len(cycles) if reading.status == "done" else None
         peak = reading.peak_force_N or 0.0
         imbalance = abs(peak - reading.reaction_at_peak_N) / peak if peak > 0 else None
         return Outcome(status=reading.status, elongation_m=reading.extension_at_peak_m, modulus_Pa=modulus,
-                       imbalance=imbalance, extra=extra)
+                       imbalance=finite_or_none(imbalance) if imbalance is not None else None, extra=extra)
 
     # ---- presentation ------------------------------------------------
     def result_rows(self, r) -> list:

@@ -122,6 +122,7 @@ def run(
     checkpoint_every: Annotated[Optional[int], typer.Option("--checkpoint-every", min=1, help="save the whole state every N steps into OUT/checkpoint.npz", show_default="no checkpoint")] = None,
     max_time: MaxTimeOpt = "24 h",
     force_speedup: ForceSpeedupOpt = False,
+    check_convergence: Annotated[bool, typer.Option("--check-convergence", help="run the same test at half the speed-up in the same batch and report convergence_percent; exit 4 when above 1 %")] = False,
     quiet: QuietOpt = False,
     arch: ArchOpt = "cpu",
     threads: ThreadsOpt = None,
@@ -140,7 +141,7 @@ def run(
                            dump_every=dump_every, measured=measured, group=group, checkpoint_every=checkpoint_every,
                            resume=resume, force=force, plot=plot, force_speedup=force_speedup, max_time=max_time,
                            arch=arch, threads=threads, display=render.display(not (quiet or as_json)),
-                           notify=render.note)
+                           notify=render.note, check_convergence=check_convergence)
     _show(outcome, as_json, render.run)
 
 

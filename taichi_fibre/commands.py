@@ -60,7 +60,8 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         vtk_every: int | None = None, dump: bool = False, dump_every: int | None = None,
         measured: Path | str | None = None, group: str | None = None, checkpoint_every: int | None = None,
         resume: bool = False, force: bool = False, plot: bool = True, force_speedup: bool = False,
-        max_time=None, arch: str | None = None, threads: int | None = None, display=None, notify=None):
+        max_time=None, arch: str | None = None, threads: int | None = None, display=None, notify=None,
+        check_convergence: bool = False):
     """One virtual test (``fibre run``).
 
     Without ``out`` and the file options (``vtk``, ``dump``, ``measured``,
@@ -71,7 +72,9 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
     checkpoint every ``checkpoint_every`` steps) and an Outcome. ``progress``
     is called with the batch between kernel launches. ``max_time``: refuse a
     run estimated to take longer (None: no limit). ``arch``, ``threads``: the
-    Taichi backend (None: the current runtime, or the default).
+    Taichi backend (None: the current runtime, or the default). ``check_convergence``:
+    the same test at half the speed-up in the same batch (``convergence_percent``; a result
+    that is not ``converged`` is unfinished, exit 4).
     """
     from . import folders, output
     from .runner import prepare_all, run_batch
@@ -84,6 +87,8 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         raise FibreError("--vtk and --checkpoint-every: choose one (a resumed run cannot continue a VTK series)")
     if dump and checkpoint_every:
         raise FibreError("--dump and --checkpoint-every: choose one (a resumed run cannot continue a dump)")
+    if check_convergence and checkpoint_every:
+        raise FibreError("--check-convergence and --checkpoint-every: choose one (a checkpoint holds one test)")
     plan = prepare_all([scn], [source])[0].plan  # validates time step and the like before any work
     frames = _frame_steps(plan, vtk, vtk_every, dump, dump_every)
     _check_time([plan], max_time, source, threads)
@@ -91,7 +96,7 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
     if path is None:
         _init(arch, threads)
         with _progress(display, 1, scn.name) as update:
-            return run_batch([scn], [source], progress=_both(progress, update))[0]
+            return run_batch([scn], [source], progress=_both(progress, update), check_convergence=check_convergence)[0]
     folder = folders.check(path, "run", {"scenario": resolved(scn)}, force=force, resume=resume,
                            input_files=[*inputs, measured])
     overlay = None if measured is None else _measured_curves(Path(measured), group)
@@ -137,7 +142,8 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
                         call(batch)
 
             try:
-                result = run_batch([scn], [source], progress=on_chunk, chunk_steps=chunk, restore=restore)[0]
+                result = run_batch([scn], [source], progress=on_chunk, chunk_steps=chunk, restore=restore,
+                                   check_convergence=check_convergence)[0]
             except (KeyboardInterrupt, Interrupted):
                 if folder.previous and output.CHECKPOINT in folder.previous["files"]:
                     raise Interrupted(message=f"interrupted: the checkpoint in {folder.path}/{output.CHECKPOINT} "
@@ -726,6 +732,11 @@ def _unfinished(results, what: str) -> Exception | None:
                f"{r.get('kinetic_energy_fraction_at_peak')} over their limits: README, Quasi-static scheme)")
         return Unfinished(f"{len(fast)} of {len(results)} {what} {why}: not quasi-static, so the numbers are "
                           f"outside the model's validity")
+    loose = [r for r in rows if r.get("converged") is False]
+    if loose:
+        return Unfinished(f"{len(loose)} of {len(results)} {what} not converged: at half the speed-up the peak force "
+                          f"or elongation changed by {loose[0]['convergence_percent']:.3g} % (more than 1 %); "
+                          f"raise solver.quasi_static_ratio (a slower pull) and run again")
     bad = [r["status"] for r in rows if r["status"] != "done"]
     if bad:
         text = (f"{len(bad)} of {len(results)} {what} {UNFINISHED.get(bad[0], bad[0])} (status {bad[0]}): "

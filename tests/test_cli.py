@@ -188,3 +188,17 @@ def test_entry_point_preloads_kernels_only_for_engine_commands_on_all_cpu_cores(
     engine = {c.name or c.callback.__name__ for c in app.registered_commands
               if "arch" in inspect.signature(c.callback).parameters}
     assert engine == set(cli.ENGINE_COMMANDS)
+
+
+def test_check_convergence_from_the_command_line(tmp_path):
+    import json
+
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--set", "fibre.length=5 mm", "--check-convergence",
+                            "--json", "--quiet", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert out["converged"] is True and out["convergence_percent"] < 1.0
+    assert out["convergence_speedup"] == pytest.approx(out["speedup"] / 2)
+    both = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--check-convergence", "--checkpoint-every",
+                               "100", "--out", str(tmp_path / "b")])
+    assert both.exit_code == 2 and "--check-convergence" in both.stderr and not (tmp_path / "b").exists()

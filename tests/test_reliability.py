@@ -156,17 +156,26 @@ def test_random_yaml_text_never_crashes_the_loader(text, tmp_path_factory):
         assert "\n" not in str(exc)
 
 
-def test_interrupted_population_keeps_finished_fibres_and_resumes(ctrl_c_after, tmp_path):
+def test_interrupted_population_keeps_finished_fibres_and_resumes(tmp_path, monkeypatch):
     out = tmp_path / "p"
     args = ["population", str(SCENARIOS / "population_unretted.yaml"), "--set", "fibre.length=3 mm", "--count", "4",
             "--batch-size", "2", "--out", str(out)]
-    ctrl_c_after(1)  # a launch of 500 steps: some fibres of the first batch are done, none of the second
+    batches, real = [], state.Batch.advance
+
+    def advance(self, n_steps):  # Ctrl-C at the second batch's first launch: the first batch's fibres are done
+        if self not in batches:
+            batches.append(self)
+        if len(batches) > 1:
+            raise KeyboardInterrupt
+        real(self, n_steps)
+
+    monkeypatch.setattr(state.Batch, "advance", advance)
     r = runner.invoke(app, args)
+    monkeypatch.setattr(state.Batch, "advance", real)
     saved = json.loads((out / "population.json").read_text())
     kept = len(saved["done"])
     assert r.exit_code == 130 and f"kept {kept} of 4 fibres" in r.stderr and 0 < kept < 4, r.output
     assert saved["partial"] is True and set(saved["done"]) <= {"0", "1"}
-    ctrl_c_after(None)
     r = runner.invoke(app, args + ["--resume", "--json"])
     assert r.exit_code == 0, r.output
     fresh = runner.invoke(app, args[:-1] + [str(tmp_path / "fresh"), "--json"])

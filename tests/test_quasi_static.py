@@ -165,11 +165,13 @@ def test_the_kinetic_indicator_shows_a_pull_too_fast_where_the_forces_balance():
 def test_the_imbalance_over_the_loading_shows_a_start_up_wave():
     """Without the affine start the pull sends a wave down the fibre that local damping hardly
     takes out (every free ball keeps moving forwards): at 30 transits the imbalance at peak is
-    2 %, over the loading it is near 1. The same pull on the affine start balances throughout."""
+    2 %, over the loading 11 % of the peak force (the modulus is 6 % low). The same pull on the
+    affine start balances throughout."""
     base = scenario(fibre={"length": "10 mm"}, solver={"quasi_static_ratio": 30, "min_steps": 200})
     wave, steady = run_batch([base.with_overrides({"solver.affine_start": False}), base])
     assert wave.quasi_static_imbalance < 0.05
-    assert wave.extra["quasi_static_max_imbalance"] > 0.5 and wave.extra["quasi_static"] is False
+    assert wave.extra["quasi_static_max_imbalance"] > 3 * wave.quasi_static_imbalance
+    assert wave.extra["quasi_static_max_imbalance"] > 0.08 and wave.extra["quasi_static"] is False
     assert steady.extra["quasi_static_max_imbalance"] < 1e-6 and steady.extra["quasi_static"] is True
 
 

@@ -38,7 +38,7 @@ def affine_profile(pos: np.ndarray, axis: np.ndarray, v: float, k: int) -> np.nd
 
 # Quasi-static verdict: a test is quasi_static when (beside running at least solver.min_steps
 # steps) its largest force imbalance over the loading and its kinetic energy at peak stay below these.
-IMBALANCE_LIMIT = 0.05    # |F_pull - F_fixed| / F_pull over the loading (one axial transit to the first break)
+IMBALANCE_LIMIT = 0.05    # |F_pull - F_fixed| / F_peak over the loading (one axial transit to the first break)
 KINETIC_LIMIT = 0.01      # free kinetic energy at peak / the grip's work up to the peak
 GRADUAL_LOAD = 0.2        # a curve is gradual when this much of the peak force is still carried after the first break
 
@@ -54,11 +54,15 @@ def grip_kinetic_energy(spec) -> float:
 def quasi_static_measures(prepared, reading, records) -> dict:
     """How far from quasi-static the loading was (result keys):
 
-    - ``quasi_static_max_imbalance``: the largest |F_pull - F_fixed| / F_pull over
-      the loading: the records (and the peak) after one axial transit (before it
-      the load has not crossed the fibre) up to the peak or the first break,
-      whichever comes first, where the force is at least a tenth of the peak.
-      After a break the forces are out of balance by nature (its news travels),
+    - ``quasi_static_max_imbalance``: the largest |F_pull - F_fixed| over the
+      loading, relative to the peak force: the records (and the peak) after one
+      axial transit (before it the load has not crossed the fibre) up to the peak
+      or the first break, whichever comes first. Relative to the peak, not to
+      the force of the moment, so that the slack start of a crimp, where every
+      force is small, weighs what it weighs in the curve (a crimp straightened at
+      the auto speed-up is out of balance by 10 to 40 % of its small force early
+      on, 2 to 4 % of the peak, while its peak and elongation change by less than
+      0.7 % at a 4 times slower pull). After a break the forces are out of balance by nature (its news travels),
       so a peak after the first break (``load_drop``) is not in it: its rate
       effect is what ``check_convergence`` measures. Zero for a uniform chain on
       its affine start at any speed (that motion is exactly static); a start-up
@@ -77,11 +81,11 @@ def quasi_static_measures(prepared, reading, records) -> dict:
     axial = (plan.n_balls // plan.strands - 1) * math.sqrt(plan.ball_mass_kg / plan.bond_axial_stiffness_N_per_m)
     start = axial / plan.timestep_s
     end = reading.peak_step if reading.break_step is None else min(reading.peak_step, reading.break_step)
-    loading = (steps >= start) & (steps <= end) & (force >= 0.1 * peak) & (force > 0.0)
-    imbalances = list(np.abs(force[loading] - reaction[loading]) / force[loading])
-    if start <= reading.peak_step <= end and peak > 0.0:  # the peak itself, between records or not
-        imbalances.append(abs(peak - reading.reaction_at_peak_N) / peak)
-    imbalance = float(max(imbalances)) if imbalances else None
+    loading = (steps >= start) & (steps <= end)
+    imbalances = list(np.abs(force[loading] - reaction[loading]))
+    if start <= reading.peak_step <= end:  # the peak itself, between records or not
+        imbalances.append(abs(peak - reading.reaction_at_peak_N))
+    imbalance = float(max(imbalances)) / peak if imbalances and peak > 0.0 else None
     kinetic = None
     at = np.flatnonzero(steps <= reading.peak_step)
     if len(at) and reading.work_at_peak_J > 0.0:

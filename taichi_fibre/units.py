@@ -65,10 +65,6 @@ def from_display(value, quantity: str):
     return value * SHOWN[quantity][3]
 
 
-def shown_unit(quantity: str) -> str:
-    return SHOWN[quantity][0]
-
-
 # Dimensions as exponents of (m, kg, s), and the common units' SI factors.
 _DIMS = {"length": (1, 0, 0), "velocity": (1, 0, -1), "pressure": (-1, 1, -2), "density": (-3, 1, 0),
          "force": (1, 1, -2), "torque": (2, 1, -2), "time": (0, 0, 1), "mass": (0, 1, 0)}

@@ -93,8 +93,14 @@ def _table(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(table), index.reshape(-1).astype(np.int32)
 
 
+def _require(prop: dict, names: tuple[str, ...], what: str) -> None:
+    if set(prop) != set(names):
+        raise ValueError(f"a specimen's {what} inputs are {sorted(names)}, got {sorted(prop)}")
+
+
 def _bond_rows(prop: dict[str, np.ndarray]) -> np.ndarray:
     """(m, N_BOND_SHARED) rows of the bond table from a specimen's named bond inputs."""
+    _require(prop, BOND_INPUTS, "bond")
     rows = np.zeros((len(prop["area"]), L.N_BOND_SHARED))
     for name, col in _BOND_COLUMNS.items():
         rows[:, col] = prop[name]
@@ -106,6 +112,7 @@ def _bond_rows(prop: dict[str, np.ndarray]) -> np.ndarray:
 
 def _contact_rows(prop: dict[str, np.ndarray]) -> np.ndarray:
     """(c, N_CP) rows of the contact table from a specimen's named contact inputs."""
+    _require(prop, CONTACT_INPUTS, "contact")
     rows = np.zeros((len(prop["kn"]), L.N_CP))
     rows[:, L.CP_KN], rows[:, L.CP_KS], rows[:, L.CP_MU] = prop["kn"], prop["ks"], prop["friction"]
     rows[:, L.CP_REACH2] = prop["reach"] ** 2

@@ -17,6 +17,7 @@ def main() -> None:
     try:
         code = _run(sys.argv[1:])
         _wait_for_preload()  # here, where Ctrl-C is still caught, not at interpreter exit
+        _stop_painter()
     except KeyboardInterrupt as exc:
         import signal
 
@@ -113,8 +114,17 @@ def _wait_for_preload() -> None:
         commands.wait_for_preload()
 
 
+def _stop_painter() -> None:
+    """End a figure painter the command did not use (a refusal before any figure, say)."""
+    if "taichi_fibre.plots" in sys.modules:  # else none was started
+        from taichi_fibre import plots
+
+        plots.stop_painter()
+
+
 def _preload(args: list[str]) -> None:
-    """Load the AOT kernels in the background while Typer, rich and the input are read.
+    """Load the AOT kernels in the background while Typer, rich and the input are read, and
+    for ``fibre run`` start the painter of its curve.png (``plots.start_painter``).
 
     Only for an engine command on the CPU with all cores (what ``runtime.init``
     will then ask for); anything else loads nothing here. The module is
@@ -124,7 +134,13 @@ def _preload(args: list[str]) -> None:
     """
     names = [a.split("=")[0] for a in args]
     words = [a for a in args if not a.startswith("-")]
-    if not words or words[0] not in ENGINE_COMMANDS or {"--help", "-h", "--threads"} & set(names):
+    if not words or words[0] not in ENGINE_COMMANDS or {"--help", "-h"} & set(names):
+        return
+    if words[0] == "run" and "--no-plot" not in names:  # its curve.png, drawn on another core
+        from taichi_fibre import plots
+
+        plots.start_painter()
+    if "--threads" in names:
         return
     if "--arch" in names:
         k = names.index("--arch")

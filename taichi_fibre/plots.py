@@ -76,6 +76,87 @@ def save(fig, path: Path, dpi: float | None = None) -> Path:
     return path
 
 
+# ------------------------------------------------------------------ the painter process
+_PAINTER: list = []  # the child process start_painter started, until paint hands it its figure
+
+
+def start_painter(only_if_idle: bool = True) -> None:
+    """Start a child process that imports matplotlib now, while the command reads its input and
+    runs, and then draws the one figure ``paint`` hands it (``fibre run``'s curve.png): the
+    import (about 0.35 s) and the drawing happen on another core instead of after the run.
+    ``only_if_idle``: only when a core is idle (the load average a core below the count): on a
+    busy machine the painter would only add its own start-up. An optimisation only: a painter that cannot
+    start is no error (``paint`` draws here)."""
+    import os
+    import subprocess
+    import sys
+
+    busy = only_if_idle and (not hasattr(os, "getloadavg") or os.getloadavg()[0] > (os.cpu_count() or 1) - 1)
+    if _PAINTER or busy:
+        return
+    try:
+        _PAINTER.append(subprocess.Popen([sys.executable, "-m", "taichi_fibre.plots"], stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL))
+    except OSError:
+        return
+
+
+def stop_painter() -> None:
+    """End a painter that was given no figure (it exits at the end of its input)."""
+    while _PAINTER:
+        proc = _PAINTER.pop()
+        proc.stdin.close()
+        proc.wait()
+        proc.stdout.close()
+
+
+def paint(figure: str, path: Path, *args, **kwargs) -> Path:
+    """``save(figure(*args, **kwargs), path)`` with ``figure`` the name of a ``*_figure`` function:
+    by the painter when one was started (and no ``capture`` is open), else here. Whatever
+    goes wrong in the painter, the figure is drawn again here, so the file and any error
+    are those of drawing it here."""
+    import pickle
+
+    proc = _PAINTER.pop() if _PAINTER and not _CAPTURED else None
+    if proc is not None:
+        try:
+            pickle.dump((figure, str(path), FORMAT, args, kwargs), proc.stdin)
+            proc.stdin.close()
+            written = proc.stdout.read().decode()
+            if proc.wait() == 0 and written:
+                return Path(written)
+        except (OSError, pickle.PicklingError, AttributeError, TypeError):
+            pass
+        finally:  # also on Ctrl-C while waiting: no painter writes on after the command
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()
+    return save(globals()[figure](*args, **kwargs), path)
+
+
+def _paint_one() -> int:
+    """The painter (``python -m taichi_fibre.plots``): import matplotlib, read one pickled figure
+    job on stdin, save it, write its path on stdout. Exit 1 on any failure (the parent then
+    draws it itself), 0 without a word when the input ends before a job."""
+    import pickle
+    import signal
+    import sys
+
+    global FORMAT
+    signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends the painter with the command, silently
+    import matplotlib.figure  # noqa: F401  (the point: imported before the job arrives)
+    from matplotlib.backends import backend_agg  # noqa: F401
+
+    try:
+        figure, path, FORMAT, args, kwargs = pickle.load(sys.stdin.buffer)
+    except EOFError:
+        return 0
+    written = save(globals()[figure](*args, **kwargs), Path(path))
+    sys.stdout.write(str(written))
+    return 0
+
+
 def _legend_below(fig, ax_or_axes, ncols: int = 2) -> None:
     """One legend under the axes, outside them: it never covers data."""
     axes = ax_or_axes if isinstance(ax_or_axes, (list, tuple)) else [ax_or_axes]
@@ -762,3 +843,14 @@ def measured_curves_figure(m):
     ax.set_title(f"measured load-extension curves ({len(m.curves)}), maxima marked (▼)")
     _legend_below(fig, ax, ncols=1)
     return fig
+
+
+if __name__ == "__main__":
+    import sys
+
+    from taichi_fibre import plots  # the package's module, not this __main__ copy
+
+    try:
+        sys.exit(plots._paint_one())
+    except Exception:
+        sys.exit(1)

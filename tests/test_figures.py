@@ -456,3 +456,28 @@ def test_every_saved_figure_is_captured_and_written(unretted_run, tmp_path):
     assert list(figs) == ["curve.pdf"] and (tmp_path / "curve.pdf").read_bytes()[:4] == b"%PDF"
     assert not list(tmp_path.glob(".*tmp*"))
     assert math.isfinite(r.max_force_N)
+
+
+def test_the_painter_draws_the_same_figure_as_this_process(unretted_run, tmp_path):
+    """``fibre run``'s curve.png, drawn by the painter process started before the run, is the
+    same file (byte for byte) as drawn here; when the painter has died, the figure is drawn here."""
+    r = unretted_run[1]
+    here = plots.save(plots.curve_figure(r), tmp_path / "here.png")
+    plots.start_painter(only_if_idle=False)
+    proc = plots._PAINTER[0]
+    there = plots.paint("curve_figure", tmp_path / "there.png", r)
+    assert proc.returncode == 0 and not plots._PAINTER  # drawn by the painter, which has ended
+    assert there.read_bytes() == here.read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["here.png", "there.png"]  # no temporary left
+
+    plots.start_painter(only_if_idle=False)
+    plots._PAINTER[0].kill()  # a painter that died: the figure is drawn here
+    plots._PAINTER[0].wait()
+    assert plots.paint("curve_figure", tmp_path / "fallback.png", r).read_bytes() == here.read_bytes()
+
+
+def test_an_unused_painter_ends_quietly():
+    plots.start_painter(only_if_idle=False)
+    proc = plots._PAINTER[0]
+    plots.stop_painter()
+    assert proc.returncode == 0 and not plots._PAINTER

@@ -38,6 +38,14 @@ BACKENDS = ("auto", "aot", "jit")
 ARCHS = ("cpu", "cuda", "vulkan", "metal", "gpu")
 
 
+# Taichi's own IR optimisation passes are off: LLVM still optimises the kernels (when the C API
+# loads the AOT module, or when the front end compiles them), the engine runs within a few per
+# cent of the speed with them on, and compiling takes a third of the time (the AOT build of a
+# first run about 1.3 s instead of 4 s). The front end and the AOT module are compiled alike, so
+# they give bitwise the same numbers (tested).
+COMPILE_OPTIONS = {"advanced_optimization": False}
+
+
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, backend: str = "auto") -> Runtime:
     """Initialise Taichi once per process and return what was obtained.
 
@@ -48,7 +56,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     ``backend`` "auto" takes the ahead-of-time module (``engine.aot``) on a
     CPU with all cores, since it starts in a fraction of the time, and
     Taichi's Python front end otherwise (GPU archs, a thread cap, which the C
-    API cannot set). Both run the same kernel source.
+    API cannot set). Both run the same kernel source, compiled alike (``COMPILE_OPTIONS``).
     """
     wanted = (arch, precision, threads, backend)
     if _STATE.get("wanted") == wanted:
@@ -77,7 +85,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     # whose probe crashes the process on a machine without a display.
     archs = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal,
              "gpu": [ti.cuda, ti.metal, ti.vulkan]}
-    kwargs: dict[str, object] = {}
+    kwargs: dict[str, object] = dict(COMPILE_OPTIONS)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
     log = _Log()

@@ -27,8 +27,7 @@ class Specimen:
     inertia: np.ndarray      # (n,) [kg m^2]
     bonds: np.ndarray        # (m, 2) ball pairs
     bond_prop: dict          # name -> (m,) array, the names of engine.state.BOND_INPUTS
-    contacts: np.ndarray     # (c, 2) candidate pairs for the ball contact law
-    contact_prop: dict       # name -> (c,) array, the names of engine.state.CONTACT_INPUTS
+    contact_prop: dict       # name -> (n,) array per ball, the names of engine.state.CONTACT_INPUTS
     axis: np.ndarray         # (3,) unit fibre axis
     strands: int = 1         # the first and the last ``strands`` balls are the two ends
     # boundary conditions and loads, set by the test kind (kinds/)
@@ -132,13 +131,12 @@ def _tile(row: dict[str, float], m: int) -> dict[str, np.ndarray]:
     return {k: np.full(m, v, dtype=np.float64) for k, v in row.items()}
 
 
-def contact_properties(scn: Scenario, radius: np.ndarray, pairs: np.ndarray) -> dict[str, np.ndarray]:
-    """PFC 4.0 linear contact: per-ball kn = 4 R E_c in series, ks = kn / ratio."""
+def contact_properties(scn: Scenario, radius: np.ndarray) -> dict[str, np.ndarray]:
+    """PFC 4.0 linear contact, per ball: kn = 4 R E_c, ks = kn / ratio, the friction; a pair's are
+    its balls' in series (``engine.state.pair_contacts``), any two balls of a specimen may touch."""
     k_ball = ball_contact_stiffness(radius, scn.ball.modulus)
-    ka, kb = k_ball[pairs[:, 0]], k_ball[pairs[:, 1]]
-    kn = ka * kb / (ka + kb)
-    return {"kn": kn, "ks": kn / scn.ball.stiffness_ratio, "friction": np.full(len(pairs), float(scn.ball.friction)),
-            "reach": radius[pairs[:, 0]] + radius[pairs[:, 1]]}
+    return {"kn": k_ball, "ks": k_ball / scn.ball.stiffness_ratio,
+            "friction": np.full(len(radius), float(scn.ball.friction))}
 
 
 def strand_offsets(k: int, spacing: float) -> np.ndarray:
@@ -249,8 +247,8 @@ def build_chain(scn: Scenario) -> Specimen:
       from a Weibull distribution of modulus m and scale bond.tensile_strength
       (shear strength in the same proportion), from ``seed``.
 
-    Contact candidates: balls up to two apart along a strand, and balls up to
-    one apart along neighbouring strands (no general neighbour search).
+    Contacts: any two balls may touch (the engine's broad phase finds them);
+    the specimen gives each ball's contact stiffness and friction.
     """
     d = scn.fibre.diameter
     r = d / 2.0
@@ -285,18 +283,14 @@ def build_chain(scn: Scenario) -> Specimen:
     neighbours = [(s, t) for s in range(k) for t in range(s + 1, k)
                   if abs(np.linalg.norm(uv[s] - uv[t]) - d) < 1e-9 * d]
     bonds, props = [axial], [bond_prop]
-    contacts = [np.stack([idx(np.arange(n - g), s), idx(np.arange(g, n), s)], axis=1)
-                for s in range(k) for g in (1, 2) if n > g]
     for s, t in neighbours:
         across = np.stack([idx(np.arange(n), s), idx(np.arange(n), t)], axis=1)
         bonds.append(across)
         props.append(_tile(bond_properties(scn.interface, r, r, d), n))
-        contacts += [across, np.stack([idx(i, s), idx(i + 1, t)], axis=1), np.stack([idx(i + 1, s), idx(i, t)], axis=1)]
-    contacts = np.concatenate(contacts).astype(np.int32)
     return Specimen(
         pos=pos, radius=radius, mass=mass, inertia=inertia,
         bonds=np.concatenate(bonds).astype(np.int32), bond_prop={k: np.concatenate([p[k] for p in props]) for k in props[0]},
-        contacts=contacts, contact_prop=contact_properties(scn, radius, contacts),
+        contact_prop=contact_properties(scn, radius),
         axis=axis, strands=k,
     )
 
@@ -311,13 +305,21 @@ def critical_timestep(spec: Specimen) -> float:
     distance from the centre to the contact point (PFC counts ks R^2 for
     contacts too). Without that last term the step is too long for bending:
     a cantilever with local damping 0.7 diverged at 0.8 of the shorter estimate.
+
+    The contacts counted are each bonded pair's and those of the unbonded pairs within twice
+    their contact distance in the specimen as laid out (``contact_neighbours``): the balls a
+    ball can touch without its fibre moving far (for a straight strand, the next but one).
     """
+    from .engine.state import pair_contacts
+
     n = spec.n_balls
     k = np.zeros((n, 4))  # normal, shear, twist, bending
-    bp, cp = spec.bond_prop, spec.contact_prop
+    bp = spec.bond_prop
+    pairs = np.concatenate([spec.bonds.reshape(-1, 2), contact_neighbours(spec)]).astype(np.int64)
+    cp = pair_contacts(spec.contact_prop, spec.radius, pairs)
     lever2 = spec.radius**2  # contact point at the ball surface for touching equal balls
     for end in (0, 1):
-        ib, ic = spec.bonds[:, end], spec.contacts[:, end]
+        ib, ic = spec.bonds[:, end], pairs[:, end]
         np.add.at(k[:, 0], ib, bp["kn_area"])
         np.add.at(k[:, 1], ib, bp["ks_area"])
         np.add.at(k[:, 2], ib, bp["ks_polar"])
@@ -329,3 +331,10 @@ def critical_timestep(spec: Specimen) -> float:
         t_tran = np.sqrt(spec.mass[:, None] / k[:, :2])
         t_rot = np.sqrt(spec.inertia[:, None] / k[:, 2:])
     return float(min(t_tran.min(), t_rot.min()))
+
+
+def contact_neighbours(spec: Specimen) -> np.ndarray:
+    """(p, 2) the unbonded ball pairs of ``spec`` within twice their contact distance ra + rb."""
+    from .engine.state import near_pairs
+
+    return near_pairs(spec.pos, spec.radius, spec.bonds, 2.0 * (1.0 + 1e-9))

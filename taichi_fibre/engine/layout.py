@@ -43,16 +43,30 @@ _columns("BS", "NORMAL TWIST")
 # broken (M,): 0 intact, else the failure mode below
 MODE_NONE, MODE_TENSION, MODE_SHEAR = 0, 1, 2
 
-# --- ball-ball contacts (candidate pairs) --------------------------------
-# con_table (V, N_CP), one row per distinct contact; con_type (C,) each pair's row:
-# series normal stiffness [N/m], shear stiffness [N/m], friction,
-# (ra + rb)^2 [m^2] (the pair touches below it)
-_columns("CP", "KN KS MU REACH2")
-# history vectors (C, N_CV) of vec3: shear force, last normal
+# --- ball-ball contacts ---------------------------------------------------
+# Every ball has a contact type, ball_ctype (N,), local to its specimen: a row of
+# the specimen's distinct (kn, ks, friction, radius). The specimen's pair laws are
+# a block of con_table (sum of NCT^2 rows, N_CP) from row FI_CT0: the pair of
+# types (ta, tb) is row CT0 + ta NCT + tb, with the series normal stiffness
+# [N/m], the series shear stiffness [N/m], the friction (the smaller),
+# (ra + rb)^2 [m^2] (the pair touches below it) and ra + rb [m].
+_columns("CP", "KN KS MU REACH2 REACH")
+# A bonded pair keeps its contact with the bond and is handled in the bond
+# loop: bond_contact (M,) is its con_table row, bond_cshear (M,) of vec3 its
+# shear force; its last normal is BV_NORMAL. The broad phase never lists a
+# bonded pair: ball_partner0 (N + 1,) indexes each ball's bonded partners in
+# partners (2M,).
+# The other pairs: a Verlet list per specimen, rows CON0 .. CON0 + CON_CAP of
+# con_balls (., 2), con_type (.,) its con_table row, con_vec (., N_CV) of vec3
+# (shear force, last normal); NCON rows in use, ordered by their first ball.
+# The list holds the pairs closer than ra + rb + SKIN and is rebuilt (in
+# new_balls, new_vec, the history of a pair that stays carried over) when
+# 2 TRAVEL reaches CON_GAP, the smallest gap of a pair left out. The rebuild
+# sorts the balls into a hashed grid of cells of side CELL: grid_start (per
+# specimen NHASH + 1 from HASH0), grid_balls (N,), ball_hash (N,). A list that
+# would pass CON_CAP leaves the fibre where it is with CON_NEED set, for the
+# batch to grow it.
 _columns("CV", "SHEAR NORMAL")
-# A candidate pair that is also a bond is kept with the bond and handled in
-# the bond loop: bond_contact (M,) is its con_table row (-1: none),
-# bond_cshear (M,) of vec3 its shear force; its last normal is BV_NORMAL.
 
 # --- fibres (one row per specimen in the batch) --------------------------
 # fi: integer columns. Topology; the stop rules (STOP_ON_BREAK, AFTER_BREAK steps
@@ -61,21 +75,25 @@ _columns("CV", "SHEAR NORMAL")
 # pulled fibre); RAMP_END: the step from which ramped loads hold (-1: they rise to
 # the end); DAMP_FROM: the step from which local damping acts; the state of the
 # run; outcomes.
-_columns("FI", "BALL0 NBALL BOND0 NBOND CON0 NCON NGRIP "
+_columns("FI", "BALL0 NBALL BOND0 NBOND CON0 NCON CON_CAP CON_NEED CT0 NCT HASH0 NHASH N_CONTACTS STOP_AT NGRIP "
                "STOP_ON_BREAK AFTER_BREAK WATCH WATCH_SENSE WATCH_PEAK WATCH_THEN STATIC ENERGY_CHECK MAX_STEPS "
                "REC_EVERY RAMP_END DAMP_FROM "
                "STATUS STEP REC_COUNT REC_LAST STATIC_HITS "
                "BROKEN_BOND BREAK_MODE BREAK_STEP PEAK_STEP N_BROKEN")
 # ff: float columns. Inputs; stop-rule memory; running measurements; outcomes.
 # TWIST: the last ball's rotation about the axis [rad], summed step by step.
-# TRAVEL: an upper bound of how far any ball moved since the contacts were
-# last checked [m]; CON_GAP: the smallest gap between the balls of a contact
-# candidate then, less a margin [m] (0: check at the next step).
+# TRAVEL: an upper bound of how far any ball moved since the contact list was
+# last built [m]; CON_GAP: the smallest gap between the balls of a pair left
+# out of it then, less a margin [m] (0: build it at the next step); CELL, SKIN:
+# the broad phase's cell side and list margin [m]; FAR_GAP: the least gap of
+# two balls in cells that are not neighbours [m].
+# (FI) N_CONTACTS: the pairs touching at the last step; STOP_AT: the step at
+# which the launch stops the fibre (``Batch.advance``).
 # EXT_CROSS: the extension where the watched quantity crossed its level
 # (interpolated within the step).
 _columns("FF", "DT DAMPING WATCH_LEVEL STATIC_TOL DIR_X DIR_Y DIR_Z TDIR_X TDIR_Y TDIR_Z X0_X X0_Y X0_Z "
                "PREV_MEASURE KE0 "
-               "EXT FORCE FORCE_FIXED WORK TWIST TRAVEL CON_GAP "
+               "EXT FORCE FORCE_FIXED WORK TWIST TRAVEL CON_GAP CELL SKIN FAR_GAP "
                "PEAK_FORCE EXT_PEAK WORK_PEAK FORCE_FIXED_PEAK EXT_BREAK EXT_CROSS")
 
 # quantities a stop rule watches (FI_WATCH, FI_STATIC); 0: none
@@ -88,5 +106,5 @@ MODE_NAMES = {MODE_NONE: "none", MODE_TENSION: "tension", MODE_SHEAR: "shear"}
 
 # --- records (F, R, N_RC) ----------------------------------------------
 # (the time of a record is its step times the fibre's dt)
-_columns("RC", "STEP EXT FORCE FORCE_FIXED TIP TWIST KINETIC")
-RECORD_NAMES = ("step", "extension", "force", "reaction", "tip", "twist", "kinetic")  # in RC order
+_columns("RC", "STEP EXT FORCE FORCE_FIXED TIP TWIST KINETIC CONTACTS")
+RECORD_NAMES = ("step", "extension", "force", "reaction", "tip", "twist", "kinetic", "contacts")  # in RC order

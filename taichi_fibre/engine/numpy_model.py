@@ -51,15 +51,26 @@ class NumpyChains:
         self.bonds = batch.bond_balls[: int(batch.fi[0, L.FI_NBOND])] - ball0
         self.bprop = r(np.concatenate([batch.bond_table[batch.bond_type], batch.bond_strength], axis=1))
         self.bvec, self.bscal, self.broken = r(batch.bond_vec), r(batch.bond_scal), r(batch.bond_broken)
-        # every contact candidate in one list: the bonded pairs the engine keeps with their bonds, then the rest
+        # every contact candidate in one list: the bonded pairs the engine keeps with their bonds, then
+        # the unbonded pairs within two contact distances at the start (a fixed list: for short runs)
+        from .state import near_pairs
+
         on_bond = batch.bond_contact[: int(batch.fi[0, L.FI_NBOND])] >= 0
-        self.cons = np.concatenate([self.bonds[on_bond], batch.con_balls[: int(batch.fi[0, L.FI_NCON])] - ball0])
+        radius0 = batch.ball_table[batch.ball_type[ball0:ball0 + nb], L.BP_RADIUS]
+        free = np.concatenate([near_pairs(self.pos[f], radius0, self.bonds, 2.0) for f in range(nf)])
+        free = np.unique(free, axis=0) if len(free) else free.reshape(0, 2)
+        self.cons = np.concatenate([self.bonds[on_bond], free]).astype(np.int64)
         bonded = batch.bond_contact >= 0
         cvec = np.zeros((len(batch.bond_balls), L.N_CV, 3))
         cvec[:, L.CV_SHEAR], cvec[:, L.CV_NORMAL] = batch.bond_cshear, batch.bond_vec[:, L.BV_NORMAL]
-        self.cprop = np.concatenate([r(batch.con_table[batch.bond_contact[bonded]]),
-                                     r(batch.con_table[batch.con_type])], axis=1)
-        self.cvec = np.concatenate([r(cvec[bonded]), r(batch.con_vec)], axis=1)
+        rows = np.stack([batch.fi[f, L.FI_CT0] + batch.ball_ctype[batch.fi[f, L.FI_BALL0] + free[:, 0]]
+                         * batch.fi[f, L.FI_NCT] + batch.ball_ctype[batch.fi[f, L.FI_BALL0] + free[:, 1]]
+                         for f in range(nf)]).astype(np.int64)
+        self.cprop = np.concatenate([r(batch.con_table[batch.bond_contact[bonded]]), batch.con_table[rows]], axis=1)
+        free_vec = np.zeros((nf, len(free), L.N_CV, 3))
+        d = self.pos[:, free[:, 1]] - self.pos[:, free[:, 0]]
+        free_vec[:, :, L.CV_NORMAL] = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        self.cvec = np.concatenate([r(cvec[bonded]), free_vec], axis=1)
         self.dt = batch.ff[:, L.FF_DT][:, None]
         self.alpha = batch.ff[:, L.FF_DAMPING][:, None, None]
         self.steps = batch.fi[:, L.FI_STEP].astype(np.int64)  # per fibre, for the ramped loads

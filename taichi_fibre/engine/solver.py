@@ -111,6 +111,7 @@ def _bond_forces(f: ti.i32, step: ti.i32, ext: ti.f64, dt: ti.f64, pos: ti.templ
                     f_b = -fn * n + fs
                     m_b = mt * n + mb
                 if touching == 1:  # compression and friction of the balls themselves
+                    fi[f, FI_N_CONTACTS] += 1
                     fn_c, fs_c = _contact(con_table, ct, bond_cshear[b], n_old, n, ra + rb - dist, dU,
                                           twist_angle)
                     bond_cshear[b] = fs_c
@@ -134,50 +135,161 @@ def _bond_forces(f: ti.i32, step: ti.i32, ext: ti.f64, dt: ti.f64, pos: ti.templ
 
 
 @ti.func
+def _cell(x: vec3, h: ti.f64):
+    """The grid cell of point ``x`` (cells of side ``h``), its coordinates kept within int32."""
+    c = ti.floor(ti.math.clamp(x / h, -1e9, 1e9))
+    return ti.i32(c[0]), ti.i32(c[1]), ti.i32(c[2])
+
+
+@ti.func
+def _cell_hash(cx: ti.i32, cy: ti.i32, cz: ti.i32, nhash: ti.i32) -> ti.i32:
+    """The bucket of a cell among ``nhash`` (a power of two)."""
+    v = (ti.i64(cx) * 73856093) ^ (ti.i64(cy) * 19349663) ^ (ti.i64(cz) * 83492791)
+    return ti.i32(v & ti.i64(nhash - 1))
+
+
+@ti.func
+def _bonded(i: ti.i32, j: ti.i32, ball_partner0: ti.template(), partners: ti.template()) -> ti.i32:
+    found = 0
+    for k in range(ball_partner0[i], ball_partner0[i + 1]):
+        if partners[k] == j:
+            found = 1
+    return found
+
+
+@ti.func
+def _rebuild(f: ti.i32, b0: ti.i32, nb: ti.i32, pos: ti.template(), ball_ctype: ti.template(),
+             ball_partner0: ti.template(), partners: ti.template(), con_balls: ti.template(),
+             con_table: ti.template(), con_type: ti.template(), con_vec: ti.template(), new_balls: ti.template(),
+             new_vec: ti.template(), grid_start: ti.template(), grid_balls: ti.template(),
+             ball_hash: ti.template(), fi: ti.template(), ff: ti.template()) -> ti.i32:
+    """Fibre ``f``'s list of unbonded pairs closer than ra + rb + skin, from a hashed grid of its
+    balls (a counting sort into buckets, then the 27 cells around each ball): a pair's shear
+    history goes with it, and the smallest gap of a pair left out bounds when the list must be
+    built again. Returns 0, touching nothing, when the list would not fit its room (CON_NEED)."""
+    h = ff[f, FF_CELL]
+    skin = ff[f, FF_SKIN]
+    nhash = fi[f, FI_NHASH]
+    g0 = fi[f, FI_HASH0]
+    c0 = fi[f, FI_CON0]
+    cap = fi[f, FI_CON_CAP]
+    ct0 = fi[f, FI_CT0]
+    nct = fi[f, FI_NCT]
+    for k in range(g0, g0 + nhash + 1):
+        grid_start[k] = 0
+    for i in range(b0, b0 + nb):
+        cx, cy, cz = _cell(pos[i], h)
+        hb = _cell_hash(cx, cy, cz, nhash)
+        ball_hash[i] = hb
+        grid_start[g0 + hb + 1] += 1
+    for k in range(nhash):
+        grid_start[g0 + k + 1] += grid_start[g0 + k]
+    for i in range(b0, b0 + nb):  # bucket by bucket, each in ball order
+        at = g0 + ball_hash[i]
+        grid_balls[b0 + grid_start[at]] = i
+        grid_start[at] += 1
+    # now grid_start[g0 + k] is where bucket k ends and bucket k + 1 begins
+    count = 0
+    gap = ff[f, FF_FAR_GAP]
+    old = c0  # the old list is ordered by first ball too: walk it alongside
+    old_end = c0 + fi[f, FI_NCON]
+    for i in range(b0, b0 + nb):
+        xi = pos[i]
+        cx, cy, cz = _cell(xi, h)
+        while old < old_end:  # (Taichi's ``and`` does not short-circuit: no read past the end)
+            if con_balls[old, 0] >= i:
+                break
+            old += 1
+        for d in range(27):
+            ex = cx + d % 3 - 1
+            ey = cy + (d // 3) % 3 - 1
+            ez = cz + d // 9 - 1
+            hb = _cell_hash(ex, ey, ez, nhash)
+            lo = 0
+            if hb > 0:
+                lo = grid_start[g0 + hb - 1]
+            for k in range(lo, grid_start[g0 + hb]):
+                j = grid_balls[b0 + k]
+                if j > i:
+                    xj = pos[j]
+                    jx, jy, jz = _cell(xj, h)
+                    if jx == ex and jy == ey and jz == ez and _bonded(i, j, ball_partner0, partners) == 0:
+                        row = ct0 + ball_ctype[i] * nct + ball_ctype[j]
+                        reach = con_table[row, CP_REACH]
+                        dist = (xj - xi).norm()
+                        if dist < reach + skin:
+                            if count < cap:
+                                new_balls[c0 + count, 0] = i
+                                new_balls[c0 + count, 1] = j
+                                shear = vec3(0.0)
+                                normal = (xj - xi) / dist
+                                q = old
+                                while q < old_end:
+                                    if con_balls[q, 0] != i:
+                                        break
+                                    if con_balls[q, 1] == j:
+                                        shear = con_vec[q, CV_SHEAR]
+                                        normal = con_vec[q, CV_NORMAL]
+                                        break
+                                    q += 1
+                                new_vec[c0 + count, CV_SHEAR] = shear
+                                new_vec[c0 + count, CV_NORMAL] = normal
+                            count += 1
+                        else:
+                            gap = ti.min(gap, dist - reach)
+    ok = 1
+    if count > cap:
+        fi[f, FI_CON_NEED] = count
+        ok = 0
+    else:
+        for c in range(c0, c0 + count):
+            ia = new_balls[c, 0]
+            ib = new_balls[c, 1]
+            con_balls[c, 0] = ia
+            con_balls[c, 1] = ib
+            con_type[c] = ct0 + ball_ctype[ia] * nct + ball_ctype[ib]
+            con_vec[c, CV_SHEAR] = new_vec[c, CV_SHEAR]
+            con_vec[c, CV_NORMAL] = new_vec[c, CV_NORMAL]
+        fi[f, FI_NCON] = count
+        ff[f, FF_CON_GAP] = 0.999 * gap  # the margin covers rounding in the distances
+        ff[f, FF_TRAVEL] = 0.0
+    return ok
+
+
+@ti.func
 def _contact_forces(f: ti.i32, dt: ti.f64, pos: ti.template(), vel: ti.template(), spin: ti.template(),
                     force: ti.template(), moment: ti.template(), ball_table: ti.template(), ball_type: ti.template(),
                     con_balls: ti.template(), con_table: ti.template(), con_type: ti.template(),
                     con_vec: ti.template(), fi: ti.template(), ff: ti.template()):
-    """The other ball-ball contacts of fibre ``f`` (compression and friction only).
-
-    Checked only when balls may have closed the smallest gap seen at the last
-    check: two balls approach by at most twice the travel bound, so a skipped
-    step is one where no candidate touches.
-    """
-    if fi[f, FI_NCON] > 0 and 2.0 * ff[f, FF_TRAVEL] >= ff[f, FF_CON_GAP]:
-        gap = 1e300
-        for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
-            ia = con_balls[c, 0]
-            ib = con_balls[c, 1]
-            xa = pos[ia]
-            xb = pos[ib]
-            ct = con_type[c]
-            d2 = (xb - xa).norm_sqr()
-            reach2 = con_table[ct, CP_REACH2]
-            if d2 < reach2:  # touching: the law applies
-                gap = 0.0
-                ra = ball_table[ball_type[ia], BP_RADIUS]
-                rb = ball_table[ball_type[ib], BP_RADIUS]
-                n, dist, xc = laws.contact_point(xa, xb, ra, rb)
-                wa = spin[ia]
-                wb = spin[ib]
-                dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
-                twist_angle = 0.5 * (wa + wb).dot(n) * dt
-                fn, fs = _contact(con_table, ct, con_vec[c, CV_SHEAR], con_vec[c, CV_NORMAL], n,
-                                  ra + rb - dist, dU, twist_angle)
-                con_vec[c, CV_SHEAR] = fs
-                f_b = fn * n + fs
-                force[ib] = force[ib] + f_b
-                force[ia] = force[ia] - f_b
-                moment[ib] = moment[ib] + (xc - xb).cross(f_b)
-                moment[ia] = moment[ia] - (xc - xa).cross(f_b)
-                con_vec[c, CV_NORMAL] = n
-            else:
-                gap = ti.min(gap, ti.sqrt(d2) - ti.sqrt(reach2))
-                if con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
-                    con_vec[c, CV_SHEAR] = vec3(0.0)
-        ff[f, FF_CON_GAP] = 0.999 * gap  # the margin covers rounding in the distances
-        ff[f, FF_TRAVEL] = 0.0
+    """The unbonded pairs of fibre ``f``'s list (compression and friction only); a pair apart
+    loses its shear history, so the next touch starts without one."""
+    for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
+        ia = con_balls[c, 0]
+        ib = con_balls[c, 1]
+        xa = pos[ia]
+        xb = pos[ib]
+        ct = con_type[c]
+        d2 = (xb - xa).norm_sqr()
+        if d2 < con_table[ct, CP_REACH2]:  # touching: the law applies
+            fi[f, FI_N_CONTACTS] += 1
+            ra = ball_table[ball_type[ia], BP_RADIUS]
+            rb = ball_table[ball_type[ib], BP_RADIUS]
+            n, dist, xc = laws.contact_point(xa, xb, ra, rb)
+            wa = spin[ia]
+            wb = spin[ib]
+            dU = laws.relative_velocity(xc, xa, vel[ia], wa, xb, vel[ib], wb) * dt
+            twist_angle = 0.5 * (wa + wb).dot(n) * dt
+            fn, fs = _contact(con_table, ct, con_vec[c, CV_SHEAR], con_vec[c, CV_NORMAL], n,
+                              ra + rb - dist, dU, twist_angle)
+            con_vec[c, CV_SHEAR] = fs
+            f_b = fn * n + fs
+            force[ib] = force[ib] + f_b
+            force[ia] = force[ia] - f_b
+            moment[ib] = moment[ib] + (xc - xb).cross(f_b)
+            moment[ia] = moment[ia] - (xc - xa).cross(f_b)
+            con_vec[c, CV_NORMAL] = n
+        elif con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
+            con_vec[c, CV_SHEAR] = vec3(0.0)
 
 
 @ti.func
@@ -303,6 +415,7 @@ def _record(f: ti.i32, step: ti.i32, status: ti.i32, first_break: ti.i32, ext: t
             rec[f, r, RC_TIP] = tip
             rec[f, r, RC_TWIST] = twist
             rec[f, r, RC_KINETIC] = kinetic
+            rec[f, r, RC_CONTACTS] = fi[f, FI_N_CONTACTS]
             fi[f, FI_REC_COUNT] = r + 1
             fi[f, FI_REC_LAST] = step
     return status
@@ -362,7 +475,9 @@ def advance(
     ball_table: F64_2, ball_type: I32_1, ball_load: I32_1, load_bc: I32_1, load_ext: V3_2,
     bond_balls: I32_2, bond_table: F64_2, bond_type: I32_1, bond_strength: F64_2,
     bond_vec: V3_2, bond_scal: F64_2, bond_broken: I32_1, bond_contact: I32_1, bond_cshear: V3_1,
-    con_balls: I32_2, con_table: F64_2, con_type: I32_1, con_vec: V3_2,
+    ball_ctype: I32_1, ball_partner0: I32_1, partners: I32_1,
+    con_balls: I32_2, con_table: F64_2, con_type: I32_1, con_vec: V3_2, new_balls: I32_2, new_vec: V3_2,
+    grid_start: I32_1, grid_balls: I32_1, ball_hash: I32_1,
     fi: I32_2, ff: F64_2, rec: F64_3,
     n_steps: ti.i32,
 ):
@@ -383,9 +498,16 @@ def advance(
         x0_last = vec3(ff[f, FF_X0_X], ff[f, FF_X0_Y], ff[f, FF_X0_Z])
         span = (x0_last - pos[b0]).norm()  # the fibre's length, for the divergence bound
         for _ in range(n_steps):
-            if fi[f, FI_STATUS] != RUNNING:
+            if fi[f, FI_STATUS] != RUNNING or fi[f, FI_STEP] >= fi[f, FI_STOP_AT]:
                 break
+            # the contact list first: balls may have closed the smallest gap left out of it
+            # (two balls approach by at most twice the travel bound)
+            if 2.0 * ff[f, FF_TRAVEL] >= ff[f, FF_CON_GAP]:
+                if _rebuild(f, b0, nb, pos, ball_ctype, ball_partner0, partners, con_balls, con_table, con_type,
+                            con_vec, new_balls, new_vec, grid_start, grid_balls, ball_hash, fi, ff) == 0:
+                    break  # no room: the batch grows the list and launches again from this step
             step = fi[f, FI_STEP]
+            fi[f, FI_N_CONTACTS] = 0
             broken_before = fi[f, FI_N_BROKEN]
             ext = (pos[last] - x0_last).dot(axis)
             for i in range(b0, b0 + nb):

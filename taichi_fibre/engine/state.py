@@ -19,7 +19,16 @@ from . import readout
 # The named inputs a specimen gives the engine (``Batch`` packs them into its columns).
 BOND_INPUTS = ("kn_area", "ks_area", "ks_polar", "kn_inertia", "area", "inertia", "polar", "radius", "length0",
                "tensile_strength", "shear_strength")
-CONTACT_INPUTS = ("kn", "ks", "friction", "reach")  # reach: ra + rb, the distance below which the pair touches
+# per ball: its contact stiffnesses kn, ks [N/m] and friction; a pair's are the two balls' in
+# series and the smaller friction (``pair_contacts``); it touches below ra + rb
+CONTACT_INPUTS = ("kn", "ks", "friction")
+# The broad phase: the list margin, a fraction of the smallest radius; the grid's cells are
+# CELL_RADII largest radii wide (two balls in cells that are not neighbours are at least
+# CELL_RADII - 2 largest radii apart); each fibre's list starts with room for
+# CONTACTS_PER_BALL pairs per ball and grows when it must.
+SKIN_RADII = 0.5
+CELL_RADII = 4.0
+CONTACTS_PER_BALL = 2
 _BOND_COLUMNS = {"kn_area": L.BD_KNA, "ks_area": L.BD_KSA, "ks_polar": L.BD_KSJ, "kn_inertia": L.BD_KNI,
                  "area": L.BD_AREA, "inertia": L.BD_INERTIA, "polar": L.BD_POLAR, "radius": L.BD_RADIUS,
                  "length0": L.BD_LENGTH0}
@@ -110,22 +119,63 @@ def _bond_rows(prop: dict[str, np.ndarray]) -> np.ndarray:
     return rows
 
 
-def _contact_rows(prop: dict[str, np.ndarray]) -> np.ndarray:
-    """(c, N_CP) rows of the contact table from a specimen's named contact inputs."""
+def pair_contacts(prop: dict[str, np.ndarray], radius: np.ndarray, pairs: np.ndarray) -> dict[str, np.ndarray]:
+    """The linear contact of ball pairs from the balls' named contact inputs (PFC 4.0): kn and ks
+    of the two balls in series [N/m], the smaller friction, and reach = ra + rb [m]."""
+    a, b = pairs[:, 0], pairs[:, 1]
+    ka, kb, sa, sb = prop["kn"][a], prop["kn"][b], prop["ks"][a], prop["ks"][b]
+    return {"kn": ka * kb / (ka + kb), "ks": sa * sb / (sa + sb),
+            "friction": np.minimum(prop["friction"][a], prop["friction"][b]), "reach": radius[a] + radius[b]}
+
+
+def near_pairs(pos: np.ndarray, radius: np.ndarray, bonds: np.ndarray, factor: float) -> np.ndarray:
+    """(p, 2) the unbonded ball pairs (a < b) whose centres are within ``factor`` (ra + rb), in order."""
+    from scipy.spatial import cKDTree
+
+    if len(pos) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    pairs = cKDTree(pos).query_pairs(2.0 * factor * float(np.max(radius)), output_type="ndarray").astype(np.int64)
+    pairs = np.sort(pairs, axis=1)
+    dist = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
+    pairs = pairs[dist <= factor * (radius[pairs[:, 0]] + radius[pairs[:, 1]])]
+    if len(bonds):
+        n = np.int64(len(pos))
+        b = np.sort(np.asarray(bonds, dtype=np.int64), axis=1)
+        pairs = pairs[~np.isin(pairs[:, 0] * n + pairs[:, 1], b[:, 0] * n + b[:, 1])]
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def _contact_types(s) -> tuple[np.ndarray, np.ndarray]:
+    """A specimen's contact types: each ball's (local) type and the (NCT^2, N_CP) pair table, row ta NCT + tb."""
+    prop = s.contact_prop
     _require(prop, CONTACT_INPUTS, "contact")
-    rows = np.zeros((len(prop["kn"]), L.N_CP))
-    rows[:, L.CP_KN], rows[:, L.CP_KS], rows[:, L.CP_MU] = prop["kn"], prop["ks"], prop["friction"]
-    rows[:, L.CP_REACH2] = prop["reach"] ** 2
-    return rows
+    balls = np.stack([np.asarray(prop[k], dtype=np.float64) for k in CONTACT_INPUTS] + [s.radius], axis=1)
+    if len(balls) != s.n_balls:
+        raise ValueError(f"a specimen's contact inputs are per ball ({s.n_balls}), got {len(balls)}")
+    kinds, ctype = _table(balls)
+    nct = len(kinds)
+    ta, tb = np.divmod(np.arange(nct * nct), nct)
+    per = {k: kinds[:, i] for i, k in enumerate(CONTACT_INPUTS)}
+    pc = pair_contacts(per, kinds[:, len(CONTACT_INPUTS)], np.stack([ta, tb], axis=1))
+    rows = np.zeros((nct * nct, L.N_CP))
+    rows[:, L.CP_KN], rows[:, L.CP_KS], rows[:, L.CP_MU] = pc["kn"], pc["ks"], pc["friction"]
+    rows[:, L.CP_REACH2], rows[:, L.CP_REACH] = pc["reach"] ** 2, pc["reach"]
+    return ctype, rows
 
 
-def _find(keys: np.ndarray, queries: np.ndarray) -> np.ndarray:
-    """For each query, the index of the key equal to it, or -1 (keys distinct)."""
-    if len(keys) == 0:
-        return np.full(len(queries), -1)
-    order = np.argsort(keys, kind="stable")
-    at = order[np.minimum(np.searchsorted(keys, queries, sorter=order), len(keys) - 1)]
-    return np.where(keys[at] == queries, at, -1)
+def _partners(bonds: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each ball's bonded partners: (n + 1,) offsets into the partners, sorted by ball."""
+    both = np.concatenate([bonds, bonds[:, ::-1]]) if len(bonds) else np.zeros((0, 2), dtype=np.int64)
+    order = np.lexsort((both[:, 1], both[:, 0]))
+    both = both[order]
+    start = np.searchsorted(both[:, 0], np.arange(n + 1)).astype(np.int32)
+    partners = both[:, 1].astype(np.int32)
+    return start, partners if len(partners) else np.zeros(1, dtype=np.int32)
+
+
+def _hash_size(nb: int) -> int:
+    """Buckets of a specimen's hashed grid: a power of two, at least twice its balls."""
+    return 1 << max(4, int(2 * nb - 1).bit_length())
 
 
 class Batch:
@@ -136,8 +186,7 @@ class Batch:
             raise ValueError("a batch needs one control per specimen, and at least one specimen")
         nb = [s.n_balls for s in specimens]
         nbond = [len(s.bonds) for s in specimens]
-        ncon = [len(s.contacts) for s in specimens]
-        ball0, bond0, con0 = _offsets(nb), _offsets(nbond), _offsets(ncon)
+        ball0, bond0 = _offsets(nb), _offsets(nbond)
         cat = np.concatenate
 
         # static topology and material: shared rows in tables, per-item rows only where items differ
@@ -157,19 +206,26 @@ class Batch:
         self.bond_strength = np.ascontiguousarray(cat([
             np.stack([s.bond_prop["tensile_strength"], s.bond_prop["shear_strength"]], axis=1).reshape(-1, L.N_SG)
             for s in specimens]))
-        con_balls = cat([s.contacts + o for s, o in zip(specimens, ball0)]).astype(np.int32).reshape(-1, 2)
-        self.con_table, con_type = _table(cat([_contact_rows(s.contact_prop) for s in specimens]))
-        # a candidate pair that is also a bond goes with the bond
-        nball = np.int64(sum(nb))
-        which = _find(self.bond_balls[:, 0].astype(np.int64) * nball + self.bond_balls[:, 1],
-                      con_balls[:, 0].astype(np.int64) * nball + con_balls[:, 1])
-        on_bond = which >= 0
-        self.bond_contact = np.full(len(self.bond_balls), -1, dtype=np.int32)
-        self.bond_contact[which[on_bond]] = con_type[on_bond]
-        self.con_balls = np.ascontiguousarray(con_balls[~on_bond])
-        self.con_type = np.ascontiguousarray(con_type[~on_bond])
-        free_counts = [int((~on_bond[o:o + c]).sum()) for o, c in zip(con0, ncon)]
-        ncon, con0 = free_counts, _offsets(free_counts)
+        # contacts: per specimen a block of pair laws; each bonded pair's contact goes with its bond
+        ct0, nct, ctypes, con_rows = 0, [], [], []
+        self.bond_contact = np.zeros(len(self.bond_balls), dtype=np.int32)
+        for s, b, o in zip(specimens, bond0, ball0):
+            ctype, rows = _contact_types(s)
+            ctypes.append(ctype)
+            con_rows.append(rows)
+            k = int(round(np.sqrt(len(rows))))
+            nct.append(k)
+            if len(s.bonds):
+                self.bond_contact[b:b + len(s.bonds)] = ct0 + ctype[s.bonds[:, 0]] * k + ctype[s.bonds[:, 1]]
+            ct0 += len(rows)
+        self.ball_ctype = cat(ctypes).astype(np.int32)
+        self.con_table = np.ascontiguousarray(cat(con_rows))
+        self.ball_partner0, self.partners = _partners(self.bond_balls.astype(np.int64), int(sum(nb)))
+        nhash = [_hash_size(n) for n in nb]
+        self.grid_start = np.zeros(sum(h + 1 for h in nhash), dtype=np.int32)
+        self.grid_balls = np.zeros(sum(nb), dtype=np.int32)
+        self.ball_hash = np.zeros(sum(nb), dtype=np.int32)
+        self._contact_arrays([max(8, CONTACTS_PER_BALL * n) for n in nb])
 
         # dynamic state
         self.pos = cat([s.pos for s in specimens]).astype(np.float64)
@@ -188,8 +244,6 @@ class Batch:
         self.bond_scal = np.zeros((len(self.bond_balls), L.N_BS))
         self.bond_broken = np.zeros(len(self.bond_balls), dtype=np.int32)
         self.bond_cshear = np.zeros((len(self.bond_balls), 3))
-        self.con_vec = np.zeros((len(self.con_balls), L.N_CV, 3))
-        self.con_vec[:, L.CV_NORMAL] = normals(self.con_balls) if len(self.con_balls) else 0.0
 
         # per-fibre control and running measurements
         nf = len(specimens)
@@ -197,7 +251,9 @@ class Batch:
         self.ff = np.zeros((nf, L.N_FF))
         self.fi[:, L.FI_BALL0], self.fi[:, L.FI_NBALL] = ball0, nb
         self.fi[:, L.FI_BOND0], self.fi[:, L.FI_NBOND] = bond0, nbond
-        self.fi[:, L.FI_CON0], self.fi[:, L.FI_NCON] = con0, ncon
+        self.fi[:, L.FI_CON0], self.fi[:, L.FI_CON_CAP] = _offsets(self._con_caps), self._con_caps
+        self.fi[:, L.FI_CT0], self.fi[:, L.FI_NCT] = _offsets([k * k for k in nct]), nct
+        self.fi[:, L.FI_HASH0], self.fi[:, L.FI_NHASH] = _offsets([h + 1 for h in nhash]), nhash
         self.fi[:, L.FI_BROKEN_BOND] = -1
         self.fi[:, L.FI_REC_LAST] = -1
         for f, (s, c) in enumerate(zip(specimens, controls)):
@@ -217,10 +273,45 @@ class Batch:
             self.ff[f, L.FF_DIR_X:L.FF_DIR_Z + 1] = s.axis
             self.ff[f, L.FF_TDIR_X:L.FF_TDIR_Z + 1] = c.tdir
             self.ff[f, L.FF_X0_X:L.FF_X0_Z + 1] = s.pos[-1]
+            r_max, r_min = float(np.max(s.radius)), float(np.min(s.radius))
+            self.ff[f, L.FF_CELL] = CELL_RADII * r_max
+            self.ff[f, L.FF_SKIN] = SKIN_RADII * r_min
+            self.ff[f, L.FF_FAR_GAP] = (CELL_RADII - 2.0) * r_max
         self.ff[:, L.FF_PEAK_FORCE] = -np.inf
         self.curve_records = np.zeros((nf, record_capacity, L.N_RC))
         self._energy_out = np.zeros((nf, 2))
         self._bound: dict = {}  # kernel launches with this batch's arrays bound (AOT backend)
+
+    def _contact_arrays(self, caps, keep: bool = False) -> None:
+        """(Re)allocate the fibres' contact lists with room for ``caps`` pairs each; ``keep``: carry
+        the pairs in use over."""
+        caps = [int(c) for c in caps]
+        total = max(1, sum(caps))
+        old = (self.con_balls, self.con_type, self.con_vec) if keep else None
+        self.con_balls = np.zeros((total, 2), dtype=np.int32)
+        self.con_type = np.zeros(total, dtype=np.int32)
+        self.con_vec = np.zeros((total, L.N_CV, 3))
+        self.new_balls = np.zeros((total, 2), dtype=np.int32)
+        self.new_vec = np.zeros((total, L.N_CV, 3))
+        if keep:
+            start = _offsets(caps)
+            for f in range(self.n_fibres):
+                a, n = int(self.fi[f, L.FI_CON0]), int(self.fi[f, L.FI_NCON])
+                b = int(start[f])
+                self.con_balls[b:b + n], self.con_type[b:b + n], self.con_vec[b:b + n] = (x[a:a + n] for x in old)
+            self.fi[:, L.FI_CON0], self.fi[:, L.FI_CON_CAP] = start, caps
+            self._bound.clear()  # the kernels are bound to the arrays they were handed
+        self._con_caps = caps
+
+    def _grow_contacts(self) -> bool:
+        """Room for the lists the last launch could not hold (``FI_CON_NEED``); False if none was short."""
+        need = self.fi[:, L.FI_CON_NEED]
+        if not need.any():
+            return False
+        caps = [max(int(c), int(1.5 * n) + 8) if n > 0 else int(c) for c, n in zip(self.fi[:, L.FI_CON_CAP], need)]
+        self._contact_arrays(caps, keep=True)
+        self.fi[:, L.FI_CON_NEED] = 0
+        return True
 
     @property
     def n_fibres(self) -> int:
@@ -292,8 +383,12 @@ class Batch:
         return readout.bonds(self, f)
 
     def advance(self, n_steps: int) -> None:
-        """Advance every running fibre by up to ``n_steps`` steps (one kernel launch)."""
+        """Advance every running fibre by up to ``n_steps`` steps (one kernel launch, and another
+        for the fibres whose contact list had to grow)."""
+        self.fi[:, L.FI_STOP_AT] = np.minimum(self.fi[:, L.FI_STEP].astype(np.int64) + int(n_steps), 2**31 - 1)
         self._launch("advance", n_steps=int(n_steps))
+        while self._grow_contacts():
+            self._launch("advance", n_steps=int(n_steps))
 
     def _launch(self, name: str, **scalars) -> None:
         """Run kernel ``name`` on this batch's arrays (handed over once per batch, then used in place)."""
@@ -324,6 +419,9 @@ class Batch:
 
     def restore(self, saved: dict[str, np.ndarray]) -> None:
         """Continue from ``state()`` of a batch built from the same specimens (arrays copied in place)."""
+        if "fi" in saved and "con_balls" in saved and len(saved["con_balls"]) != len(self.con_balls):
+            self._contact_arrays(saved["fi"][:, L.FI_CON_CAP])  # a checkpoint of a batch whose lists grew
+            self._bound.clear()
         mine = self.state()
         if set(saved) != set(mine) or any(saved[k].shape != v.shape or saved[k].dtype != v.dtype
                                           for k, v in mine.items()):

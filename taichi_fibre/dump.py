@@ -16,6 +16,15 @@ ball and 2 for a ball with a prescribed motion or load (the grips). The
 force is the resultant of the bonds and contacts on the ball at the frame's
 last step (before local damping, without external loads: on a grip ball, the
 reaction), as in ParaView's ``force`` field.
+
+Beside it, ``<name>.contacts<suffix>`` (``dump.contacts.lammpstrj``) holds the ball pairs
+touching at each frame in the layout of LAMMPS ``dump local``::
+
+    ITEM: TIMESTEP / ITEM: NUMBER OF ENTRIES / ITEM: BOX BOUNDS ff ff ff
+    ITEM: ENTRIES index id1 id2 bonded fn fsx fsy fsz overlap
+
+with the ball ids of the main dump, bonded 1 for a bonded pair, the normal force kn x overlap
+[N] (compression +), the shear force on the second ball [N] and the overlap [m].
 """
 from __future__ import annotations
 
@@ -25,6 +34,13 @@ import numpy as np
 
 
 COLUMNS = ("id", "type", "x", "y", "z", "vx", "vy", "vz", "fx", "fy", "fz", "radius")
+CONTACT_COLUMNS = ("index", "id1", "id2", "bonded", "fn", "fsx", "fsy", "fsz", "overlap")
+
+
+def contacts_path(path: Path) -> Path:
+    """Where ``LammpsDump(path)`` writes the contacts: ``dump.lammpstrj`` -> ``dump.contacts.lammpstrj``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.contacts{path.suffix}")
 FREE, HELD = 1, 2
 
 
@@ -35,6 +51,7 @@ class LammpsDump:
         self.path = Path(path)
         self.fibre = fibre
         self._fh = open(self.path, "x", encoding="ascii", newline="\n")  # a new file: never through a link
+        self._contacts = open(contacts_path(self.path), "x", encoding="ascii", newline="\n")
         self.count = 0
         self.last_step: int | None = None
 
@@ -55,11 +72,21 @@ class LammpsDump:
         self._fh.write("\n".join(head) + "\n")
         table = np.column_stack([np.arange(1, n + 1), kind, pos, vel, force, radius])
         np.savetxt(self._fh, table, fmt=["%d", "%d"] + ["%.10g"] * 10)
+        touching = batch.contacts(self.fibre)
+        k = len(touching.pairs)
+        self._contacts.write("\n".join([
+            "ITEM: TIMESTEP", str(step), "ITEM: NUMBER OF ENTRIES", str(k), "ITEM: BOX BOUNDS ff ff ff",
+            *(f"{a:.16e} {b:.16e}" for a, b in zip(lo, hi)), "ITEM: ENTRIES " + " ".join(CONTACT_COLUMNS)]) + "\n")
+        if k:
+            rows = np.column_stack([np.arange(1, k + 1), touching.pairs + 1, touching.bonded, touching.normal_force,
+                                    touching.shear_force, touching.overlap])
+            np.savetxt(self._contacts, rows, fmt=["%d"] * 4 + ["%.10g"] * 5)
         self.count += 1
         self.last_step = step
 
     def close(self) -> None:
         self._fh.close()
+        self._contacts.close()
 
 
 def read(path: Path) -> list[dict]:

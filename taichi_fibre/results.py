@@ -26,7 +26,7 @@ UNFINISHED = {
 STATUSES = ("done", "running", *UNFINISHED)
 
 CURVE_COLUMNS = ["step", "time_s", "extension_mm", "force_N", "reaction_N", "stress_MPa", "strain_percent",
-                 "tip_deflection_mm", "twist_rad", "kinetic_energy_J"]
+                 "tip_deflection_mm", "twist_rad", "kinetic_energy_J", "contacts"]
 
 
 @dataclass
@@ -43,6 +43,7 @@ class Curve:
     tip_deflection_mm: np.ndarray
     twist_rad: np.ndarray
     kinetic_energy_J: np.ndarray
+    contacts: np.ndarray  # the ball pairs touching (a count, no unit), bonded or not
 
     def table(self) -> np.ndarray:
         return np.column_stack([getattr(self, c) for c in CURVE_COLUMNS])
@@ -228,7 +229,7 @@ def extract(batch, f: int, prepared, wall_time: float) -> Result:
         step=rec["step"].astype(np.int64), time_s=rec["step"] * rd.timestep_s, extension_mm=display(ext, "length"),
         force_N=force, reaction_N=rec["reaction"], stress_MPa=display(force / area, "pressure"),
         strain_percent=display(ext / plan.length_m, "strain"), tip_deflection_mm=display(rec["tip"], "length"),
-        twist_rad=rec["twist"], kinetic_energy_J=rec["kinetic"],
+        twist_rad=rec["twist"], kinetic_energy_J=rec["kinetic"], contacts=rec["contacts"].astype(np.int64),
     )
     out = prepared.kind.outcome(batch, f, prepared, rd, rec, curve)
     peak = rd.peak_force_N if rd.peak_force_N is not None else 0.0

@@ -74,6 +74,7 @@ QUANTITIES: dict[str, tuple[str, str]] = {
     "reaction_N": ("reaction at the fixed ball", "N"),
     "stress_MPa": ("stress", "MPa"),
     "kinetic_energy_J": ("kinetic energy", "J"),
+    "contacts": ("ball contacts touching", ""),
     "relative_error_percent": ("relative error RE, Eq. 4", "%"),
 }
 

@@ -6,7 +6,11 @@ in Pa, the axial stress Fn/A, the mean shear stress |Fs|/A, and the maximum
 normal and shear stresses on the bond's rim that its strength is checked
 against (Potyondy & Cundall 2004, Eq. 15: sigma_max = Fn/A + |Mb| R/I,
 tau_max = |Fs|/A + |Mt| R/J, with the bending moment Mb and the twisting
-moment Mt), the bending moment |Mb| [N m] and a broken flag.
+moment Mt), the bending moment |Mb| [N m] and a broken flag; contacts.pvd: one
+line per pair of balls touching (between their centres) with the normal force
+kn x overlap [N] (compression +), the shear force [N] (a vector, on the second
+ball) and its magnitude, the overlap [m] and a bonded flag (a bonded pair's
+contact acts beside its bond).
 """
 from __future__ import annotations
 
@@ -39,6 +43,7 @@ class VtkSeries:
         self.fibre = fibre
         self.balls = VtkGroup(str(self.folder / "balls"))
         self.bonds = VtkGroup(str(self.folder / "bonds"))
+        self.contacts = VtkGroup(str(self.folder / "contacts"))
         self.count = 0
 
     def snapshot(self, batch) -> None:
@@ -65,8 +70,22 @@ class VtkSeries:
                               offsets=np.arange(2, 2 * m + 1, 2), cell_types=np.full(m, VtkLine.tid),
                               cellData=cells)
         self.bonds.addFile(filepath=str(self.folder / f"{bname}.vtu"), sim_time=t)
+        touching = batch.contacts(self.fibre)
+        k = len(touching.pairs)
+        fs = touching.shear_force
+        cname = f"contacts_{self.count:05d}"
+        unstructuredGridToVTK(str(self.folder / cname), x, y, z,
+                              connectivity=touching.pairs.reshape(-1).astype(np.int64),
+                              offsets=np.arange(2, 2 * k + 1, 2, dtype=np.int64), cell_types=np.full(k, VtkLine.tid),
+                              cellData={"normal_force": np.ascontiguousarray(touching.normal_force),
+                                        "shear_force": vec(fs),
+                                        "shear_force_magnitude": np.ascontiguousarray(np.linalg.norm(fs, axis=1)),
+                                        "overlap": np.ascontiguousarray(touching.overlap),
+                                        "bonded": np.ascontiguousarray(touching.bonded.astype(np.float64))})
+        self.contacts.addFile(filepath=str(self.folder / f"{cname}.vtu"), sim_time=t)
         self.count += 1
 
     def close(self) -> None:
         self.balls.save()
         self.bonds.save()
+        self.contacts.save()

@@ -51,7 +51,8 @@ def reading(batch, f: int) -> Reading:
 
 def records(batch, f: int) -> dict[str, np.ndarray]:
     """Fibre ``f``'s curve records by name (``layout.RECORD_NAMES``): step, extension [m], force [N],
-    reaction (the fixed end's force) [N], tip (deflection) [m], twist [rad], kinetic (energy) [J]."""
+    reaction (the fixed end's force) [N], tip (deflection) [m], twist [rad], kinetic (energy) [J],
+    contacts (the ball pairs touching, bonded or not)."""
     n = int(min(batch.fi[f, L.FI_REC_COUNT], batch.curve_records.shape[1]))
     rec = batch.curve_records[f, :n]
     return {name: rec[:, col] for col, name in enumerate(L.RECORD_NAMES)}
@@ -115,3 +116,65 @@ def bonds(batch, f: int) -> Bonds:
                  twisting_moment=batch.bond_scal[ks, L.BS_TWIST], bending_moment=batch.bond_vec[ks, L.BV_BENDING],
                  area=table[:, L.BD_AREA], radius=table[:, L.BD_RADIUS], inertia=table[:, L.BD_INERTIA],
                  polar=table[:, L.BD_POLAR])
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """Fibre ``f``'s ball pairs touching now (ra + rb above their distance), bonded or not."""
+
+    pairs: np.ndarray         # (k, 2) indices among the fibre's balls, first < second for an unbonded pair
+    bonded: np.ndarray        # (k,) bool: the pair is (or was) bonded; its contact acts beside the bond
+    overlap: np.ndarray       # (k,) ra + rb - distance [m]
+    normal_force: np.ndarray  # (k,) kn x overlap [N], compression +
+    shear_force: np.ndarray   # (k, 3) the stored shear force on the second ball [N]
+    position: np.ndarray      # (k, 3) the contact point [m]
+
+
+def contacts(batch, f: int) -> Contacts:
+    """The pairs touching at the balls' positions now. The list the kernel keeps was built for the
+    positions at the start of the last step; when the balls may since have closed a gap left out
+    of it, the unbonded pairs are found again here (a k-d tree), their shear history from the list."""
+    from .state import near_pairs
+
+    b0 = int(batch.fi[f, L.FI_BALL0])
+    c0, nc = int(batch.fi[f, L.FI_CON0]), int(batch.fi[f, L.FI_NCON])
+    ks = bond_slice(batch, f)
+    radius = batch.ball_table[batch.ball_type, L.BP_RADIUS]
+    free, free_shear = batch.con_balls[c0:c0 + nc].astype(np.int64), batch.con_vec[c0:c0 + nc, L.CV_SHEAR]
+    if 2.0 * batch.ff[f, L.FF_TRAVEL] >= batch.ff[f, L.FF_CON_GAP]:
+        bs = ball_slice(batch, f)
+        found = near_pairs(batch.pos[bs], radius[bs], batch.bond_balls[ks] - b0, 1.0) + b0
+        n = np.int64(len(batch.pos))
+        key = free[:, 0] * n + free[:, 1]
+        order = np.argsort(key)
+        at = np.searchsorted(key[order], found[:, 0] * n + found[:, 1])
+        at = np.minimum(at, max(len(key) - 1, 0))
+        hit = (len(key) > 0) & (key[order][at] == found[:, 0] * n + found[:, 1]) if len(key) else np.zeros(len(found), bool)
+        shear = np.zeros((len(found), 3))
+        shear[hit] = free_shear[order[at[hit]]]
+        free, free_shear = found, shear
+    ctype, ct0, nct = batch.ball_ctype, batch.fi[f, L.FI_CT0], batch.fi[f, L.FI_NCT]
+    free_rows = ct0 + ctype[free[:, 0]] * nct + ctype[free[:, 1]]
+    pairs = np.concatenate([batch.bond_balls[ks], free]).astype(np.int64)
+    rows = np.concatenate([batch.bond_contact[ks], free_rows]).astype(np.int64)
+    shear = np.concatenate([batch.bond_cshear[ks], free_shear])
+    bonded = np.arange(len(pairs)) < len(pairs) - len(free)
+    xa, xb = batch.pos[pairs[:, 0]], batch.pos[pairs[:, 1]]
+    sep = xb - xa
+    d2 = sep[:, 0] * sep[:, 0] + sep[:, 1] * sep[:, 1] + sep[:, 2] * sep[:, 2]  # as the kernel sums it
+    dist = np.sqrt(d2)
+    table = batch.con_table[rows]
+    touch = (rows >= 0) & (d2 < table[:, L.CP_REACH2])
+    ra, rb = radius[pairs[:, 0]], radius[pairs[:, 1]]
+    n = (xb - xa) / np.where(dist > 0, dist, 1.0)[:, None]
+    point = xa + n * (ra + 0.5 * (dist - ra - rb))[:, None]
+    overlap = table[:, L.CP_REACH] - dist
+    return Contacts(pairs=pairs[touch] - b0, bonded=bonded[touch], overlap=overlap[touch],
+                    normal_force=(table[:, L.CP_KN] * overlap)[touch], shear_force=shear[touch], position=point[touch])
+
+
+def contact_list(batch, f: int) -> np.ndarray:
+    """(p, 2) the unbonded pairs in fibre ``f``'s contact list (indices among its balls), the
+    broad phase's candidates of the last step: closer than ra + rb + skin when it was built."""
+    c0, nc = int(batch.fi[f, L.FI_CON0]), int(batch.fi[f, L.FI_NCON])
+    return batch.con_balls[c0:c0 + nc].astype(np.int64) - int(batch.fi[f, L.FI_BALL0])

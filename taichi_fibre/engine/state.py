@@ -382,6 +382,12 @@ class Batch:
     def bonds(self, f: int) -> "readout.Bonds":
         return readout.bonds(self, f)
 
+    def contacts(self, f: int) -> "readout.Contacts":
+        return readout.contacts(self, f)
+
+    def contact_list(self, f: int) -> np.ndarray:
+        return readout.contact_list(self, f)
+
     def advance(self, n_steps: int) -> None:
         """Advance every running fibre by up to ``n_steps`` steps (one kernel launch, and another
         for the fibres whose contact list had to grow)."""

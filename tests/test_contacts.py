@@ -217,3 +217,61 @@ def test_no_energy_is_created_in_an_undamped_elastic_impact_of_two_fibres():
     e1 = batch.energies()[0]
     assert batch.vel[:5, 2].mean() < -0.5 * v  # B's momentum went into A: they met
     assert abs(e1.sum() - e0) < 0.01 * e0
+
+
+# ---- the crossing kind -----------------------------------------------------------
+def crossing(**test):
+    return scenario(fibre={"length": "3 mm"}, ball={"friction": test.pop("mu", 0.5)},
+                    test={"kind": "crossing", "crossing_angle_deg": 60.0, "normal_load": "2e-5 N", **test})
+
+
+@pytest.mark.parametrize("angle", [30.0, 90.0])
+def test_crossing_fibres_press_with_the_load_and_slide_at_mu_n(angle):
+    """Pressed by N, B's contact on A carries N with an overlap N / kn; pulled past mu N, B slides
+    along A and the contact's friction is mu N."""
+    from taichi_fibre.runner import run_batch
+
+    scn = crossing(crossing_angle_deg=angle)
+    [result] = run_batch([scn])
+    x = result.extra
+    assert result.status == "done", result.status
+    assert x["crossing_contacts"] == 1
+    assert abs(x["normal_force_N"] - x["theory_normal_force_N"]) < 0.01 * x["theory_normal_force_N"]
+    assert abs(x["overlap_mm"] - x["theory_overlap_mm"]) < 0.01 * x["theory_overlap_mm"]
+    assert abs(x["friction_coefficient"] - 0.5) < 0.01 * 0.5
+    assert x["friction_force_N"] > 0.0 and result.curve.contacts[-1] >= 1
+
+
+@pytest.mark.parametrize("test, field, words", [
+    ({"crossing_angle_deg": 5.0}, "test", "crossing_angle_deg must be from 10 to 170 degrees"),
+    ({"crossing_angle_deg": 200.0}, "test", "crossing_angle_deg must be from 10 to 170 degrees"),
+    ({"crossing_angle_deg": None}, "test", "needs test.crossing_angle_deg"),
+    ({"normal_load": "-1e-5 N"}, "test", "positive test.normal_load"),
+    ({"normal_load": "1 N"}, "test.normal_load", "a linear contact is for overlaps"),
+    ({"slide_distance": "1e-3 mm"}, "test.slide_distance", "B would ride down A's middle ball"),
+])
+def test_crossing_refuses_bad_input_in_one_line(tmp_path, test, field, words):
+    import yaml
+    from typer.testing import CliRunner
+
+    from conftest import UNRETTED
+    from taichi_fibre_cli.app import app
+
+    raw = {**UNRETTED, "fibre": {**UNRETTED["fibre"], "length": "3 mm"},
+           "test": {"kind": "crossing", "crossing_angle_deg": 60.0, "normal_load": "2e-5 N"}}
+    raw["test"].update(test)
+    raw["test"] = {k: v for k, v in raw["test"].items() if v is not None}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2, r.output
+    lines = [ln for ln in r.output.strip().splitlines() if ln]
+    assert len(lines) == 1 and "bad.yaml" in lines[0] and field in lines[0] and words in lines[0], r.output
+    assert "Traceback" not in r.output and not (tmp_path / "out").exists()
+
+
+def test_crossing_fields_belong_to_crossing_tests():
+    from taichi_fibre.errors import ScenarioError  # noqa: F401
+
+    with pytest.raises(Exception, match="crossing_angle_deg belongs to crossing tests"):
+        scenario(test={"crossing_angle_deg": 60.0})

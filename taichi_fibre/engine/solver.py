@@ -45,11 +45,13 @@ def _bond_forces(f: ti.i32, step: ti.i32, ext: ti.f64, dt: ti.f64, pos: ti.templ
                  bond_scal: ti.template(), bond_broken: ti.template(), bond_contact: ti.template(),
                  bond_cshear: ti.template(), con_table: ti.template(), fi: ti.template(), ff: ti.template()):
     """The parallel bonds of fibre ``f``, and the contact of each bonded pair: forces and moments
-    on the balls, bond history, and the bonds that reach their strength."""
+    on the balls, bond history, and the bonds that reach their strength. Returns how many bonded
+    pairs touch."""
     # Along a strand ball B of one bond is ball A of the next: its state
     # is kept from the last bond and its force and moment summed here,
     # written once when the next bond moves on (``held``).
     held = -1
+    n_touching = 0  # the bonded pairs touching
     x_h, v_h, w_h, f_h, m_h = vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0), vec3(0.0)
     r_h = 0.0
     for b in range(fi[f, FI_BOND0], fi[f, FI_BOND0] + fi[f, FI_NBOND]):
@@ -111,7 +113,7 @@ def _bond_forces(f: ti.i32, step: ti.i32, ext: ti.f64, dt: ti.f64, pos: ti.templ
                     f_b = -fn * n + fs
                     m_b = mt * n + mb
                 if touching == 1:  # compression and friction of the balls themselves
-                    fi[f, FI_N_CONTACTS] += 1
+                    n_touching += 1
                     fn_c, fs_c = _contact(con_table, ct, bond_cshear[b], n_old, n, ra + rb - dist, dU,
                                           twist_angle)
                     bond_cshear[b] = fs_c
@@ -132,6 +134,7 @@ def _bond_forces(f: ti.i32, step: ti.i32, ext: ti.f64, dt: ti.f64, pos: ti.templ
     if held >= 0:
         force[held] = force[held] + f_h
         moment[held] = moment[held] + m_h
+    return n_touching
 
 
 @ti.func
@@ -260,9 +263,10 @@ def _rebuild(f: ti.i32, b0: ti.i32, nb: ti.i32, pos: ti.template(), ball_ctype: 
 def _contact_forces(f: ti.i32, dt: ti.f64, pos: ti.template(), vel: ti.template(), spin: ti.template(),
                     force: ti.template(), moment: ti.template(), ball_table: ti.template(), ball_type: ti.template(),
                     con_balls: ti.template(), con_table: ti.template(), con_type: ti.template(),
-                    con_vec: ti.template(), fi: ti.template(), ff: ti.template()):
+                    con_vec: ti.template(), fi: ti.template(), ff: ti.template(), n_touching: ti.i32):
     """The unbonded pairs of fibre ``f``'s list (compression and friction only); a pair apart
-    loses its shear history, so the next touch starts without one."""
+    loses its shear history, so the next touch starts without one. N_CONTACTS: the pairs
+    touching, these and the ``n_touching`` bonded ones."""
     for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
         ia = con_balls[c, 0]
         ib = con_balls[c, 1]
@@ -271,7 +275,7 @@ def _contact_forces(f: ti.i32, dt: ti.f64, pos: ti.template(), vel: ti.template(
         ct = con_type[c]
         d2 = (xb - xa).norm_sqr()
         if d2 < con_table[ct, CP_REACH2]:  # touching: the law applies
-            fi[f, FI_N_CONTACTS] += 1
+            n_touching += 1
             ra = ball_table[ball_type[ia], BP_RADIUS]
             rb = ball_table[ball_type[ib], BP_RADIUS]
             n, dist, xc = laws.contact_point(xa, xb, ra, rb)
@@ -290,6 +294,7 @@ def _contact_forces(f: ti.i32, dt: ti.f64, pos: ti.template(), vel: ti.template(
             con_vec[c, CV_NORMAL] = n
         elif con_vec[c, CV_SHEAR].norm_sqr() > 0.0:
             con_vec[c, CV_SHEAR] = vec3(0.0)
+    fi[f, FI_N_CONTACTS] = n_touching
 
 
 @ti.func
@@ -497,8 +502,9 @@ def advance(
         tdir = vec3(ff[f, FF_TDIR_X], ff[f, FF_TDIR_Y], ff[f, FF_TDIR_Z])
         x0_last = vec3(ff[f, FF_X0_X], ff[f, FF_X0_Y], ff[f, FF_X0_Z])
         span = (x0_last - pos[b0]).norm()  # the fibre's length, for the divergence bound
-        for _ in range(n_steps):
-            if fi[f, FI_STATUS] != RUNNING or fi[f, FI_STEP] >= fi[f, FI_STOP_AT]:
+        n_f = ti.min(n_steps, fi[f, FI_STOP_AT] - fi[f, FI_STEP])  # a relaunch stops where the first would
+        for _ in range(n_f):
+            if fi[f, FI_STATUS] != RUNNING:
                 break
             # the contact list first: balls may have closed the smallest gap left out of it
             # (two balls approach by at most twice the travel bound)
@@ -507,17 +513,16 @@ def advance(
                             con_vec, new_balls, new_vec, grid_start, grid_balls, ball_hash, fi, ff) == 0:
                     break  # no room: the batch grows the list and launches again from this step
             step = fi[f, FI_STEP]
-            fi[f, FI_N_CONTACTS] = 0
             broken_before = fi[f, FI_N_BROKEN]
             ext = (pos[last] - x0_last).dot(axis)
             for i in range(b0, b0 + nb):
                 force[i] = vec3(0.0)
                 moment[i] = vec3(0.0)
-            _bond_forces(f, step, ext, dt, pos, vel, spin, force, moment, ball_table, ball_type, bond_balls,
+            n_touching = _bond_forces(f, step, ext, dt, pos, vel, spin, force, moment, ball_table, ball_type, bond_balls,
                          bond_table, bond_type, bond_strength, bond_vec, bond_scal, bond_broken, bond_contact,
                          bond_cshear, con_table, fi, ff)
             _contact_forces(f, dt, pos, vel, spin, force, moment, ball_table, ball_type, con_balls, con_table,
-                            con_type, con_vec, fi, ff)
+                            con_type, con_vec, fi, ff, n_touching)
             ext_prev = ff[f, FF_EXT]
             f_prev = ff[f, FF_FORCE]
             f_pull, f_fixed = _grip(f, step, ext, b0, last, axis, force, fi, ff)

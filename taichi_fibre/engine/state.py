@@ -209,7 +209,7 @@ class Batch:
         # contacts: per specimen a block of pair laws; each bonded pair's contact goes with its bond
         ct0, nct, ctypes, con_rows = 0, [], [], []
         self.bond_contact = np.zeros(len(self.bond_balls), dtype=np.int32)
-        for s, b, o in zip(specimens, bond0, ball0):
+        for s, b in zip(specimens, bond0):
             ctype, rows = _contact_types(s)
             ctypes.append(ctype)
             con_rows.append(rows)

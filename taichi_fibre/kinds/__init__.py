@@ -9,10 +9,11 @@ from __future__ import annotations
 
 from .base import Loading, Outcome, Setup, TestKind
 from .beams import Cantilever, Torsion
+from .crossing import Crossing
 from .cyclic import Cyclic
 from .tensile import Tensile
 
-KINDS: dict[str, TestKind] = {k.name: k for k in (Tensile(), Cantilever(), Torsion(), Cyclic())}
+KINDS: dict[str, TestKind] = {k.name: k for k in (Tensile(), Cantilever(), Torsion(), Cyclic(), Crossing())}
 
 __all__ = ["KINDS", "Loading", "Outcome", "Setup", "TestKind", "as_kind", "get", "names"]
 

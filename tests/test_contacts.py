@@ -15,15 +15,15 @@ D = SCN.fibre.diameter
 R = D / 2.0
 
 
-def balls(pos, radius=None, bonds=(), modulus=None, friction=None, ratio=None, density=None):
+def balls(pos, radius=None, bonds=(), modulus=None, friction=None, ratio=None, density=None, bond=SCN.bond):
     """A specimen of free balls at ``pos`` with the unretted materials, ``bonds`` (pairs) parallel-bonded."""
     pos = np.asarray(pos, dtype=float)
     n = len(pos)
     radius = np.full(n, R) if radius is None else np.asarray(radius, dtype=float)
     mass = (density or SCN.fibre.density) * 4.0 / 3.0 * math.pi * radius**3
     bonds = np.asarray(bonds, dtype=np.int32).reshape(-1, 2)
-    rows = [bond_properties(SCN.bond, radius[a], radius[b], float(np.linalg.norm(pos[b] - pos[a]))) for a, b in bonds]
-    bond_prop = {k: np.array([r[k] for r in rows], dtype=float) for k in bond_properties(SCN.bond, R, R, D)}
+    rows = [bond_properties(bond, radius[a], radius[b], float(np.linalg.norm(pos[b] - pos[a]))) for a, b in bonds]
+    bond_prop = {k: np.array([r[k] for r in rows], dtype=float) for k in bond_properties(bond, R, R, D)}
     prop = contact_properties(SCN, radius)
     if modulus is not None:
         prop["kn"] = 4.0 * radius * np.broadcast_to(modulus, n)
@@ -275,3 +275,58 @@ def test_crossing_fields_belong_to_crossing_tests():
 
     with pytest.raises(Exception, match="crossing_angle_deg belongs to crossing tests"):
         scenario(test={"crossing_angle_deg": 60.0})
+
+
+# ---- the capstan -----------------------------------------------------------------
+def capstan(theta, mu, hold=1e-3, speed=2e-4, slide=1e-6, drum_radii=50, bond_radius=0.3):
+    """A fibre of balls wrapped through ``theta`` over a fixed fibre of balls ``drum_radii`` times as
+    thick (around the equator of its middle ball, the fibre's bonds stress-free in the wrapped shape,
+    of radius ``bond_radius`` R: a flexible fibre, as the capstan law's rope),
+    held at one end by a constant tension ``hold`` [N] along its tangent and pulled at the other
+    at ``speed`` [m/s] along its tangent until that end has moved ``slide`` [m]. Returns the pull
+    [N] per record (the force the pulled ball needs, along its tangent) and the held end's travel."""
+    rc = drum_radii * R
+    rho = rc + R  # the wrapped fibre's centre line, touching the drum
+    n = int(round(theta / (2 * math.asin(D / (2 * rho))))) + 1
+    phi = math.pi / 2 + theta / 2 - np.arange(n) * theta / (n - 1)
+    rope = np.column_stack([rho * np.cos(phi), rho * np.sin(phi), np.zeros(n)])
+    drum = np.array([[0.0, 0.0, -2 * rc], [0.0, 0.0, 0.0], [0.0, 0.0, 2 * rc]])
+    radius = np.r_[np.full(3, rc), np.full(n, R)]
+    s = balls(np.r_[drum, rope], radius, [(3 + i, 4 + i) for i in range(n - 1)], friction=mu,
+              bond=scenario(bond={"radius_multiplier": bond_radius}).bond)
+    s.clamp(slice(0, 3))  # the fixed fibre
+    t_hold = np.array([-math.sin(phi[0]), math.cos(phi[0]), 0.0])  # away from the wrap at each end
+    t_pull = np.array([math.sin(phi[-1]), -math.cos(phi[-1]), 0.0])
+    s.force[3] = hold * t_hold
+    s.fix_translation[-1] = True
+    s.velocity[-1] = speed * t_pull
+    s.axis = t_pull  # the grip reading: the pull along the pulled end's tangent
+    dt = 0.8 * critical_timestep(s)
+    steps = int(slide / speed / dt)
+    ctrl = Control(dt=dt, damping=0.7, max_steps=steps, record_every=max(1, steps // 200),
+                   tdir=np.array([0.0, 0.0, 1.0]), energy_check=False)
+    batch = Batch([s], [ctrl], record_capacity=260)
+    x0 = batch.pos[3].copy()
+    batch.run()
+    held_travel = float(np.linalg.norm(batch.pos[3] - x0))
+    return batch.records(0)["force"], held_travel, batch
+
+
+@pytest.mark.parametrize("theta", [math.pi / 4, math.pi / 2, math.pi])
+@pytest.mark.parametrize("mu", [0.2, 0.5])
+def test_capstan_a_fibre_pulled_over_a_fixed_fibre_follows_exp_mu_theta(theta, mu):
+    """Once the wrapped fibre slides, pull / hold = exp(mu theta) within 5 % (Euler-Eytelwein; the
+    discrete wrap over one contact per ball differs from it by under 0.1 % here, the friction
+    acting at the drum's radius Rc, not the fibre's centre line Rc + R, by 1 - Rc / (Rc + R) = 2 %
+    of the exponent)."""
+    hold = 1e-3
+    pull, held_travel, batch = capstan(theta, mu, hold=hold)
+    sliding = pull[int(0.8 * len(pull)):]
+    ratio = float(np.mean(sliding)) / hold
+    assert abs(ratio - math.exp(mu * theta)) < 0.05 * math.exp(mu * theta), (ratio, math.exp(mu * theta))
+    assert np.ptp(sliding) < 0.02 * np.mean(sliding)  # steady sliding, not a transient
+    # the held end slid too, ten times as far as a contact's shear spring stretches before it slips
+    # (mu N / ks, N at most the pull times the wrap angle per ball, D / Rc)
+    assert held_travel > 10 * mu * pull.max() * (D / (50 * R)) / (4 * R * SCN.ball.modulus)
+    touching = batch.contacts(0)
+    assert (~touching.bonded).sum() >= len(batch.pos) - 4  # the wrap on the drum (the pulled ball: on its tangent)

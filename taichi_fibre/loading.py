@@ -51,9 +51,11 @@ class Plan:
         return asdict(self)
 
 
-# Memory per ball while a run is set up: the specimen's arrays (about 370 B) and the
-# batch's engine arrays (about 340 B; measured on a 250 mm fibre), curve records aside.
-BYTES_PER_BALL = 700
+# Memory per ball while a run is set up: the specimen's arrays (about 360 B) and the
+# batch's engine arrays (about 430 B with the broad phase's grid and a contact list of one
+# pair per ball; measured on a 250 mm fibre), curve records aside. A list that grows (a
+# yarn, a packing) takes 116 B more per pair.
+BYTES_PER_BALL = 800
 
 
 def memory_limit_bytes() -> int:

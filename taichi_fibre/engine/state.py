@@ -28,7 +28,7 @@ CONTACT_INPUTS = ("kn", "ks", "friction")
 # CONTACTS_PER_BALL pairs per ball and grows when it must.
 SKIN_RADII = 0.5
 CELL_RADII = 4.0
-CONTACTS_PER_BALL = 2
+CONTACTS_PER_BALL = 1
 _BOND_COLUMNS = {"kn_area": L.BD_KNA, "ks_area": L.BD_KSA, "ks_polar": L.BD_KSJ, "kn_inertia": L.BD_KNI,
                  "area": L.BD_AREA, "inertia": L.BD_INERTIA, "polar": L.BD_POLAR, "radius": L.BD_RADIUS,
                  "length0": L.BD_LENGTH0}

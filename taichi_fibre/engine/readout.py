@@ -144,14 +144,11 @@ def contacts(batch, f: int) -> Contacts:
     if 2.0 * batch.ff[f, L.FF_TRAVEL] >= batch.ff[f, L.FF_CON_GAP]:
         bs = ball_slice(batch, f)
         found = near_pairs(batch.pos[bs], radius[bs], batch.bond_balls[ks] - b0, 1.0) + b0
-        n = np.int64(len(batch.pos))
-        key = free[:, 0] * n + free[:, 1]
-        order = np.argsort(key)
-        at = np.searchsorted(key[order], found[:, 0] * n + found[:, 1])
-        at = np.minimum(at, max(len(key) - 1, 0))
-        hit = (len(key) > 0) & (key[order][at] == found[:, 0] * n + found[:, 1]) if len(key) else np.zeros(len(found), bool)
+        listed = {pair: k for k, pair in enumerate(map(tuple, free.tolist()))}
         shear = np.zeros((len(found), 3))
-        shear[hit] = free_shear[order[at[hit]]]
+        for k, pair in enumerate(map(tuple, found.tolist())):
+            if pair in listed:
+                shear[k] = free_shear[listed[pair]]
         free, free_shear = found, shear
     ctype, ct0, nct = batch.ball_ctype, batch.fi[f, L.FI_CT0], batch.fi[f, L.FI_NCT]
     free_rows = ct0 + ctype[free[:, 0]] * nct + ctype[free[:, 1]]

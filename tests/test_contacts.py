@@ -330,3 +330,19 @@ def test_capstan_a_fibre_pulled_over_a_fixed_fibre_follows_exp_mu_theta(theta, m
     assert held_travel > 10 * mu * pull.max() * (D / (50 * R)) / (4 * R * SCN.ball.modulus)
     touching = batch.contacts(0)
     assert (~touching.bonded).sum() >= len(batch.pos) - 4  # the wrap on the drum (the pulled ball: on its tangent)
+
+
+def test_a_checkpoint_of_a_batch_whose_lists_grew_restores_into_a_fresh_batch():
+    pos, radius, _ = packing(6, 40, 1.2)
+    s = balls(pos, radius, (), modulus=1e3)
+    dt = 0.2 * critical_timestep(s)
+    a = Batch([s], [control(dt)], record_capacity=4)
+    a.advance(30)
+    saved = {k: v.copy() for k, v in a.state().items()}
+    b = Batch([s], [control(dt)], record_capacity=4)
+    assert len(b.con_balls) < len(saved["con_balls"])  # a fresh batch has the first room only
+    b.restore(saved)
+    a.advance(40)
+    b.advance(40)
+    np.testing.assert_array_equal(a.pos, b.pos)
+    assert sorted(map(tuple, a.contact_list(0).tolist())) == sorted(map(tuple, b.contact_list(0).tolist()))

@@ -111,6 +111,9 @@ def slowest_transit(scn: Scenario, spec: Specimen, n: int, k_axial: float) -> fl
       grip goes on pulling. The peak force exceeds the quasi-static one by about
       that transit over the test's time (without this clock the retted bundle's
       peak was a dynamic spike: 12.99 N, 8.82 N at a 4x slower pull).
+    - A twisted yarn: each strand's axial transit at its stiffness as a helix
+      clamped at both ends (``yarn.axial_transit``), slower than a straight
+      strand's where the helix straightens by bending.
     - A crimped fibre: the flexural period of one crimp wavelength at zero
       tension, 2 pi / ((2 pi / lambda)^2 sqrt(E_bar I / mu)) (tension only
       shortens it).
@@ -121,9 +124,14 @@ def slowest_transit(scn: Scenario, spec: Specimen, n: int, k_axial: float) -> fl
     m = spec.mass[0]
     times = [(n - 1) * math.sqrt(m / k_axial)]
     if spec.strands > 1:
-        row = bond_properties(scn.interface, spec.radius[0], spec.radius[0], scn.fibre.diameter)
-        times.append((n - 1) * math.sqrt(m / row["ks_area"]))
+        if scn.interface != "none":
+            row = bond_properties(scn.interface, spec.radius[0], spec.radius[0], scn.fibre.diameter)
+            times.append((n - 1) * math.sqrt(m / row["ks_area"]))
         times.append(BUNDLE_SETTLE * sideways_transit(scn, spec, n))
+    if scn.fibre.twist is not None:
+        from .yarn import axial_transit
+
+        times.append(axial_transit(scn, spec))
     if scn.fibre.crimp is not None:
         ei = scn.bond.modulus * spec.bond_prop["inertia"][0]
         mu = m / scn.fibre.diameter
@@ -200,7 +208,7 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
     loading = kinds.get(scn.test.kind).load(setup)
     kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
     plan = Plan(
-        kind=scn.test.kind, n_balls=n * k, strands=k, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
+        kind=scn.test.kind, n_balls=spec.n_balls if build else n * k, strands=k, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
         ball_mass_kg=float(spec.mass[0]), bond_kn_bar_Pa_per_m=kn_bar, bond_ks_bar_Pa_per_m=ks_bar,
         bond_axial_stiffness_N_per_m=float(k_axial),
         critical_timestep_s=dt_crit, timestep_s=dt, wave_transit_time_s=setup.transit,

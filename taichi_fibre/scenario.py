@@ -102,6 +102,8 @@ class Fibre(_Strict):
     direction: tuple[Number, Number, Number] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
     crimp: Crimp | None = None
     strands: Integer = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
+    twist: Annotated[Any, QuantityKind("twist")] = Field(
+        None, description="a twisted yarn: turns per metre ('200 turns/m') or the outer strands' helix angle ('10 deg')")
 
     @field_validator("diameter")
     @classmethod
@@ -125,6 +127,19 @@ class Fibre(_Strict):
             raise ValueError(f"the wavelength ({display(crimp.wavelength, 'length'):g} mm) must be at least a thousandth "
                              f"of the length ({display(length, 'length'):g} mm)")
         return crimp
+
+    @field_validator("twist")
+    @classmethod
+    def _twist(cls, twist, info: ValidationInfo):
+        """Turns per metre [1/m]; a helix angle becomes the twist that lays the outer ring at it."""
+        if twist is None:
+            return None
+        from . import yarn
+
+        d, k = info.data.get("diameter"), info.data.get("strands")
+        if d is None or k is None:
+            return twist
+        return yarn.check(k, typical(d), twist, bonded=False, crimped=info.data.get("crimp") is not None)
 
     @field_validator("direction")
     @classmethod
@@ -284,7 +299,7 @@ class Scenario(_Strict):
     bond: Bond
     test: Test = Test()
     solver: Solver = Solver()
-    interface: Interface | None = None
+    interface: Interface | Literal["none"] | None = None  # "none": strands held by friction (contacts) only
     calibrate: Calibrate | None = None
     sweep: dict[str, Any] | None = None
 
@@ -299,7 +314,15 @@ class Scenario(_Strict):
     @model_validator(mode="after")
     def _bundle(self):
         if self.fibre.strands > 1 and self.interface is None:
-            raise ValueError("fibre.strands > 1 needs an interface: block (modulus, tensile_strength, shear_strength)")
+            raise ValueError("fibre.strands > 1 needs an interface: block (modulus, tensile_strength, shear_strength), "
+                             "or interface: none for strands held by their contacts only")
+        if self.fibre.twist is not None and isinstance(self.interface, Interface):
+            from . import yarn
+
+            try:
+                yarn.check(self.fibre.strands, typical(self.fibre.diameter), self.fibre.twist, bonded=True, crimped=False)
+            except ValueError as exc:
+                raise ValueError(f"fibre.twist: {exc}") from None
         from . import kinds
 
         if self.fibre.strands > 1 and not kinds.get(self.test.kind).bundles:
@@ -478,7 +501,7 @@ def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
 
 def _clean_loc(err) -> list[str]:
     loc = [str(p) for p in err["loc"] if not (isinstance(p, str) and p.startswith(("function-", "literal[", "union[")))]
-    return [p for p in loc if p not in ("float", "str", "constrained-float")]
+    return [p for p in loc if p not in ("float", "str", "constrained-float", "Interface")]  # Interface: or "none"
 
 
 def _format_error(exc: ValidationError) -> tuple[str, str]:

@@ -31,6 +31,7 @@ class Specimen:
     contact_prop: dict       # name -> (c,) array, the names of engine.state.CONTACT_INPUTS
     axis: np.ndarray         # (3,) unit fibre axis
     strands: int = 1         # the first and the last ``strands`` balls are the two ends
+    strand_sizes: tuple | None = None  # balls per strand where they differ (a twisted yarn), else None
     # boundary conditions and loads, set by the test kind (kinds/)
     fix_translation: np.ndarray = field(default=None)  # (n,) bool: velocity prescribed
     fix_rotation: np.ndarray = field(default=None)     # (n,) bool: spin prescribed
@@ -58,7 +59,14 @@ class Specimen:
 
     def axial_strengths(self) -> np.ndarray:
         """(strands, bonds per strand) tensile strengths of the bonds along each strand [Pa]
-        (``build_chain`` lays them first, strand by strand)."""
+        (``build_chain`` lays them first, strand by strand; strands of a yarn with fewer bonds
+        are padded with inf)."""
+        if self.strand_sizes is not None:
+            counts = [n - 1 for n in self.strand_sizes]
+            out = np.full((self.strands, max(counts)), np.inf)
+            for s, chunk in enumerate(np.split(self.bond_prop["tensile_strength"][: sum(counts)], np.cumsum(counts)[:-1])):
+                out[s, : len(chunk)] = chunk
+            return out
         per_strand = self.n_balls // self.strands - 1
         return self.bond_prop["tensile_strength"][: self.strands * per_strand].reshape(self.strands, per_strand)
 
@@ -251,7 +259,13 @@ def build_chain(scn: Scenario) -> Specimen:
 
     Contact candidates: balls up to two apart along a strand, and balls up to
     one apart along neighbouring strands (no general neighbour search).
+
+    ``fibre.twist`` lays the strands on helices instead (a twisted yarn: ``yarn.build_yarn``).
     """
+    if scn.fibre.twist is not None:
+        from .yarn import build_yarn
+
+        return build_yarn(scn)
     d = scn.fibre.diameter
     r = d / 2.0
     k = scn.fibre.strands
@@ -289,8 +303,9 @@ def build_chain(scn: Scenario) -> Specimen:
                 for s in range(k) for g in (1, 2) if n > g]
     for s, t in neighbours:
         across = np.stack([idx(np.arange(n), s), idx(np.arange(n), t)], axis=1)
-        bonds.append(across)
-        props.append(_tile(bond_properties(scn.interface, r, r, d), n))
+        if scn.interface != "none":  # interface: none, strands held by their contacts only
+            bonds.append(across)
+            props.append(_tile(bond_properties(scn.interface, r, r, d), n))
         contacts += [across, np.stack([idx(i, s), idx(i + 1, t)], axis=1), np.stack([idx(i + 1, s), idx(i, t)], axis=1)]
     contacts = np.concatenate(contacts).astype(np.int32)
     return Specimen(

@@ -16,7 +16,8 @@ from .scenario import Scenario, get_path, parse_override, quantity_kind, require
 
 # The unit each kind is shown in at the boundary (tables, CSV, fits).
 DISPLAY_UNITS = {"length": ("mm", 1e3), "pressure": ("MPa", 1e-6), "velocity": ("mm/min", 6e4),
-                 "force": ("N", 1.0), "torque": ("N m", 1.0), "density": ("kg/m^3", 1.0), "time": ("s", 1.0)}
+                 "force": ("N", 1.0), "torque": ("N m", 1.0), "density": ("kg/m^3", 1.0), "time": ("s", 1.0),
+                 "twist": ("turns/m", 1.0)}
 DEFAULT_OUTPUTS = ["elongation_mm", "strain_percent", "max_force_N", "max_stress_MPa", "work_of_rupture_mJ"]
 
 

@@ -27,6 +27,7 @@ KINDS: dict[str, tuple[str, str]] = {
     "torque": ("N*m", "1e-7 N m"),
     "time": ("s", "5e-8 s"),
     "mass": ("kg", "3.5 mg"),
+    "twist": ("turns/m", "200 turns/m"),  # or a helix angle, "10 deg": read by yarn.parse_twist, not to_si
 }
 
 # The one table of display units: the unit each quantity is shown and written in (results,
@@ -42,6 +43,7 @@ SHOWN: dict[str, tuple[str, float, float, float]] = {
     "torque": ("N m", 1.0, 1.0, 1.0),
     "time": ("s", 1.0, 1.0, 1.0),
     "mass": ("mg", 1e6, 1.0, 1e-6),
+    "twist": ("turns/m", 1.0, 1.0, 1.0),
     "strain": ("%", 100.0, 1.0, 1e-2),
     "percent": ("%", 100.0, 1.0, 1e-2),     # any other ratio as a percentage
     "energy": ("mJ", 1e3, 1.0, 1e-3),

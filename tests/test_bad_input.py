@@ -30,6 +30,16 @@ def delitem(section, key):
     return edit
 
 
+def yarn_variant(twist, strands=7, interface="none", **fibre):
+    def edit(raw):
+        raw["fibre"].update(strands=strands, twist=twist, **fibre)
+        if interface is None:
+            raw.pop("interface", None)
+        else:
+            raw["interface"] = interface
+    return variant(edit)
+
+
 # (id, document text or dict, text the error must contain)
 CASES = [
     ("yaml-syntax", "name: x\nfibre: {length: 25 mm\n", "invalid YAML"),
@@ -181,6 +191,24 @@ CASES = [
         "bracket": [0.2, "0.4 mm"]})), "calibrate.bracket.0: 0.2 has no unit; a length needs one: 0.2 mm?"),
     ("measured-no-unit", variant(lambda r: r.update(calibrate={"measured": {"max_stress": 358, "elongation": "0.88 mm"}})),
      "calibrate.measured.max_stress: 358 has no unit"),
+    # twisted yarns: fibre.twist, the strand count, the packing, interface: none
+    ("twist-negative", yarn_variant("-100 turns/m"), "fibre.twist: must be zero or positive"),
+    ("twist-word", yarn_variant("lots"), "fibre.twist: cannot read 'lots' as a twist"),
+    ("twist-wrong-unit", yarn_variant("10 kg"), "fibre.twist: '10 kg': the unit 'kg' is neither a twist"),
+    ("twist-no-unit", yarn_variant(200), "fibre.twist: 200 has no unit; a twist needs one: 200 turns/m?"),
+    ("twist-bool", yarn_variant(True), "fibre.twist: expected a twist such as '200 turns/m'"),
+    ("twist-single-strand", yarn_variant("10 deg", strands=1), "fibre.twist: a twist needs a yarn of several strands"),
+    ("twist-angle-90", yarn_variant("90 deg"), "fibre.twist: a helix angle must be below 90 deg"),
+    ("twist-angle-negative", yarn_variant("-5 deg"), "fibre.twist: must be zero or positive"),
+    ("twist-too-much", yarn_variant("600 turns/m"), "fibre.twist: 600 turns/m is too much twist: 6 strands of 0.34 mm"),
+    ("twist-strand-count", yarn_variant("10 deg", strands=10), "fibre.twist: a twisted yarn takes 2 to 6 strands"),
+    ("twist-with-crimp", yarn_variant("10 deg", crimp={"amplitude": "0.2 mm", "wavelength": "5 mm"}),
+     "fibre.twist: a twisted yarn's strands are helices; fibre.crimp is not supported"),
+    ("twist-ring-off-its-bonds", yarn_variant("60 deg", interface={"modulus": "2 GPa", "tensile_strength": "40 MPa",
+                                                                  "shear_strength": "40 MPa"}),
+     "fibre.twist: at this twist a ring lies"),
+    ("interface-word", yarn_variant("10 deg", interface="nothing"), "interface"),
+    ("strands-without-interface", yarn_variant("10 deg", interface=None), "or interface: none for strands held"),
     # names: file-name-safe slugs (the results folder is results/<name>/)
     ("name-dot-dot", variant(lambda r: r.update(name="..")), "name: must be a file-name-safe name"),
     ("name-dot", variant(lambda r: r.update(name=".")), "name: must be a file-name-safe name"),

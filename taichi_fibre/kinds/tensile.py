@@ -152,9 +152,14 @@ class Tensile(TestKind):
         """The grip's travel until the fibre carries the axial ``stress`` [m] (default: the first
         break's, or the target stress): a crimped strand straightens first."""
         scn = setup.scenario
+        target = stress is None and scn.test.stop == "target_stress"
         if stress is None:
             stress = scn.test.target_stress if scn.test.stop == "target_stress" else \
                 float(self.breaking_stresses(setup).min())
+        if scn.fibre.twist is not None:  # a twisted yarn: its strands' helices (yarn.theory), no crimp
+            from ..yarn import travel
+
+            return travel(scn, stress, yarn_stress=target)
         arc = (setup.balls_per_strand - 1) * setup.diameter
         return setup.gauge_length * stress / scn.bond.modulus + (arc - setup.gauge_length)
 

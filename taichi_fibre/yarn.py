@@ -1,0 +1,473 @@
+"""Twisted yarns: a bundle's strands laid on helices about the yarn axis, and their theory.
+
+Geometry (``fibre.twist``, T turns per metre; every strand makes the same T
+turns per metre, so the cross-section turns rigidly along the axis and no
+strand crosses another):
+
+- 2 to 6 strands: one ring about the axis (a plied yarn, no core strand);
+  7 or 19 strands: a straight core strand and full rings of 6 and 12
+  (concentric lay, as a 1+6+12 wire strand).
+- Ring m lies at the smallest radius r_m at which its strands overlap neither
+  the ring inside (r_m >= r_{m-1} + D) nor each other (the least distance
+  between the centre lines of two neighbouring helices of the ring, found
+  numerically, at least D). Untwisted, that is the touching packing; twisted,
+  a ring of 6 about a core of the same diameter lifts off the core (as in a
+  1+6 wire strand, whose core is made larger for that reason).
+- The helix angle of a strand at radius r is atan(2 pi r T); the yarn's helix
+  angle (``fibre.twist`` given as an angle) is that of the outer ring's
+  centre lines.
+- Every strand spans the same gauge along the axis, (n - 1) D with n =
+  floor(l / D) + 1 (paper Eq. 2); its balls lie on its helix with equal
+  chords (the bond lengths) of at least D, the fewest that reach: the balls of
+  a strand just touch or stand a hair apart (under D / l), and kn_bar = E_bar
+  / L0 with L0 each bond's own rest length (as for a crimp).
+
+The theory (``strand_stiffness``, ``theory``) is the linear elasticity of a
+helical rod clamped at both ends, and is derived in the README (Twisted yarns).
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+    from .specimen import Specimen
+
+# Interface bonds join balls of different strands whose centres are at most this many
+# diameters apart (a gap of at most a fifth of a diameter between the balls' surfaces).
+INTERFACE_REACH = 1.2
+# Contact candidates across strands: ball pairs at most this many diameters apart at set-up.
+CONTACT_REACH = 1.5
+YARN_COUNTS = (2, 3, 4, 5, 6, 7, 19)
+
+_TWIST_UNITS = {"turns/m": 1.0, "turn/m": 1.0, "tpm": 1.0, "1/m": 1.0, "/m": 1.0,
+                "turns/cm": 1e2, "turn/cm": 1e2, "1/cm": 1e2, "turns/mm": 1e3, "turn/mm": 1e3, "1/mm": 1e3,
+                "rad/m": 1.0 / (2.0 * math.pi)}
+_ANGLE_UNITS = {"deg": math.pi / 180.0, "degree": math.pi / 180.0, "degrees": math.pi / 180.0,
+                "\u00b0": math.pi / 180.0, "rad": 1.0}
+_QUANTITY = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(\S.*?)?\s*$")
+
+
+def parse_twist(value) -> tuple[str, float]:
+    """('twist', turns per metre) or ('angle', radians) from '200 turns/m', '2 turns/cm', '10 deg'.
+
+    A plain number is turns per metre (the Python API; a file needs the unit). Turns are
+    whole turns: '1/m' is a turn per metre, 'rad/m' a radian per metre.
+    """
+    if isinstance(value, bool):
+        raise ValueError(f"expected a twist such as '200 turns/m' or a helix angle such as '10 deg', got {value!r}")
+    if isinstance(value, (int, float)):
+        number, unit = float(value), "turns/m"
+    elif isinstance(value, str):
+        m = _QUANTITY.fullmatch(value)
+        if m is None:
+            raise ValueError(f"cannot read {value!r} as a twist ('200 turns/m') or a helix angle ('10 deg')")
+        number, unit = float(m.group(1)), (m.group(2) or "turns/m").replace(" ", "")
+    else:
+        raise ValueError(f"expected a twist such as '200 turns/m' or a helix angle such as '10 deg', got {value!r}")
+    if not math.isfinite(number):
+        raise ValueError(f"the twist must be finite, got {value!r}")
+    if unit in _TWIST_UNITS:
+        return "twist", number * _TWIST_UNITS[unit]
+    if unit in _ANGLE_UNITS:
+        return "angle", number * _ANGLE_UNITS[unit]
+    raise ValueError(f"{value!r}: the unit {unit!r} is neither a twist (turns/m, turns/cm, turns/mm, 1/m, rad/m) "
+                     f"nor a helix angle (deg, rad)")
+
+
+def rings(k: int) -> tuple[bool, tuple[int, ...]]:
+    """(a core strand?, strands per ring) of a twisted yarn of k strands."""
+    if k in (7, 19):
+        return True, (6,) if k == 7 else (6, 12)
+    if 2 <= k <= 6:
+        return False, (k,)
+    raise ValueError(f"a twisted yarn takes 2 to 6 strands (one ring, no core strand), 7 or 19 "
+                     f"(a core strand and full rings of 6 and 12); got {k}")
+
+
+def max_twist(k: int, d: float) -> float:
+    """The twist [turns/m] below which the outer ring's strands fit side by side at some radius:
+    1 / (n D), n strands in the outer ring (a helix of pitch P has its n strands P / n apart)."""
+    _, counts = rings(k)
+    return 1.0 / (counts[-1] * d)
+
+
+def helix_distance(r: float, n: int, twist: float) -> float:
+    """The least distance between the centre lines of two neighbouring helices of a ring of n
+    strands at radius r, twist T [turns/m] (2 pi / n apart in phase)."""
+    beta = 2.0 * math.pi / n
+    if twist == 0.0:
+        return 2.0 * r * math.sin(beta / 2.0)
+    p = 1.0 / (2.0 * math.pi * twist)  # axial length per radian
+
+    def h(u):  # squared distance: the second helix's point u radians further along
+        return 2.0 * r * r * (1.0 - np.cos(u + beta)) + (p * u) ** 2
+
+    u = np.linspace(-beta, 0.0, 401)  # the least distance lies in [-beta, 0] (see README)
+    i = int(np.argmin(h(u)))
+    lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
+    for _ in range(60):  # golden-section refinement within the grid cell
+        a, b = hi - 0.618033988749895 * (hi - lo), lo + 0.618033988749895 * (hi - lo)
+        if h(a) < h(b):
+            hi = b
+        else:
+            lo = a
+    return float(math.sqrt(min(h(u[i]), h(0.5 * (lo + hi)))))
+
+
+def ring_radius(n: int, d: float, twist: float, inner: float) -> float:
+    """The smallest radius >= ``inner`` at which a ring of n strands of diameter d does not overlap itself."""
+    from scipy.optimize import brentq
+
+    if helix_distance(inner, n, twist) >= d:
+        return inner
+    lo, hi = inner, max(inner, d)
+    while helix_distance(hi, n, twist) < d:
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e6 * d:
+            raise ValueError(f"a ring of {n} strands does not fit at {twist:g} turns/m")
+    return brentq(lambda r: helix_distance(r, n, twist) - d, lo, hi, xtol=1e-15 * d, rtol=1e-15)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where a yarn's strands lie: per strand its radius [m], phase [rad] and helix angle [rad]."""
+
+    twist: float             # turns per metre
+    core: bool
+    counts: tuple[int, ...]  # strands per ring
+    ring_radii: tuple[float, ...]
+    radius: np.ndarray       # (k,)
+    phase: np.ndarray        # (k,)
+    angle: np.ndarray        # (k,)
+
+    @property
+    def outer_angle(self) -> float:
+        return float(self.angle[-1])
+
+
+def layout(k: int, d: float, twist: float) -> Layout:
+    core, counts = rings(k)
+    radii, inner = [], 0.0
+    for m, n in enumerate(counts):
+        floor = inner + d if (core or m > 0) else 0.0
+        inner = ring_radius(n, d, twist, floor)
+        radii.append(inner)
+    radius = [0.0] * core + [r for r, n in zip(radii, counts) for _ in range(n)]
+    phase = [0.0] * core + [2.0 * math.pi * j / n for n in counts for j in range(n)]
+    radius = np.array(radius)
+    return Layout(twist=twist, core=core, counts=counts, ring_radii=tuple(radii), radius=radius,
+                  phase=np.array(phase), angle=np.arctan(2.0 * math.pi * radius * twist))
+
+
+def twist_for_angle(k: int, d: float, angle: float) -> float:
+    """The twist [turns/m] whose outer ring lies at the helix angle ``angle`` [rad] (0 <= angle < pi/2)."""
+    from scipy.optimize import brentq
+
+    if angle == 0.0:
+        return 0.0
+    target, limit = math.tan(angle), max_twist(k, d)
+
+    def excess(t):
+        return 2.0 * math.pi * layout(k, d, t).ring_radii[-1] * t - target
+
+    hi = 0.5 * limit
+    while excess(hi) < 0.0:  # the outer ring swells without bound as the twist nears the limit
+        hi = 0.5 * (hi + limit)
+    return brentq(excess, 0.0, hi, xtol=1e-12 * limit, rtol=1e-14)
+
+
+def ring_gaps(lay: Layout, d: float) -> list[float]:
+    """The surface gap between each ring and the one inside (the core for the first ring of a cored yarn) [m]."""
+    inner = [0.0] * lay.core + list(lay.ring_radii[:-1])
+    outer = list(lay.ring_radii) if lay.core else list(lay.ring_radii[1:])
+    return [r - ri - d for r, ri in zip(outer, inner)]
+
+
+def check(k: int, d: float, value, bonded: bool, crimped: bool) -> float:
+    """The twist [turns/m] of ``fibre.twist: value``, or ValueError (a one-line reason)."""
+    kind, x = parse_twist(value)
+    if x < 0:
+        raise ValueError(f"must be zero or positive (the strands are laid in Z twist), got {value!r}")
+    if k == 1:
+        raise ValueError("a twist needs a yarn of several strands (fibre.strands 2 to 6, 7 or 19)")
+    if crimped:
+        raise ValueError("a twisted yarn's strands are helices; fibre.crimp is not supported with fibre.twist")
+    rings(k)  # the strand count
+    limit = max_twist(k, d)
+    if kind == "angle":
+        if x >= 0.5 * math.pi:
+            raise ValueError(f"a helix angle must be below 90 deg, got {value!r}")
+        twist = twist_for_angle(k, d, x)
+    else:
+        twist = x
+        if twist >= limit:
+            raise ValueError(f"{twist:g} turns/m is too much twist: {rings(k)[1][-1]} strands of {d * 1e3:g} mm fit "
+                             f"side by side in a ring only below 1/(n D) = {limit:g} turns/m")
+    if bonded:
+        gaps = ring_gaps(layout(k, d, twist), d)
+        if gaps and max(gaps) > (INTERFACE_REACH - 1.0) * d:
+            raise ValueError(f"at this twist a ring lies {max(gaps) / d:.3g} D off the one inside, beyond the "
+                             f"{INTERFACE_REACH - 1.0:g} D that interface bonds bridge; lower the twist or use interface: none")
+    return twist
+
+
+# ---- the specimen ---------------------------------------------------------
+def _chord(ds: float, r: float, angle: float) -> float:
+    """The straight distance between two points ds apart along a helix of radius r and helix angle ``angle``."""
+    if r == 0.0 or angle == 0.0:
+        return ds
+    return math.hypot(ds * math.cos(angle), 2.0 * r * math.sin(0.5 * ds * math.sin(angle) / r))
+
+
+def strand_spacing(gauge: float, d: float, r: float, angle: float) -> tuple[int, float]:
+    """(balls, contour spacing [m]) of a strand spanning ``gauge`` along the axis with chords of at least d."""
+    lo, hi = d, 2.0 * d  # the contour step whose chord is d
+    if _chord(d, r, angle) < d:
+        for _ in range(100):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if _chord(mid, r, angle) < d else (lo, mid)
+        step = hi
+    else:
+        step = d
+    contour = gauge / math.cos(angle)
+    gaps = int(math.floor(contour / step * (1.0 + 1e-12)))
+    return gaps + 1, contour / gaps
+
+
+def strand_paths(scn: Scenario) -> tuple[Layout, list[np.ndarray]]:
+    """The layout and each strand's ball centres [m] (axis along x, before turning onto fibre.direction)."""
+    from .specimen import ball_count
+
+    d = scn.fibre.diameter
+    k = scn.fibre.strands
+    lay = layout(k, d, scn.fibre.twist)
+    gauge = (ball_count(scn.fibre.length, d) - 1) * d
+    paths = []
+    for r, phi, a in zip(lay.radius, lay.phase, lay.angle):
+        n, ds = strand_spacing(gauge, d, r, a)
+        s = np.arange(n) * ds
+        z = s * math.cos(a)
+        z[-1] = gauge  # the clamp's plane exactly
+        theta = phi + 2.0 * math.pi * scn.fibre.twist * z
+        paths.append(np.column_stack([z, r * np.cos(theta), r * np.sin(theta)]))
+    return lay, paths
+
+
+def build_yarn(scn: Scenario) -> Specimen:
+    """A twisted yarn as a specimen: the first k balls are the strands' first ends (one per
+    strand), the last k their last ends; axial bonds first, strand by strand; then interface
+    bonds (unless ``interface: none``) between balls of different strands at most
+    ``INTERFACE_REACH`` D apart. Contact candidates: balls up to two apart along a strand, and
+    balls of different strands at most ``CONTACT_REACH`` D apart."""
+    from scipy.spatial import cKDTree
+
+    from .scenario import Interface
+    from .specimen import Specimen, bond_properties, contact_properties, perpendicular, unit
+
+    d = scn.fibre.diameter
+    r = d / 2.0
+    k = scn.fibre.strands
+    axis = unit(scn.fibre.direction)
+    t1 = perpendicular(axis)
+    t2 = np.cross(axis, t1)
+    _, paths = strand_paths(scn)
+    sizes = [len(p) for p in paths]
+    # ball order: every strand's first ball, the strands' interiors, every strand's last ball
+    start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    local = np.concatenate(paths)
+    order = np.concatenate([start, *[start[s] + np.arange(1, sizes[s] - 1) for s in range(k)], start + np.array(sizes) - 1])
+    index = np.empty(len(order), dtype=np.int64)
+    index[order] = np.arange(len(order))  # block position -> ball index
+    pos = (np.outer(local[order, 0], axis) + np.outer(local[order, 1], t1) + np.outer(local[order, 2], t2))
+    strand = np.repeat(np.arange(k), sizes)[order]
+    total = len(pos)
+    radius = np.full(total, r)
+    mass = np.full(total, scn.fibre.density * 4.0 / 3.0 * math.pi * r**3)
+    inertia = 0.4 * mass * r**2
+
+    def bonded(pairs, spec_row):
+        rest = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
+        props = {key: np.full(len(pairs), v, dtype=np.float64) for key, v in spec_row.items()}
+        for name in ("kn_area", "ks_area", "ks_polar", "kn_inertia"):
+            props[name] *= d / rest  # kn_bar = E_bar / L0, L0 the bond's own rest length
+        props["length0"] = rest
+        return props
+
+    axial = np.concatenate([index[np.stack([start[s] + np.arange(sizes[s] - 1), start[s] + np.arange(1, sizes[s])], 1)]
+                            for s in range(k)])
+    bond_prop = bonded(axial, bond_properties(scn.bond, r, r, d))
+    if scn.bond.weibull_modulus:
+        rng = np.random.default_rng(scn.seed)
+        w = rng.weibull(scn.bond.weibull_modulus, size=len(axial))
+        bond_prop["tensile_strength"] = scn.bond.tensile_strength * w
+        bond_prop["shear_strength"] = scn.bond.shear_strength * w
+    tree = cKDTree(pos)
+    near = tree.query_pairs(CONTACT_REACH * d, output_type="ndarray")
+    near = near[strand[near[:, 0]] != strand[near[:, 1]]]
+    bonds, props = [axial], [bond_prop]
+    if isinstance(scn.interface, Interface):
+        dist = np.linalg.norm(pos[near[:, 1]] - pos[near[:, 0]], axis=1)
+        across = near[dist <= INTERFACE_REACH * d * (1.0 + 1e-12)]
+        bonds.append(across)
+        props.append(bonded(across, bond_properties(scn.interface, r, r, d)))
+    along = [index[np.stack([start[s] + np.arange(sizes[s] - g), start[s] + np.arange(g, sizes[s])], 1)]
+             for s in range(k) for g in (1, 2) if sizes[s] > g]
+    contacts = np.concatenate(along + [near]).astype(np.int32)
+    return Specimen(pos=pos, radius=radius, mass=mass, inertia=inertia,
+                    bonds=np.concatenate(bonds).astype(np.int32),
+                    bond_prop={key: np.concatenate([p[key] for p in props]) for key in props[0]},
+                    contacts=contacts, contact_prop=contact_properties(scn, radius, contacts),
+                    axis=axis, strands=k, strand_sizes=tuple(sizes))
+
+
+def closest_approach(spec: Specimen) -> float:
+    """The least distance between the centres of two balls of different strands, or of one strand
+    but not neighbours along it [m] (at least D when nothing overlaps)."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(spec.pos).query_pairs(CONTACT_REACH * 2.0 * spec.radius.max(), output_type="ndarray")
+    bonded = {tuple(sorted(p)) for p in spec.bonds[: sum(n - 1 for n in spec.strand_sizes)].tolist()}
+    keep = np.array([tuple(sorted(p)) not in bonded for p in pairs.tolist()], dtype=bool) if len(pairs) else []
+    pairs = pairs[keep] if len(pairs) else pairs
+    if not len(pairs):
+        return math.inf
+    return float(np.linalg.norm(spec.pos[pairs[:, 1]] - spec.pos[pairs[:, 0]], axis=1).min())
+
+
+# ---- theory: a helical rod clamped at both ends ---------------------------
+@dataclass(frozen=True)
+class RodStiffness:
+    """A strand's section stiffnesses as a rod [N, N m^2]: EA, shear GA, bending EI, torsion GJ."""
+
+    axial: float
+    shear: float
+    bending: float
+    torsion: float
+
+
+def rod_stiffness(scn: Scenario) -> RodStiffness:
+    """The continuum equivalents of a strand of parallel bonds (P&C 2004): kn_bar A L = E_bar A,
+    ks_bar A L, kn_bar I L = E_bar I, ks_bar J L per bond of length L (kn_bar = E_bar / L)."""
+    from .specimen import bond_section
+
+    r = scn.fibre.diameter / 2.0
+    sec = bond_section(scn.bond.radius_multiplier, r, r)
+    e, g = scn.bond.modulus, scn.bond.modulus / scn.bond.stiffness_ratio
+    return RodStiffness(axial=e * sec.area, shear=g * sec.area, bending=e * sec.inertia, torsion=g * sec.polar)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return out
+
+
+def strand_stiffness(rod: RodStiffness, radius: float, angle: float, gauge: float, points: int | None = None) -> float:
+    """The axial stiffness [N/m] of a helical rod (radius, helix angle from the axis) spanning
+    ``gauge`` along the axis, both ends clamped (position and rotation), one end pulled along
+    the axis: linear theory of a naturally curved rod (Love 1944, ch. 19; Kirchhoff rod with
+    extension and shear). With the wrench w = (N, M) at the pulled end, the section at s
+    carries n = N and m = M + (x_end - x(s)) x N; the end's displacement and rotation are
+    G w, G = int B^T C^-1 B ds (Castigliano), C the section's compliance in the strand's own
+    frame; the clamp gives w = G^-1 (delta e_z, 0) and the stiffness [G^-1]_zz."""
+    if radius == 0.0 or angle == 0.0:
+        return rod.axial / gauge
+    contour = gauge / math.cos(angle)
+    turns = contour * math.sin(angle) / (2.0 * math.pi * radius)
+    n = points or int(max(4001, 400 * turns)) | 1
+    s = np.linspace(0.0, contour, n)
+    theta = s * math.sin(angle) / radius
+    x = np.column_stack([radius * np.cos(theta), radius * np.sin(theta), s * math.cos(angle)])
+    t = np.column_stack([-math.sin(angle) * np.sin(theta), math.sin(angle) * np.cos(theta),
+                         np.full(n, math.cos(angle))])
+    tt = t[:, :, None] * t[:, None, :]
+    eye = np.eye(3)[None]
+    cf = tt / rod.axial + (eye - tt) / rod.shear      # force compliance per length
+    cm = tt / rod.torsion + (eye - tt) / rod.bending  # moment compliance per length
+    arm = _skew(x[-1][None] - x)                      # m = M + arm N
+    g = np.zeros((n, 6, 6))
+    g[:, :3, :3] = cf + np.transpose(arm, (0, 2, 1)) @ cm @ arm
+    g[:, :3, 3:] = np.transpose(arm, (0, 2, 1)) @ cm
+    g[:, 3:, :3] = cm @ arm
+    g[:, 3:, 3:] = cm
+    w = np.full(n, 2.0)  # Simpson's rule
+    w[1:-1:2], w[0], w[-1] = 4.0, 1.0, 1.0
+    flexibility = np.tensordot(w, g, axes=1) * (s[1] - s[0]) / 3.0
+    return float(np.linalg.inv(flexibility)[2, 2])
+
+
+def uniform_helix_stiffness(rod: RodStiffness, radius: float, angle: float, gauge: float) -> float:
+    """The long-yarn limit of ``strand_stiffness`` (no shear): a helix deformed into a helix,
+    its ends neither turning about the axis nor spinning about it; the clamps' end layers
+    neglected. 1/k_s = 1/EA + r^2 / (cos^2 a (EI cos^2 a + GJ sin^2 a)) per length along the
+    strand, and the axial stiffness k_s / (cos a) / gauge (README)."""
+    if angle == 0.0:
+        return rod.axial / gauge
+    c2, s2 = math.cos(angle) ** 2, math.sin(angle) ** 2
+    ks = 1.0 / (1.0 / rod.axial + radius**2 / (c2 * (rod.bending * c2 + rod.torsion * s2)))
+    return ks / math.cos(angle) / gauge
+
+
+def theory(scn: Scenario) -> dict:
+    """The initial stiffness and modulus of a yarn whose strands are held only at the grips:
+    each strand's ``strand_stiffness`` in parallel. The modulus is the code's: stress = force
+    over k pi D^2 / 4, strain = extension over fibre.length."""
+    from .specimen import ball_count, fibre_area
+
+    d, k = scn.fibre.diameter, scn.fibre.strands
+    gauge = (ball_count(scn.fibre.length, d) - 1) * d
+    lay = layout(k, d, scn.fibre.twist or 0.0)
+    rod = rod_stiffness(scn)
+    per_strand = np.array([strand_stiffness(rod, r, a, gauge) for r, a in zip(lay.radius, lay.angle)])
+    stiffness = float(per_strand.sum())
+    return {"stiffness_N_per_m": stiffness, "strand_stiffness_N_per_m": per_strand,
+            "modulus_Pa": stiffness * scn.fibre.length / fibre_area(d, k),
+            "outer_helix_angle_rad": lay.outer_angle, "gauge_m": gauge, "layout": lay}
+
+
+def hearle_modulus_ratio(angle: float) -> float:
+    """Continuous-filament yarn theory (Hearle, Grosberg & Backer 1969, no lateral contraction):
+    E_yarn / E_fibre = cos^2 alpha for the surface helix angle alpha, the yarn stress taken over
+    the yarn's cross-section."""
+    return math.cos(angle) ** 2
+
+
+def strain_ratios(th: dict, rod: RodStiffness) -> np.ndarray:
+    """Each strand's tension strain per yarn strain (extension / gauge): k_j gauge cos(a_j)^-1 / EA
+    (1 for a straight strand)."""
+    return th["strand_stiffness_N_per_m"] * th["gauge_m"] / (rod.axial * np.cos(th["layout"].angle))
+
+
+def travel(scn: Scenario, stress: float, yarn_stress: bool) -> float:
+    """The grip's travel [m] until the yarn carries ``stress`` (``yarn_stress``: force over
+    k pi D^2 / 4) or until the most stretched strand's tension reaches the bond stress ``stress``."""
+    from .specimen import fibre_area
+
+    th = theory(scn)
+    if yarn_stress:
+        return stress * fibre_area(scn.fibre.diameter, scn.fibre.strands) / th["stiffness_N_per_m"]
+    return stress / scn.bond.modulus * th["gauge_m"] / float(strain_ratios(th, rod_stiffness(scn)).max())
+
+
+# A yarn's clock: this many times its slowest strand's axial transit. Measured on the 7-strand
+# yarn of 0.1 mm strands, 5 mm, 5 deg (tests/test_yarn.py), whose initial modulus at quasi-static
+# ratios 15, 30, 60 and 120 (with one transit) was 0.963, 1.012, 1.020 and 1.0215 of the theory's:
+# at twice the transit the default ratio keeps it within 1 % of the converged value.
+YARN_SETTLE = 2.0
+
+
+def axial_transit(scn: Scenario, spec: Specimen) -> float:
+    """``YARN_SETTLE`` times the slowest strand's axial transit at its stiffness as a clamped helix
+    [s], sqrt(m (n_j - 1) / k_j) ((n - 1) sqrt(m / kn_bar A) for a straight strand)."""
+    th = theory(scn)
+    lay, d = th["layout"], scn.fibre.diameter
+    sizes = [strand_spacing(th["gauge_m"], d, r, a)[0] for r, a in zip(lay.radius, lay.angle)]
+    return YARN_SETTLE * float(max(math.sqrt(spec.mass[0] * (n - 1) / k)
+                                   for n, k in zip(sizes, th["strand_stiffness_N_per_m"])))

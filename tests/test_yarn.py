@@ -1,0 +1,192 @@
+"""Twisted yarns (fibre.twist): the helix geometry, the clamped-helix theory, and the simulation against it."""
+import math
+
+import numpy as np
+import pytest
+
+from conftest import close, scenario
+from taichi_fibre import specimen, yarn
+
+D = 1e-4  # 0.1 mm strands
+
+
+def yarn_scenario(twist, k=7, length="5 mm", interface="none", **sections):
+    """A short yarn of 0.1 mm strands. Contacts are made negligible (E_c = 1e-3 Pa: kn 1e-13 of
+    the bonds' kn_bar A): the strands are held only at the grips."""
+    base = dict(name="yarn", fibre={"length": length, "diameter": "0.1 mm", "strands": k, "twist": twist},
+                interface=interface, ball={"modulus": "1e-3 Pa", "friction": 0.0},
+                bond={"modulus": "1.05e10 Pa", "tensile_strength": "700 MPa", "shear_strength": "700 MPa"},
+                test={"kind": "tensile", "stop": "target_stress", "target_stress": "1 MPa"})
+    base.update(sections)
+    return scenario(**base)
+
+
+# ---- geometry ----------------------------------------------------------------
+@pytest.mark.parametrize("k", [2, 3, 6, 7, 19])
+@pytest.mark.parametrize("twist", ["0 turns/m", "150 turns/m", "12 deg", "35 deg"])
+def test_helices_neither_overlap_nor_leave_the_grips(k, twist):
+    scn = yarn_scenario(twist, k=k, length="3 mm")
+    spec = specimen.build_chain(scn)
+    lay = yarn.layout(k, D, scn.fibre.twist)
+    assert spec.strands == k and len(spec.strand_sizes) == k and sum(spec.strand_sizes) == spec.n_balls
+    # nothing overlaps: balls of different strands, or of one strand but not neighbours along it, are >= D apart
+    assert yarn.closest_approach(spec) >= D * (1 - 1e-9)
+    # every strand's bonds are chords of at least D (touching or a hair apart) and at most D (1 + D / l)
+    axial = spec.bond_prop["length0"][: sum(n - 1 for n in spec.strand_sizes)]
+    assert axial.min() >= D * (1 - 1e-12) and axial.max() <= D * (1 + 1.01 * D / 3e-3)
+    # the grips: the first k balls at x = 0, the last k at the gauge, one per strand
+    gauge = (specimen.ball_count(3e-3, D) - 1) * D
+    assert np.allclose(spec.pos[:k, 0], 0.0, atol=1e-15) and np.allclose(spec.pos[-k:, 0], gauge, rtol=1e-12)
+    radial = np.hypot(spec.pos[:, 1], spec.pos[:, 2])
+    assert np.allclose(np.sort(radial[:k]), np.sort(lay.radius), rtol=1e-12, atol=1e-15)
+    if twist.endswith("deg"):
+        assert close(math.degrees(lay.outer_angle), float(twist.split()[0]), 1e-9)
+
+
+def test_every_ball_lies_on_its_strands_helix():
+    """A ball at axial x of a strand at radius r lies at the angle phase + 2 pi T x (turns per metre T)."""
+    scn = yarn_scenario("400 turns/m", k=19, length="3 mm")
+    lay, paths = yarn.strand_paths(scn)
+    for path, r, phase in zip(paths, lay.radius, lay.phase):
+        assert np.allclose(np.hypot(path[:, 1], path[:, 2]), r, rtol=1e-12, atol=1e-15)
+        if r > 0:
+            angle = np.arctan2(path[:, 2], path[:, 1])
+            expected = phase + 2 * math.pi * 400 * path[:, 0]
+            assert np.allclose(np.angle(np.exp(1j * (angle - expected))), 0.0, atol=1e-9)
+
+
+def test_ring_radius_just_clears_its_neighbours():
+    """The ring sits where its neighbouring helices are exactly D apart (or on the ring inside),
+    and a hair inside that radius they would overlap."""
+    for k, twist in ((7, 300.0), (6, 500.0), (19, 200.0), (3, 900.0)):
+        lay = yarn.layout(k, D, twist)
+        for r, n in zip(lay.ring_radii, lay.counts):
+            gap = yarn.helix_distance(r, n, twist)
+            assert gap >= D * (1 - 1e-9)
+            if gap > D * (1 + 1e-9):  # held out by the ring inside
+                continue
+            assert yarn.helix_distance(r * (1 - 1e-6), n, twist) < D
+
+
+def test_helix_angle_is_the_outer_rings():
+    t = yarn.twist_for_angle(7, D, math.radians(20))
+    r = yarn.layout(7, D, t).ring_radii[-1]
+    assert close(math.atan(2 * math.pi * r * t), math.radians(20), 1e-12)
+    assert r > D  # a ring of 6 about a core of its own diameter lifts off the core once twisted
+
+
+def test_interface_bonds_join_balls_across_strands():
+    bonded = specimen.build_chain(yarn_scenario("10 deg", interface={"modulus": "2 GPa", "tensile_strength": "40 MPa",
+                                                                      "shear_strength": "40 MPa"}))
+    free = specimen.build_chain(yarn_scenario("10 deg"))
+    n_axial = sum(n - 1 for n in free.strand_sizes)
+    assert len(free.bonds) == n_axial and len(bonded.bonds) > n_axial + 6 * 40
+    across = bonded.bonds[n_axial:]
+    rest = bonded.bond_prop["length0"][n_axial:]
+    assert rest.max() <= yarn.INTERFACE_REACH * D * (1 + 1e-12)
+    assert np.allclose(bonded.bond_prop["kn_area"][n_axial:] * rest, 2e9 * math.pi * (0.5 * D / 2) ** 2, rtol=1e-12)
+    assert len(across) == len({tuple(sorted(p)) for p in across.tolist()})  # each pair once
+    contacts = {tuple(sorted(p)) for p in bonded.contacts.tolist()}
+    assert all(tuple(sorted(p)) in contacts for p in across.tolist())  # bonded pairs are contact candidates too
+
+
+def test_weakest_links_of_unequal_strands():
+    """A 20 deg yarn's ring strands have more balls than its core: each strand's weakest bond is its own."""
+    scn = yarn_scenario("20 deg", bond={"modulus": "1.05e10 Pa", "tensile_strength": "700 MPa",
+                                        "shear_strength": "700 MPa", "weibull_modulus": 3.0})
+    spec = specimen.build_chain(scn)
+    assert len(set(spec.strand_sizes)) == 2
+    strengths = spec.axial_strengths()
+    counts = [n - 1 for n in spec.strand_sizes]
+    chunks = np.split(spec.bond_prop["tensile_strength"][: sum(counts)], np.cumsum(counts)[:-1])
+    assert np.array_equal(specimen.weakest_links(scn, spec, spec.n_balls // 7), [c.min() for c in chunks])
+    assert np.isinf(strengths[0, counts[0]:]).all()
+
+
+# ---- theory ------------------------------------------------------------------
+def test_theory_straight_strands_are_the_parallel_sum():
+    th = yarn.theory(yarn_scenario("0 deg"))
+    rod = yarn.rod_stiffness(yarn_scenario("0 deg"))
+    assert close(th["stiffness_N_per_m"], 7 * rod.axial / th["gauge_m"], 1e-14)
+    assert close(th["modulus_Pa"], 1.05e10, 1e-12)  # l = 50 D: the gauge is the length
+
+
+def test_theory_long_helix_meets_the_uniform_helix():
+    """Far from its clamps a long helix deforms into a helix (the closed form of the README):
+    the clamped rod's stiffness tends to it as the ends' share falls."""
+    rod = yarn.rod_stiffness(yarn_scenario("0 deg"))
+    rod = yarn.RodStiffness(rod.axial, rod.shear * 1e6, rod.bending, rod.torsion)  # Kirchhoff: no shear strain
+    for degrees in (10, 20, 40):
+        a = math.radians(degrees)
+        ratios = [yarn.strand_stiffness(rod, D, a, length) / yarn.uniform_helix_stiffness(rod, D, a, length)
+                  for length in (0.01, 0.04, 0.16)]
+        assert ratios[0] > ratios[1] > ratios[2] > 1.0  # the clamps stiffen it, less in a longer yarn
+        assert ratios[2] - 1 < 0.25 * (ratios[0] - 1) < 0.5
+
+
+def test_theory_helical_spring_limit():
+    """A close-coiled spring (helix angle near 90 deg): the closed form tends to the classical
+    spring rate G J / (2 pi r^3 N), N turns, and the clamped rod of many turns meets the closed
+    form within 2 %."""
+    rod = yarn.rod_stiffness(yarn_scenario("0 deg"))
+    r = 1e-3
+    a = math.radians(89.9)
+    gauge = 0.05
+    turns = gauge / math.cos(a) * math.sin(a) / (2 * math.pi * r)
+    assert close(yarn.uniform_helix_stiffness(rod, r, a, gauge), rod.torsion / (2 * math.pi * r**3 * turns), 1e-3)
+    a = math.radians(80)
+    assert close(yarn.strand_stiffness(rod, r, a, gauge), yarn.uniform_helix_stiffness(rod, r, a, gauge), 0.02)
+
+
+# ---- the simulation against the theory -----------------------------------------
+def run_yarns(twists, **solver):
+    from taichi_fibre.runner import run_batch
+
+    scns = [yarn_scenario(t, name=f"yarn-{i}", solver=solver) for i, t in enumerate(twists)] if solver else \
+        [yarn_scenario(t, name=f"yarn-{i}") for i, t in enumerate(twists)]
+    return scns, run_batch(scns)
+
+
+def test_simulated_yarn_meets_the_clamped_helix_theory():
+    """Strands held only at the grips (no interface bonds, contacts negligible): the initial
+    modulus of the 7-strand yarn is the theory's within 5 % at 5, 10 and 20 deg, and the parallel
+    sum exactly when untwisted (the strands stay straight and never touch)."""
+    scns, results = run_yarns(["0 deg", "5 deg", "10 deg", "20 deg"])
+    for scn, r in zip(scns, results):
+        assert r.status == "done" and r.extra["quasi_static"]
+        expected = yarn.theory(scn)["modulus_Pa"]
+        assert close(r.modulus_GPa * 1e9, expected, 1e-6 if scn.fibre.twist == 0 else 0.05), (scn.fibre.twist, r.modulus_GPa)
+
+
+@pytest.mark.slow
+def test_simulated_yarn_meets_the_theory_up_to_20_deg():
+    """2 to 20 deg at four times the default quasi-static time."""
+    twists = ["2 deg", "5 deg", "10 deg", "15 deg", "20 deg"]
+    scns, results = run_yarns(twists, quasi_static_ratio=60.0)
+    for scn, r in zip(scns, results):
+        assert r.status == "done"
+        assert close(r.modulus_GPa * 1e9, yarn.theory(scn)["modulus_Pa"], 0.05), (scn.fibre.twist, r.modulus_GPa)
+
+
+@pytest.mark.xfail(strict=False, reason="needs the general contact engine (issue 16): the friction-only yarn's "
+                                        "strands are held by contacts found as balls meet, not a fixed list")
+@pytest.mark.slow
+def test_friction_only_yarn_follows_continuous_filament_theory():
+    """Hearle, Grosberg & Backer (1969): a yarn of strands held by friction, pressed together by
+    their own tension, has a modulus of about cos^2 alpha of the fibre's at small surface helix
+    angles alpha, the yarn stress taken over the yarn's cross-section (here: over the strands'
+    sections projected on the cross-section, k pi D^2 / 4 / cos alpha_j each), and its strength
+    falls with twist. Needs contacts found between any balls that come close, with friction, and
+    strands long enough that friction, not the grips, holds them."""
+    from taichi_fibre.runner import run_batch
+
+    base = dict(ball={"modulus": "1.25e7 Pa", "friction": 1.0})
+    twists = ["0 deg", "10 deg", "20 deg"]
+    scns = [yarn_scenario(t, name=f"fric-{i}", length="10 mm", **base) for i, t in enumerate(twists)]
+    results = run_batch(scns)
+    e0 = results[0].modulus_GPa
+    for scn, r in zip(scns[1:], results[1:]):
+        lay = yarn.layout(7, D, scn.fibre.twist)
+        projected = sum(1.0 / math.cos(a) for a in lay.angle) / 7  # yarn cross-section / sum of strand sections
+        hearle = yarn.hearle_modulus_ratio(lay.outer_angle)
+        assert close(r.modulus_GPa / projected / e0, hearle, 0.05)

@@ -456,18 +456,10 @@ def travel(scn: Scenario, stress: float, yarn_stress: bool) -> float:
     return stress / scn.bond.modulus * th["gauge_m"] / float(strain_ratios(th, rod_stiffness(scn)).max())
 
 
-# A yarn's clock: this many times its slowest strand's axial transit. Measured on the 7-strand
-# yarn of 0.1 mm strands, 5 mm, 5 deg (tests/test_yarn.py), whose initial modulus at quasi-static
-# ratios 15, 30, 60 and 120 (with one transit) was 0.963, 1.012, 1.020 and 1.0215 of the theory's:
-# at twice the transit the default ratio keeps it within 1 % of the converged value.
-YARN_SETTLE = 2.0
-
-
 def axial_transit(scn: Scenario, spec: Specimen) -> float:
-    """``YARN_SETTLE`` times the slowest strand's axial transit at its stiffness as a clamped helix
-    [s], sqrt(m (n_j - 1) / k_j) ((n - 1) sqrt(m / kn_bar A) for a straight strand)."""
+    """The slowest strand's axial transit at its stiffness as a clamped helix [s],
+    sqrt(m (n_j - 1) / k_j) ((n - 1) sqrt(m / kn_bar A) for a straight strand)."""
     th = theory(scn)
     lay, d = th["layout"], scn.fibre.diameter
     sizes = [strand_spacing(th["gauge_m"], d, r, a)[0] for r, a in zip(lay.radius, lay.angle)]
-    return YARN_SETTLE * float(max(math.sqrt(spec.mass[0] * (n - 1) / k)
-                                   for n, k in zip(sizes, th["strand_stiffness_N_per_m"])))
+    return float(max(math.sqrt(spec.mass[0] * (n - 1) / k) for n, k in zip(sizes, th["strand_stiffness_N_per_m"])))

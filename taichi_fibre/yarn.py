@@ -259,6 +259,14 @@ def strand_paths(scn: Scenario) -> tuple[Layout, list[np.ndarray]]:
     return lay, paths
 
 
+def ball_order(sizes) -> np.ndarray:
+    """The ball order of a yarn whose strands have ``sizes`` balls, as positions in the strands laid
+    one after the other: every strand's first ball, the strands' interiors, every strand's last ball."""
+    start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    return np.concatenate([start, *[start[s] + np.arange(1, n - 1) for s, n in enumerate(sizes)],
+                           start + np.array(sizes) - 1])
+
+
 def build_yarn(scn: Scenario) -> Specimen:
     """A twisted yarn as a specimen: the first k balls are the strands' first ends (one per
     strand), the last k their last ends; axial bonds first, strand by strand; then interface
@@ -278,10 +286,9 @@ def build_yarn(scn: Scenario) -> Specimen:
     t2 = np.cross(axis, t1)
     _, paths = strand_paths(scn)
     sizes = [len(p) for p in paths]
-    # ball order: every strand's first ball, the strands' interiors, every strand's last ball
     start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     local = np.concatenate(paths)
-    order = np.concatenate([start, *[start[s] + np.arange(1, sizes[s] - 1) for s in range(k)], start + np.array(sizes) - 1])
+    order = ball_order(sizes)
     index = np.empty(len(order), dtype=np.int64)
     index[order] = np.arange(len(order))  # block position -> ball index
     pos = (np.outer(local[order, 0], axis) + np.outer(local[order, 1], t1) + np.outer(local[order, 2], t2))
@@ -369,38 +376,112 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _helix(radius: float, angle: float, contour: float, n: int):
+    """n points along a helix of phase 0 (arc length s, centre x, tangent t), about e_z."""
+    s = np.linspace(0.0, contour, n)
+    theta = s * math.sin(angle) / radius
+    x = np.column_stack([radius * np.cos(theta), radius * np.sin(theta), s * math.cos(angle)])
+    t = np.column_stack([-math.sin(angle) * np.sin(theta), math.sin(angle) * np.cos(theta),
+                         np.full(n, math.cos(angle))])
+    return s, x, t
+
+
+def _compliances(rod: RodStiffness, t: np.ndarray):
+    tt = t[:, :, None] * t[:, None, :]
+    eye = np.eye(3)[None]
+    return tt / rod.axial + (eye - tt) / rod.shear, tt / rod.torsion + (eye - tt) / rod.bending
+
+
+def _clamped_helix(rod: RodStiffness, radius: float, angle: float, gauge: float, points: int | None = None):
+    """The clamped helix pulled by a unit displacement: (s, x, t, N, M, flexibility) (see strand_stiffness)."""
+    contour = gauge / math.cos(angle)
+    turns = contour * math.sin(angle) / (2.0 * math.pi * radius)
+    n = points or int(max(4001, 400 * turns)) | 1
+    s, x, t = _helix(radius, angle, contour, n)
+    cf, cm = _compliances(rod, t)
+    arm = _skew(x[-1][None] - x)                      # m = M + arm N
+    arm_t = np.transpose(arm, (0, 2, 1))
+    g = np.zeros((n, 6, 6))
+    g[:, :3, :3] = cf + arm_t @ cm @ arm
+    g[:, :3, 3:] = arm_t @ cm
+    g[:, 3:, :3] = cm @ arm
+    g[:, 3:, 3:] = cm
+    w = np.full(n, 2.0)  # Simpson's rule
+    w[1:-1:2], w[0], w[-1] = 4.0, 1.0, 1.0
+    flexibility = np.tensordot(w, g, axes=1) * (s[1] - s[0]) / 3.0
+    wrench = np.linalg.solve(flexibility, np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    return s, x, t, wrench[:3], wrench[3:], flexibility
+
+
 def strand_stiffness(rod: RodStiffness, radius: float, angle: float, gauge: float, points: int | None = None) -> float:
     """The axial stiffness [N/m] of a helical rod (radius, helix angle from the axis) spanning
     ``gauge`` along the axis, both ends clamped (position and rotation), one end pulled along
     the axis: linear theory of a naturally curved rod (Love 1944, ch. 19; Kirchhoff rod with
     extension and shear). With the wrench w = (N, M) at the pulled end, the section at s
     carries n = N and m = M + (x_end - x(s)) x N; the end's displacement and rotation are
-    G w, G = int B^T C^-1 B ds (Castigliano), C the section's compliance in the strand's own
-    frame; the clamp gives w = G^-1 (delta e_z, 0) and the stiffness [G^-1]_zz."""
+    F w, F = int B^T C^-1 B ds (Castigliano), C the section's compliance in the strand's own
+    frame; the clamp gives w = F^-1 (delta e_z, 0) and the stiffness [F^-1]_zz."""
     if radius == 0.0 or angle == 0.0:
         return rod.axial / gauge
-    contour = gauge / math.cos(angle)
-    turns = contour * math.sin(angle) / (2.0 * math.pi * radius)
-    n = points or int(max(4001, 400 * turns)) | 1
-    s = np.linspace(0.0, contour, n)
-    theta = s * math.sin(angle) / radius
-    x = np.column_stack([radius * np.cos(theta), radius * np.sin(theta), s * math.cos(angle)])
-    t = np.column_stack([-math.sin(angle) * np.sin(theta), math.sin(angle) * np.cos(theta),
-                         np.full(n, math.cos(angle))])
-    tt = t[:, :, None] * t[:, None, :]
-    eye = np.eye(3)[None]
-    cf = tt / rod.axial + (eye - tt) / rod.shear      # force compliance per length
-    cm = tt / rod.torsion + (eye - tt) / rod.bending  # moment compliance per length
-    arm = _skew(x[-1][None] - x)                      # m = M + arm N
-    g = np.zeros((n, 6, 6))
-    g[:, :3, :3] = cf + np.transpose(arm, (0, 2, 1)) @ cm @ arm
-    g[:, :3, 3:] = np.transpose(arm, (0, 2, 1)) @ cm
-    g[:, 3:, :3] = cm @ arm
-    g[:, 3:, 3:] = cm
-    w = np.full(n, 2.0)  # Simpson's rule
-    w[1:-1:2], w[0], w[-1] = 4.0, 1.0, 1.0
-    flexibility = np.tensordot(w, g, axes=1) * (s[1] - s[0]) / 3.0
-    return float(np.linalg.inv(flexibility)[2, 2])
+    return float(_clamped_helix(rod, radius, angle, gauge, points)[3][2])
+
+
+def static_field(rod: RodStiffness, radius: float, angle: float, gauge: float, at: np.ndarray):
+    """(displacement, rotation) at the arc lengths ``at`` of the clamped helix (phase 0) whose
+    pulled end moves a unit along the axis: theta = int C_M^-1 m ds, u = int (C_F^-1 N + theta x t) ds."""
+    if radius == 0.0 or angle == 0.0:
+        frac = at / at[-1] if len(at) > 1 else np.zeros(1)
+        return np.column_stack([np.zeros_like(at), np.zeros_like(at), frac]), np.zeros((len(at), 3))
+    s, x, t, force, moment, _ = _clamped_helix(rod, radius, angle, gauge)
+    cf, cm = _compliances(rod, t)
+    m = moment[None] + np.cross(x[-1][None] - x, force[None])
+    kappa = np.einsum("nij,nj->ni", cm, m)
+
+    def integral(f):  # cumulative trapezoid (the grid is fine: 400 points a turn)
+        out = np.zeros_like(f)
+        out[1:] = np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(s)[:, None], axis=0)
+        return out
+
+    theta = integral(kappa)
+    u = integral(np.einsum("nij,j->ni", cf, force) + np.cross(theta, t))
+    return (np.column_stack([np.interp(at, s, u[:, i]) for i in range(3)]),
+            np.column_stack([np.interp(at, s, theta[:, i]) for i in range(3)]))
+
+
+def static_velocities(scn: Scenario, spec: Specimen, v: float) -> tuple[np.ndarray, np.ndarray]:
+    """The yarn's steady quasi-static velocities and spins when its grip moves at ``v`` along the
+    axis (each strand's ``static_field`` times v; the fixed ends at rest): the start of a pull,
+    as the affine profile is a straight strand's."""
+    lay, paths = strand_paths(scn)
+    if sum(len(p) for p in paths) != spec.n_balls:  # a short section of the yarn (a plan derived without it)
+        lay, paths = strand_paths(scn.with_overrides({"fibre.length": float((spec.pos[-1] - spec.pos[0]) @ spec.axis)}))
+    rod = rod_stiffness(scn)
+    gauge = float(paths[0][-1, 0])
+    frames = np.column_stack([spec.axis, perpendicular_frame(spec.axis)])  # local (z, x, y) -> space
+    vel, spin = [], []
+    for path, r, phi, a in zip(paths, lay.radius, lay.phase, lay.angle):
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]) if r == 0.0 else \
+            path[:, 0] / math.cos(a)  # arc length along the helix
+        u, theta = static_field(rod, r, a, gauge, s)
+        c, si = math.cos(phi), math.sin(phi)
+        turn = np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])  # phase 0 -> this strand's phase
+        u, theta = u @ turn.T, theta @ turn.T
+        vel.append(v * u[:, [2, 0, 1]] @ frames.T)
+        spin.append(v * theta[:, [2, 0, 1]] @ frames.T)
+    order = ball_order([len(p) for p in paths])
+    vel, spin = np.concatenate(vel)[order], np.concatenate(spin)[order]
+    k = spec.strands
+    vel[:k], spin[:k], spin[-k:] = 0.0, 0.0, 0.0
+    vel[-k:] = v * spec.axis
+    return vel, spin
+
+
+def perpendicular_frame(axis: np.ndarray) -> np.ndarray:
+    """(3, 2) the transverse directions t1, t2 that ``build_yarn`` lays the cross-section in."""
+    from .specimen import perpendicular
+
+    t1 = perpendicular(axis)
+    return np.column_stack([t1, np.cross(axis, t1)])
 
 
 def uniform_helix_stiffness(rod: RodStiffness, radius: float, angle: float, gauge: float) -> float:

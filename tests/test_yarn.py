@@ -138,6 +138,35 @@ def test_theory_helical_spring_limit():
     assert close(yarn.strand_stiffness(rod, r, a, gauge), yarn.uniform_helix_stiffness(rod, r, a, gauge), 0.02)
 
 
+def test_static_field_meets_the_clamps():
+    """The clamped helix's displacement field: zero at the fixed end, the unit pull at the other,
+    no rotation at either; its axial force is the strand's stiffness."""
+    rod = yarn.rod_stiffness(yarn_scenario("0 deg"))
+    a, gauge = math.radians(12), 5e-3
+    s = np.linspace(0.0, gauge / math.cos(a), 7)
+    u, theta = yarn.static_field(rod, 1.1 * D, a, gauge, s)
+    assert np.allclose(u[0], 0.0) and np.allclose(theta[0], 0.0)
+    assert np.allclose(u[-1], [0.0, 0.0, 1.0], atol=1e-5) and np.allclose(theta[-1], 0.0, atol=1e-5 / D)
+    phase = s[3] * math.sin(a) / (1.1 * D)
+    radial = u[3, 0] * math.cos(phase) + u[3, 1] * math.sin(phase)
+    assert close(u[3, 2], 0.5, 1e-4) and radial < -1.0  # halfway: half the pull, drawn in towards the axis
+
+
+def test_pull_starts_on_the_static_field():
+    from taichi_fibre.loading import prepare
+
+    spec, _, _ = prepare(yarn_scenario("10 deg"))
+    k = spec.strands
+    assert np.allclose(spec.vel0[:k], 0.0) and np.allclose(spec.vel0[-k:], spec.velocity[-k:])
+    radial = np.einsum("ij,ij->i", spec.vel0[:, 1:], spec.pos[:, 1:])
+    x = spec.pos[:, 0] / spec.pos[-1, 0]
+    ring = np.hypot(spec.pos[:, 1], spec.pos[:, 2]) > 0.5 * D
+    middle = ring & (x > 1 / 3) & (x < 2 / 3)
+    assert (radial[middle] < 0.0).all()  # the ring's middle draws in towards the axis
+    core = ~ring
+    assert np.allclose(spec.vel0[core, 0], spec.velocity[-1, 0] * x[core], rtol=1e-9, atol=1e-15)  # the core: affine
+
+
 # ---- the simulation against the theory -----------------------------------------
 def run_yarns(twists, **solver):
     from taichi_fibre.runner import run_batch
@@ -149,9 +178,9 @@ def run_yarns(twists, **solver):
 
 def test_simulated_yarn_meets_the_clamped_helix_theory():
     """Strands held only at the grips (no interface bonds, contacts negligible): the initial
-    modulus of the 7-strand yarn is the theory's within 5 % at 5, 10 and 20 deg, and the parallel
+    modulus of the 7-strand yarn is the theory's within 5 % at 2, 10 and 20 deg, and the parallel
     sum exactly when untwisted (the strands stay straight and never touch)."""
-    scns, results = run_yarns(["0 deg", "5 deg", "10 deg", "20 deg"])
+    scns, results = run_yarns(["0 deg", "2 deg", "10 deg", "20 deg"])
     for scn, r in zip(scns, results):
         assert r.status == "done" and r.extra["quasi_static"]
         expected = yarn.theory(scn)["modulus_Pa"]
@@ -160,7 +189,8 @@ def test_simulated_yarn_meets_the_clamped_helix_theory():
 
 @pytest.mark.slow
 def test_simulated_yarn_meets_the_theory_up_to_20_deg():
-    """2 to 20 deg at four times the default quasi-static time."""
+    """2 to 20 deg at four times the default quasi-static time (5 deg, the least converged at the
+    default pacing, is 1.042 of the theory there and 1.023 here)."""
     twists = ["2 deg", "5 deg", "10 deg", "15 deg", "20 deg"]
     scns, results = run_yarns(twists, quasi_static_ratio=60.0)
     for scn, r in zip(scns, results):

@@ -180,7 +180,11 @@ class Tensile(TestKind):
         spec.fix_translation[-k:] = True
         spec.fix_rotation[-k:] = True
         spec.velocity[-k:] = v_sim * spec.axis
-        if solver.affine_start:
+        if solver.affine_start and scn.fibre.twist is not None:  # a yarn: its helices' static response
+            from ..yarn import static_velocities
+
+            spec.vel0[:], spec.spin0[:] = static_velocities(scn, spec, v_sim)
+        elif solver.affine_start:
             spec.vel0[:] = affine_profile(spec.pos, spec.axis, v_sim, k)
         return v_real, v_sim, speedup, expected_steps
 

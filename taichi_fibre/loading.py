@@ -69,6 +69,10 @@ def memory_limit_bytes() -> int:
 def check_size(scn: Scenario, source: str) -> int:
     """Refuse, before allocating anything, a fibre that cannot fit in memory."""
     n = ball_count(scn.fibre.length, scn.fibre.diameter) * scn.fibre.strands
+    if scn.fibre.twist is not None:  # a yarn's strands are helices, longer than the yarn
+        from .yarn import ball_total
+
+        n = ball_total(scn)
     need = n * BYTES_PER_BALL
     limit = memory_limit_bytes()
     if n > 2**31 - 1 or need > limit:

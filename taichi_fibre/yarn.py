@@ -43,6 +43,9 @@ if TYPE_CHECKING:
 INTERFACE_REACH = 1.2
 # Contact candidates across strands: ball pairs at most this many diameters apart at set-up.
 CONTACT_REACH = 1.5
+# A ring may lift off the ring inside (or the core) by at most this many diameters: further out it
+# no longer packs as a yarn (a twisted 1+6 ring floats 0.9 D off its core at 60 deg, 54 D at 89 deg).
+MAX_RING_GAP = 0.5
 YARN_COUNTS = (2, 3, 4, 5, 6, 7, 19)
 
 _TWIST_UNITS = {"turns/m": 1.0, "turn/m": 1.0, "tpm": 1.0, "1/m": 1.0, "/m": 1.0,
@@ -209,12 +212,33 @@ def check(k: int, d: float, value, bonded: bool, crimped: bool) -> float:
         if twist >= limit:
             raise ValueError(f"{twist:g} turns/m is too much twist: {rings(k)[1][-1]} strands of {d * 1e3:g} mm fit "
                              f"side by side in a ring only below 1/(n D) = {limit:g} turns/m")
-    if bonded:
-        gaps = ring_gaps(layout(k, d, twist), d)
-        if gaps and max(gaps) > (INTERFACE_REACH - 1.0) * d:
-            raise ValueError(f"at this twist a ring lies {max(gaps) / d:.3g} D off the one inside, beyond the "
-                             f"{INTERFACE_REACH - 1.0:g} D that interface bonds bridge; lower the twist or use interface: none")
+    reach = (INTERFACE_REACH - 1.0) if bonded else MAX_RING_GAP
+    gaps = ring_gaps(layout(k, d, twist), d)
+    if gaps and max(gaps) > reach * d:
+        most = _twist_for_gap(k, d, reach * d, twist)
+        angle = math.degrees(math.atan(2.0 * math.pi * layout(k, d, most).ring_radii[-1] * most))
+        what = "the gap that interface bonds bridge (use interface: none for more)" if bonded else \
+            "as far as the strands still pack as a yarn"
+        raise ValueError(f"at {twist:.4g} turns/m a ring lies {max(gaps) / d:.3g} D off the one inside, beyond "
+                         f"{reach:g} D, {what}; at most {most:.4g} turns/m ({angle:.3g} deg) for this yarn")
     return twist
+
+
+def _twist_for_gap(k: int, d: float, gap: float, above: float) -> float:
+    """The twist [turns/m] below ``above`` at which the widest gap between a ring and the one inside is ``gap``."""
+    from scipy.optimize import brentq
+
+    return brentq(lambda t: max(ring_gaps(layout(k, d, t), d)) - gap, 0.0, above, xtol=1e-9 * above)
+
+
+def ball_total(scn: Scenario) -> int:
+    """The balls of a yarn, without laying them out (each strand's count from its helix)."""
+    from .specimen import ball_count
+
+    d = scn.fibre.diameter
+    gauge = (ball_count(scn.fibre.length, d) - 1) * d
+    lay = layout(scn.fibre.strands, d, scn.fibre.twist)
+    return int(sum(strand_spacing(gauge, d, r, a)[0] for r, a in zip(lay.radius, lay.angle)))
 
 
 # ---- the specimen ---------------------------------------------------------
@@ -520,21 +544,35 @@ def hearle_modulus_ratio(angle: float) -> float:
     return math.cos(angle) ** 2
 
 
-def strain_ratios(th: dict, rod: RodStiffness) -> np.ndarray:
-    """Each strand's tension strain per yarn strain (extension / gauge): k_j gauge cos(a_j)^-1 / EA
-    (1 for a straight strand)."""
-    return th["strand_stiffness_N_per_m"] * th["gauge_m"] / (rod.axial * np.cos(th["layout"].angle))
+def parallel_stiffness(scn: Scenario) -> float:
+    """The strands' stiffness straight and in parallel, k EA / G [N/m]: no yarn of them is stiffer
+    (a strand's strain is at most the yarn's), whatever holds its strands."""
+    th_gauge = (_ball_count(scn) - 1) * scn.fibre.diameter
+    return scn.fibre.strands * rod_stiffness(scn).axial / th_gauge
+
+
+def _ball_count(scn: Scenario) -> int:
+    from .specimen import ball_count
+
+    return ball_count(scn.fibre.length, scn.fibre.diameter)
+
+
+def softness(scn: Scenario) -> float:
+    """How many times softer than ``parallel_stiffness`` the yarn can be: held only at its grips
+    (``theory``), its softest. Interface bonds and contacts make it stiffer."""
+    return parallel_stiffness(scn) / theory(scn)["stiffness_N_per_m"]
 
 
 def travel(scn: Scenario, stress: float, yarn_stress: bool) -> float:
-    """The grip's travel [m] until the yarn carries ``stress`` (``yarn_stress``: force over
-    k pi D^2 / 4) or until the most stretched strand's tension reaches the bond stress ``stress``."""
+    """The grip's travel [m] at which the yarn, at its stiffest (``parallel_stiffness``), carries
+    ``stress`` (``yarn_stress``: force over k pi D^2 / 4), or its most stretched strand reaches the
+    bond stress ``stress``. The shortest travel: a pull paced on it lasts at least the quasi-static
+    time however the strands are held; the step cap allows for ``softness``."""
     from .specimen import fibre_area
 
-    th = theory(scn)
     if yarn_stress:
-        return stress * fibre_area(scn.fibre.diameter, scn.fibre.strands) / th["stiffness_N_per_m"]
-    return stress / scn.bond.modulus * th["gauge_m"] / float(strain_ratios(th, rod_stiffness(scn)).max())
+        return stress * fibre_area(scn.fibre.diameter, scn.fibre.strands) / parallel_stiffness(scn)
+    return stress / scn.bond.modulus * (_ball_count(scn) - 1) * scn.fibre.diameter
 
 
 def axial_transit(scn: Scenario, spec: Specimen) -> float:

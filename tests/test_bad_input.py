@@ -204,9 +204,11 @@ CASES = [
     ("twist-strand-count", yarn_variant("10 deg", strands=10), "fibre.twist: a twisted yarn takes 2 to 6 strands"),
     ("twist-with-crimp", yarn_variant("10 deg", crimp={"amplitude": "0.2 mm", "wavelength": "5 mm"}),
      "fibre.twist: a twisted yarn's strands are helices; fibre.crimp is not supported"),
-    ("twist-ring-off-its-bonds", yarn_variant("60 deg", interface={"modulus": "2 GPa", "tensile_strength": "40 MPa",
+    ("twist-ring-off-its-bonds", yarn_variant("45 deg", interface={"modulus": "2 GPa", "tensile_strength": "40 MPa",
                                                                   "shear_strength": "40 MPa"}),
-     "fibre.twist: at this twist a ring lies"),
+     "fibre.twist: at 344.6 turns/m a ring lies 0.359 D off the one inside, beyond 0.2 D, the gap that interface bonds"),
+    ("twist-ring-floats-off", yarn_variant("80 deg"),
+     "fibre.twist: at 482.7 turns/m a ring lies 4.5 D off the one inside, beyond 0.5 D, as far as the strands"),
     ("interface-word", yarn_variant("10 deg", interface="nothing"), "interface"),
     ("strands-without-interface", yarn_variant("10 deg", interface=None), "or interface: none for strands held"),
     # names: file-name-safe slugs (the results folder is results/<name>/)

@@ -171,16 +171,15 @@ def test_pull_starts_on_the_static_field():
 def run_yarns(twists, **solver):
     from taichi_fibre.runner import run_batch
 
-    scns = [yarn_scenario(t, name=f"yarn-{i}", solver=solver) for i, t in enumerate(twists)] if solver else \
-        [yarn_scenario(t, name=f"yarn-{i}") for i, t in enumerate(twists)]
+    scns = [yarn_scenario(t, name=f"yarn-{i}", **({"solver": solver} if solver else {})) for i, t in enumerate(twists)]
     return scns, run_batch(scns)
 
 
 def test_simulated_yarn_meets_the_clamped_helix_theory():
     """Strands held only at the grips (no interface bonds, contacts negligible): the initial
-    modulus of the 7-strand yarn is the theory's within 5 % at 2, 10 and 20 deg, and the parallel
+    modulus of the 7-strand yarn is the theory's within 5 % at 5 and 20 deg, and the parallel
     sum exactly when untwisted (the strands stay straight and never touch)."""
-    scns, results = run_yarns(["0 deg", "2 deg", "10 deg", "20 deg"])
+    scns, results = run_yarns(["0 deg", "5 deg", "20 deg"])
     for scn, r in zip(scns, results):
         assert r.status == "done" and r.extra["quasi_static"]
         expected = yarn.theory(scn)["modulus_Pa"]
@@ -189,34 +188,38 @@ def test_simulated_yarn_meets_the_clamped_helix_theory():
 
 @pytest.mark.slow
 def test_simulated_yarn_meets_the_theory_up_to_20_deg():
-    """2 to 20 deg at four times the default quasi-static time (5 deg, the least converged at the
-    default pacing, is 1.042 of the theory there and 1.023 here)."""
+    """2 to 20 deg within 5 % of the theory, and within 1 % of the same at half the pull speed-up
+    (the pacing is converged)."""
     twists = ["2 deg", "5 deg", "10 deg", "15 deg", "20 deg"]
-    scns, results = run_yarns(twists, quasi_static_ratio=60.0)
-    for scn, r in zip(scns, results):
-        assert r.status == "done"
+    scns, results = run_yarns(twists)
+    _, slower = run_yarns(twists, quasi_static_ratio=30.0)
+    for scn, r, s in zip(scns, results, slower):
+        assert r.status == "done" and s.status == "done"
         assert close(r.modulus_GPa * 1e9, yarn.theory(scn)["modulus_Pa"], 0.05), (scn.fibre.twist, r.modulus_GPa)
+        assert close(r.modulus_GPa, s.modulus_GPa, 0.01), (scn.fibre.twist, r.modulus_GPa, s.modulus_GPa)
 
 
-@pytest.mark.xfail(strict=False, reason="needs the general contact engine (issue 16): the friction-only yarn's "
-                                        "strands are held by contacts found as balls meet, not a fixed list")
+@pytest.mark.xfail(strict=False, reason="needs the general contact detection of issue 16 (contacts found between any "
+                                        "balls that come close, not the fixed list of yarn.build_yarn); measured with "
+                                        "the fixed list: 0.942 and 0.260 against cos^2 alpha's 0.970 and 0.883 at 10 and 20 deg")
 @pytest.mark.slow
 def test_friction_only_yarn_follows_continuous_filament_theory():
-    """Hearle, Grosberg & Backer (1969): a yarn of strands held by friction, pressed together by
-    their own tension, has a modulus of about cos^2 alpha of the fibre's at small surface helix
-    angles alpha, the yarn stress taken over the yarn's cross-section (here: over the strands'
-    sections projected on the cross-section, k pi D^2 / 4 / cos alpha_j each), and its strength
-    falls with twist. Needs contacts found between any balls that come close, with friction, and
-    strands long enough that friction, not the grips, holds them."""
+    """Hearle, Grosberg & Backer (1969): a yarn of continuous strands held by friction, their radii
+    kept (no lateral contraction), has the modulus E_fibre cos^2 alpha at the surface helix angle
+    alpha, the yarn stress over the yarn's cross-section (each strand's section projected on it,
+    A / cos theta_j: our modulus, over k pi D^2 / 4, divided by the mean of 1 / cos theta_j).
+    Here: interface: none, real contacts (mu = 1) stiff enough that the strands hardly press into
+    each other (E_c = 1e9 Pa, a tenth of the bond modulus), pulled to 50 MPa, about 0.5 % strain."""
     from taichi_fibre.runner import run_batch
 
-    base = dict(ball={"modulus": "1.25e7 Pa", "friction": 1.0})
     twists = ["0 deg", "10 deg", "20 deg"]
-    scns = [yarn_scenario(t, name=f"fric-{i}", length="10 mm", **base) for i, t in enumerate(twists)]
+    scns = [yarn_scenario(t, name=f"fric-{i}", ball={"modulus": "1e9 Pa", "friction": 1.0},
+                          test={"kind": "tensile", "stop": "target_stress", "target_stress": "50 MPa"})
+            for i, t in enumerate(twists)]
     results = run_batch(scns)
     e0 = results[0].modulus_GPa
+    assert close(e0 * 1e9, 1.05e10, 1e-6)
     for scn, r in zip(scns[1:], results[1:]):
         lay = yarn.layout(7, D, scn.fibre.twist)
-        projected = sum(1.0 / math.cos(a) for a in lay.angle) / 7  # yarn cross-section / sum of strand sections
-        hearle = yarn.hearle_modulus_ratio(lay.outer_angle)
-        assert close(r.modulus_GPa / projected / e0, hearle, 0.05)
+        projected = float(np.mean(1.0 / np.cos(lay.angle)))  # yarn cross-section / sum of strand sections
+        assert close(r.modulus_GPa / projected / e0, yarn.hearle_modulus_ratio(lay.outer_angle), 0.05)

@@ -195,6 +195,10 @@ class Tensile(TestKind):
         return scn.with_overrides({"solver.speedup": max(1.0, plan.speedup / 2.0)})
 
     def max_steps(self, setup: Setup, expected_steps: int) -> int:
+        if setup.scenario.fibre.twist is not None:  # a yarn may be softer than its pacing assumed
+            from ..yarn import softness
+
+            expected_steps = math.ceil(expected_steps * softness(setup.scenario))
         return min(setup.scenario.solver.max_steps,
                    4 * expected_steps + 200 * max(1, int(setup.transit / setup.timestep)))
 

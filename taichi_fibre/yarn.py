@@ -111,7 +111,10 @@ def helix_distance(r: float, n: int, twist: float) -> float:
     def h(u):  # squared distance: the second helix's point u radians further along
         return 2.0 * r * r * (1.0 - np.cos(u + beta)) + (p * u) ** 2
 
-    u = np.linspace(-beta, 0.0, 401)  # the least distance lies in [-beta, 0] (see README)
+    # the least lies in [-beta, 0]: for u > 0 up to 2 pi - 2 beta the first term is at least h(0),
+    # beyond it the second at least h(-beta) (beta <= 2 pi / 3; for beta = pi, two strands, h is
+    # even), and for u < -beta h > h(-beta)
+    u = np.linspace(-beta, 0.0, 401)
     i = int(np.argmin(h(u)))
     lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
     for _ in range(60):  # golden-section refinement within the grid cell

@@ -68,6 +68,27 @@ def test_ring_radius_just_clears_its_neighbours():
             assert yarn.helix_distance(r * (1 - 1e-6), n, twist) < D
 
 
+@pytest.mark.parametrize("n", [2, 3, 4, 6, 12])
+@pytest.mark.parametrize("tan_angle", [0.1, 0.6, 2.0])
+def test_helix_distance_is_the_brute_force_least(n, tan_angle):
+    """The least distance between two neighbouring helices of a ring, against every pair of
+    densely sampled points of one turn of one and three turns of the other."""
+    r = 1.3 * D
+    twist = tan_angle / (2 * math.pi * r)
+    pitch = 1.0 / twist
+    z1 = np.linspace(0.0, pitch, 1500)
+    z2 = np.linspace(-pitch, 2 * pitch, 4500)
+
+    def helix(z, phase):
+        theta = phase + 2 * math.pi * twist * z
+        return np.column_stack([r * np.cos(theta), r * np.sin(theta), z])
+
+    a, b = helix(z1, 0.0), helix(z2, 2 * math.pi / n)
+    brute = min(np.linalg.norm(a[i:i + 250, None] - b[None], axis=2).min() for i in range(0, len(a), 250))
+    found = yarn.helix_distance(r, n, twist)
+    assert found <= brute * (1 + 1e-12) and close(found, brute, 1e-5)
+
+
 def test_helix_angle_is_the_outer_rings():
     t = yarn.twist_for_angle(7, D, math.radians(20))
     r = yarn.layout(7, D, t).ring_radii[-1]

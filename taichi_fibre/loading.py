@@ -212,7 +212,8 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
     loading = kinds.get(scn.test.kind).load(setup)
     kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
     plan = Plan(
-        kind=scn.test.kind, n_balls=spec.n_balls if build else n * k, strands=k, length_m=scn.fibre.length, gauge_length_m=gauge, diameter_m=d,
+        kind=scn.test.kind, n_balls=spec.n_balls if build else n * k, strands=k, length_m=scn.fibre.length,
+        gauge_length_m=gauge, diameter_m=d,
         ball_mass_kg=float(spec.mass[0]), bond_kn_bar_Pa_per_m=kn_bar, bond_ks_bar_Pa_per_m=ks_bar,
         bond_axial_stiffness_N_per_m=float(k_axial),
         critical_timestep_s=dt_crit, timestep_s=dt, wave_transit_time_s=setup.transit,

@@ -156,7 +156,7 @@ class Tensile(TestKind):
         if stress is None:
             stress = scn.test.target_stress if scn.test.stop == "target_stress" else \
                 float(self.breaking_stresses(setup).min())
-        if scn.fibre.twist is not None:  # a twisted yarn: its strands' helices (yarn.theory), no crimp
+        if scn.fibre.twist is not None:  # a twisted yarn, at its stiffest (yarn.travel); no crimp
             from ..yarn import travel
 
             return travel(scn, stress, yarn_stress=target)

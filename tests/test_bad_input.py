@@ -209,7 +209,7 @@ CASES = [
      "fibre.twist: at 344.6 turns/m a ring lies 0.359 D off the one inside, beyond 0.2 D, the gap that interface bonds"),
     ("twist-ring-floats-off", yarn_variant("80 deg"),
      "fibre.twist: at 482.7 turns/m a ring lies 4.5 D off the one inside, beyond 0.5 D, as far as the strands"),
-    ("interface-word", yarn_variant("10 deg", interface="nothing"), "interface"),
+    ("interface-word", yarn_variant("10 deg", interface="nothing"), "interface: Input should be a valid dictionary"),
     ("strands-without-interface", yarn_variant("10 deg", interface=None), "or interface: none for strands held"),
     # names: file-name-safe slugs (the results folder is results/<name>/)
     ("name-dot-dot", variant(lambda r: r.update(name="..")), "name: must be a file-name-safe name"),

@@ -152,9 +152,14 @@ class Tensile(TestKind):
         """The grip's travel until the fibre carries the axial ``stress`` [m] (default: the first
         break's, or the target stress): a crimped strand straightens first."""
         scn = setup.scenario
+        target = stress is None and scn.test.stop == "target_stress"
         if stress is None:
             stress = scn.test.target_stress if scn.test.stop == "target_stress" else \
                 float(self.breaking_stresses(setup).min())
+        if scn.fibre.twist is not None:  # a twisted yarn, at its stiffest (yarn.travel); no crimp
+            from ..yarn import travel
+
+            return travel(scn, stress, yarn_stress=target)
         arc = (setup.balls_per_strand - 1) * setup.diameter
         return setup.gauge_length * stress / scn.bond.modulus + (arc - setup.gauge_length)
 
@@ -175,7 +180,11 @@ class Tensile(TestKind):
         spec.fix_translation[-k:] = True
         spec.fix_rotation[-k:] = True
         spec.velocity[-k:] = v_sim * spec.axis
-        if solver.affine_start:
+        if solver.affine_start and scn.fibre.twist is not None:  # a yarn: its helices' static response
+            from ..yarn import static_velocities
+
+            spec.vel0[:], spec.spin0[:] = static_velocities(scn, spec, v_sim)
+        elif solver.affine_start:
             spec.vel0[:] = affine_profile(spec.pos, spec.axis, v_sim, k)
         return v_real, v_sim, speedup, expected_steps
 
@@ -186,6 +195,10 @@ class Tensile(TestKind):
         return scn.with_overrides({"solver.speedup": max(1.0, plan.speedup / 2.0)})
 
     def max_steps(self, setup: Setup, expected_steps: int) -> int:
+        if setup.scenario.fibre.twist is not None:  # a yarn may be softer than its pacing assumed
+            from ..yarn import softness
+
+            expected_steps = math.ceil(expected_steps * softness(setup.scenario))
         return min(setup.scenario.solver.max_steps,
                    4 * expected_steps + 200 * max(1, int(setup.transit / setup.timestep)))
 

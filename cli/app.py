@@ -177,7 +177,7 @@ def calibrate(
     two_targets: Annotated[bool, typer.Option("--two-targets", help="bond.modulus and bond.tensile_strength from stress and elongation, with breakage")] = False,
     measured_file: Annotated[Optional[Path], typer.Option("--measured", help="summary.json of 'fibre measure': take the targets from it", show_default="none")] = None,
     group: Annotated[Optional[str], typer.Option("--group", help="the group of --measured to calibrate against", show_default="none")] = None,
-    population: Annotated[bool, typer.Option("--population", help="fit a population's Weibull strengths, bond modulus and diameter SD to Table 1 means and SDs")] = False,
+    population: Annotated[bool, typer.Option("--population", help="fit a population's Weibull strengths, bond modulus (and bundle fraction) to Table 1, the diameter SD held")] = False,
     count: Annotated[int, typer.Option("--count", min=10, help="--population: fibres per evaluation")] = 150,
     max_evaluations: Annotated[int, typer.Option("--max-evaluations", min=5, help="--population: populations to try")] = 150,
     reference: Annotated[Optional[str], typer.Option("--reference", help="--population: Table 1 column, unretted or retted", show_default="from the scenario's name")] = None,

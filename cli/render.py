@@ -214,10 +214,17 @@ def population_fit(outcome) -> None:
     from taichi_fibre.population import FIT_STATS
 
     fit = outcome.result
-    rows = [[k, q, fit.targets[k][q], fit.simulated[k][q], fit.errors_percent[k][q]] for k in FIT_STATS
-            for q in ("mean", "sd")]
+    met = fit.targets_met
+    rows = [[k, q, fit.targets[k][q], fit.simulated[k][q], fit.errors_percent[k][q], "yes" if met[k][q] else "no"]
+            for k in FIT_STATS for q in ("mean", "sd")]
+    rows += [[f"curve type {t}", "fraction", f, fit.curve_simulated[t], f"{fit.curve_errors_points[t]:+.3g} points",
+              "yes" if met["curve_types"][t] else "no"] for t, f in fit.curve_targets.items()]
     console.print(rows_table(f"{outcome.scenario.name}: population fit ({fit.evaluations} populations of {fit.count})",
-                             ["statistic", "", "target", "simulated", "error [%]"], rows))
+                             ["statistic", "", "target", "simulated", "error [%]", "met"], rows))
+    if fit.bundles:
+        b = fit.bundles
+        console.print(f"bundles of {b['strands']} strands: {b['gradual_share_of_bundles']:.0%} of {b['sample']} fail "
+                      f"gradually; bundle fraction {b['bundle_fraction']:.3g}", highlight=False)
     console.print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in fit.parameters.items()), highlight=False)
     wrote(outcome.folder, "calibration.json")
 

@@ -239,8 +239,12 @@ def _population_fit(scn, src, inputs, count, max_evaluations, reference, measure
                     display, notify):
     """``fibre calibrate --population``: see ``calibrate``."""
     from . import folders
-    from .population import fit_doc, fit_population, reference_for, table1_targets, write_fit
+    from .population import fit_doc, fit_parameters, fit_population, reference_for, table1_curve_targets
+    from .population import table1_targets, write_fit
     from .scenario import resolved
+
+    fit_parameters(scn, src)  # refuses what cannot be fitted before any work
+    curve_targets = None
 
     if measured is not None:
         from .lab import load_summary, population_targets
@@ -252,26 +256,36 @@ def _population_fit(scn, src, inputs, count, max_evaluations, reference, measure
         fibre = reference or reference_for(scn.name)
         if fibre not in ("unretted", "retted"):
             raise FibreError(f"{src}: --population needs --reference unretted|retted or --measured SUMMARY --group G")
-        targets = table1_targets(fibre)
+        targets, curve_targets = table1_targets(fibre), table1_curve_targets(fibre)
 
     def fit():
         with _progress(display, None, f"{scn.name} population fit") as update:
             return fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations,
-                                  progress=update)
+                                  progress=update, curve_targets=curve_targets)
+
+    def missed(result):  # exit 4: the fit ran, but its population is not Table 1's
+        from .errors import Unfinished
+        from .population import TARGET_PERCENT, TARGET_POINTS
+
+        if not result.missed:
+            return None
+        return Unfinished(f"{src}: the population fit missed {len(result.missed)} of its targets (means and SDs within "
+                          f"{TARGET_PERCENT:g} %, curve types within {TARGET_POINTS:g} points): "
+                          + ", ".join(result.missed))
 
     path = _out(out, RESULTS / f"{scn.name}-population-fit", force)
     if path is None:
         _init(arch, threads)
         return fit()
     inputs_doc = {"scenario": resolved(scn), "population": {"count": count, "max_evaluations": max_evaluations,
-                                                            "targets": targets}}
+                                                            "targets": targets, "curve_targets": curve_targets}}
     folder = folders.check(path, "calibrate", inputs_doc, force=force, input_files=[*inputs, measured])
     _init(arch, threads)
     with _locked(folder, notify):
         result = fit()
         with folder.staging() as tmp:
             write_fit(tmp, result, scn)
-    return _outcome(folder, result, fit_doc(result), scn)
+    return _outcome(folder, result, fit_doc(result), scn, missed(result))
 
 
 def sweep(scenario, *, overrides: Sequence[str] = (), vary: Sequence | None = None, zip_: bool = False,

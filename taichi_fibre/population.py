@@ -7,6 +7,7 @@ Weibull strengths) from one numpy Generator seeded with ``seed``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -14,6 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .scenario import Scenario, get_path, typical
+from .units import display
 
 # result key -> Table 1 key of the reference data
 TABLE1_KEYS = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "strain_percent": "max_strain_percent",
@@ -68,15 +70,30 @@ class Population:
 
 
 def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dict[str, float]]]:
-    """``count`` concrete scenarios, reproducibly from ``seed``."""
+    """``count`` concrete scenarios, reproducibly from ``seed``.
+
+    With a ``population:`` mix, each fibre then draws one uniform number u and is a bundle of
+    ``bundle_strands`` k strands when u < ``bundle_fraction`` (the same u whatever the fraction:
+    a larger fraction turns more of the same fibres into bundles). The drawn diameter is the
+    measured one, the lab's Eq. 1 diameter from the fineness: a bundle's strands have d / sqrt(k),
+    so that its k strands have the cross-section (and fineness) of the measured diameter."""
     rng = np.random.default_rng(seed)
+    mix = scn.population
     out, drawn = [], []
     for i in range(count):
         fibre_seed = int(rng.integers(0, 2**31 - 1))
         concrete = scn.draw(rng).with_overrides({"seed": fibre_seed, "name": f"{scn.name}-{i:06d}"})
+        values = {p: float(get_path(concrete, p)) for p in ("fibre.diameter", "bond.modulus", "bond.tensile_strength")}
+        if mix is not None:
+            k = mix.bundle_strands if rng.random() < mix.bundle_fraction else 1
+            measured = concrete.fibre.diameter
+            one = {"population": None}  # a member is a plain fibre
+            if k > 1:
+                one.update({"fibre.strands": k, "fibre.diameter": measured / math.sqrt(k)})
+            concrete = concrete.with_overrides(one)
+            values.update({"fibre.diameter": concrete.fibre.diameter, "strands": k, "measured_diameter": measured})
         out.append(concrete)
-        drawn.append({"fibre": i, "seed": fibre_seed,
-                      **{p: float(get_path(concrete, p)) for p in ("fibre.diameter", "bond.modulus", "bond.tensile_strength")}})
+        drawn.append({"fibre": i, "seed": fibre_seed, **values})
     return out, drawn
 
 
@@ -151,6 +168,8 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
     pop = Population(scn, count, seed, drawn, results, curves, reference=reference or reference_for(scn.name))
     try:  # Ctrl-C while summarising keeps every fibre
         pop.stats = {k: describe([r.get(k) for r in results]) for k in STAT_KEYS}
+        if scn.population is not None:  # a bundle's result has its strands' diameter; the lab measures d
+            pop.stats["diameter_mm"] = describe([display(d["measured_diameter"], "length") for d in drawn])
         types = [r["curve_type"] for r in results]
         pop.curve_fractions = {t: types.count(t) / len(types) for t in CURVE_TYPES}
         if fit_weibull:
@@ -189,8 +208,11 @@ def paper_curve_fractions(pop: Population) -> dict[str, float] | None:
 
 
 # ------------------------------------------------------------------ fitting a population to Table 1
-FIT_STATS = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "elongation_mm": "elongation_mm"}
-FIT_PARAMETERS = ("bond.weibull_modulus", "bond.tensile_strength", "bond.modulus")
+FIT_STATS = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "elongation_mm": "elongation_mm",
+             "modulus_cN_per_tex": "modulus_cN_per_tex"}
+TARGET_PERCENT = 5.0   # every targeted mean and SD within this of its target [%]
+TARGET_POINTS = 5.0    # every targeted curve-type fraction within this of its target [percentage points]
+BUNDLE_SAMPLE = 12     # bundles run to measure the share of them that fail gradually (the outer step)
 
 
 @dataclass
@@ -202,10 +224,33 @@ class PopulationFit:
     evaluations: int
     count: int
     seed: int
+    curve_targets: dict[str, float] = field(default_factory=dict)     # curve type -> fraction
+    curve_simulated: dict[str, float] = field(default_factory=dict)
+    statistics: dict[str, dict[str, float]] = field(default_factory=dict)  # every STAT_KEYS stat of the population
+    bundles: dict[str, Any] = field(default_factory=dict)  # the outer step: sample, share gradual, fraction
 
     @property
     def worst_percent(self) -> float:
         return max(abs(v) for e in self.errors_percent.values() for v in e.values())
+
+    @property
+    def curve_errors_points(self) -> dict[str, float]:
+        return {t: (self.curve_simulated[t] - f) * 100.0 for t, f in self.curve_targets.items()}
+
+    @property
+    def targets_met(self) -> dict[str, Any]:
+        met: dict[str, Any] = {k: {q: bool(abs(v) <= TARGET_PERCENT) for q, v in e.items()}
+                               for k, e in self.errors_percent.items()}
+        if self.curve_targets:
+            met["curve_types"] = {t: bool(abs(v) <= TARGET_POINTS) for t, v in self.curve_errors_points.items()}
+        return met
+
+    @property
+    def missed(self) -> list[str]:
+        """The targets not met, e.g. 'modulus_cN_per_tex sd -31.2 %'."""
+        out = [f"{k} {q} {v:+.3g} %" for k, e in self.errors_percent.items() for q, v in e.items()
+               if abs(v) > TARGET_PERCENT]
+        return out + [f"{t} {v:+.3g} points" for t, v in self.curve_errors_points.items() if abs(v) > TARGET_POINTS]
 
 
 def table1_targets(fibre: str) -> dict[str, dict[str, float]]:
@@ -215,53 +260,120 @@ def table1_targets(fibre: str) -> dict[str, dict[str, float]]:
     return {ours: {"mean": t1[theirs]["mean"], "sd": t1[theirs]["sd"]} for ours, theirs in FIT_STATS.items()}
 
 
-def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: int = 200, seed: int = 1,
-                   max_evaluations: int = 80, progress: Callable | None = None) -> PopulationFit:
-    """Fit the Weibull modulus and scale of the bond strengths, the bond modulus and (for a
-    normal diameter distribution) the diameter SD, so that the population's means and SDs of
-    maximum load, maximum stress and elongation match ``targets``.
+def table1_curve_targets(fibre: str) -> dict[str, float]:
+    """Table 1's curve-type fractions, in the categories it gives (unretted: brittle, linear or
+    polynomial together, and gradual; retted: linear-brittle and gradual)."""
+    from . import reference
 
-    Nelder-Mead on the logarithms of the parameters, minimising the sum of
-    squared relative errors of the six statistics; every evaluation is a
-    population of ``count`` fibres drawn with the same ``seed`` (common random
-    numbers: a parameter change moves the same fibres).
+    ct = reference.sadek2014()["table1_measured"][fibre]["curve_types"]
+    if fibre == "unretted":
+        return {"brittle": ct["brittle_linear_or_polynomial"], "gradual": ct["gradual_failure"]}
+    return {"linear-brittle": ct["brittle_linear"], "gradual": ct["gradual_failure"]}
+
+
+def curve_shares(fractions: dict[str, float], categories) -> dict[str, float]:
+    """A population's curve-type fractions in ``categories`` ('brittle': linear and polynomial together)."""
+    return {t: fractions["linear-brittle"] + fractions["polynomial-brittle"] if t == "brittle" else fractions[t]
+            for t in categories}
+
+
+def fit_parameters(base: Scenario, source: str = "<population fit>") -> dict[str, float]:
+    """The fitted parameters and their start values: the Weibull modulus and scale of the bond
+    strengths, the bond modulus (mean and SD when it is a distribution). The diameter
+    distribution is the measured one and stays."""
+    x0 = {"bond.weibull_modulus": base.bond.weibull_modulus or 3.0,
+          "bond.tensile_strength": typical(base.bond.tensile_strength)}
+    mod = base.bond.modulus
+    if isinstance(mod, float):
+        x0["bond.modulus"] = mod
+    elif mod.distribution == "values":
+        from .errors import ScenarioError
+
+        raise ScenarioError(source, "bond.modulus", "a population fit needs a plain value or a normal or lognormal "
+                                                    "distribution, not measured values")
+    else:
+        x0.update({"bond.modulus.mean": mod.mean, "bond.modulus.sd": mod.sd})
+    return x0
+
+
+def _fitted(base: Scenario, values: dict[str, float], bundle_fraction: float | None = None) -> Scenario:
+    over: dict[str, Any] = {"bond.weibull_modulus": values["bond.weibull_modulus"],
+                            "bond.tensile_strength": values["bond.tensile_strength"],
+                            "bond.shear_strength": values["bond.tensile_strength"]}
+    if "bond.modulus" in values:
+        over["bond.modulus"] = values["bond.modulus"]
+    else:
+        over["bond.modulus"] = {**base.bond.modulus.model_dump(), "mean": values["bond.modulus.mean"],
+                                "sd": values["bond.modulus.sd"]}
+    if bundle_fraction is not None:
+        over["population.bundle_fraction"] = bundle_fraction
+    return base.with_overrides(over)
+
+
+def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: int = 200, seed: int = 1,
+                   max_evaluations: int = 80, progress: Callable | None = None,
+                   curve_targets: dict[str, float] | None = None, bundle_sample: int = BUNDLE_SAMPLE) -> PopulationFit:
+    """Fit a population to the means and SDs of ``targets`` (maximum load, maximum stress,
+    elongation, modulus) and, with a ``population:`` mix, to the gradual share of ``curve_targets``,
+    the diameter distribution held as given (the measured one).
+
+    1. Inner: Nelder-Mead on the logarithms of ``fit_parameters`` (Weibull modulus and scale,
+       bond modulus mean and SD), minimising the sum of squared relative errors of the eight
+       statistics; every evaluation is a population of ``count`` fibres drawn with the same
+       ``seed`` (common random numbers), every fibre a single strand of its measured diameter
+       (bundle fraction 0). With the Weibull size effect (``bond.weibull_reference_diameter``) a
+       bundle of k strands of d / sqrt(k) has the same total volume, area and bond modulus as
+       that strand, so the same distribution of these statistics up to its first break.
+    2. Outer (a mix only): the gradual share is linear in the bundle fraction p,
+       g(p) = p g_b + (1 - p) g_s; g_b is measured on the first ``bundle_sample`` bundles of
+       the population drawn as all bundles, g_s on the inner fit's strands, and p solves
+       g(p) = the target (clipped to 0..1). Bundles cost about a hundred times a strand
+       (their sideways settling sets the speed-up), too much for every evaluation.
+    3. The population of ``count`` fibres with the fitted values and p, mixed, as reported:
+       its statistics, not the inner fit's, are the result.
     """
     from scipy.optimize import minimize
 
-    names = list(FIT_PARAMETERS)
-    x0 = [base.bond.weibull_modulus or 3.0, typical(base.bond.tensile_strength), typical(base.bond.modulus)]
-    diameter = base.fibre.diameter
-    if not isinstance(diameter, float) and diameter.distribution == "normal" and diameter.sd > 0:
-        names.append("fibre.diameter.sd")
-        x0.append(diameter.sd)
-    seen: dict[tuple, dict] = {}
+    x0 = fit_parameters(base)
+    names = list(x0)
+    mix = base.population
+    inner = _fitted(base, x0, 0.0 if mix is not None else None)
+    seen: dict[tuple, Population] = {}
 
-    def scenario_for(x):
-        v = dict(zip(names, np.exp(x)))
-        over = {"bond.weibull_modulus": float(v["bond.weibull_modulus"]),
-                "bond.tensile_strength": float(v["bond.tensile_strength"]),
-                "bond.shear_strength": float(v["bond.tensile_strength"]), "bond.modulus": float(v["bond.modulus"])}
-        if "fibre.diameter.sd" in v:
-            over["fibre.diameter"] = {**diameter.model_dump(), "sd": float(v["fibre.diameter.sd"])}
-        return base.with_overrides(over), {k: float(val) for k, val in v.items()}
+    def values_for(x):
+        return {k: float(v) for k, v in zip(names, np.exp(x))}
 
-    def stats_for(x):
+    def pop_for(x):
         key = tuple(np.round(x, 12))
         if key not in seen:
-            pop = run_population(scenario_for(x)[0], count, seed, progress=progress, fit_weibull=False)
-            seen[key] = {k: pop.stats[k] for k in FIT_STATS}
+            seen[key] = run_population(_fitted(inner, values_for(x)), count, seed, progress=progress, fit_weibull=False)
         return seen[key]
 
     def objective(x):
-        st = stats_for(x)
+        st = pop_for(x).stats
         return sum(((st[k][q] - targets[k][q]) / targets[k][q]) ** 2 for k in FIT_STATS for q in ("mean", "sd"))
 
-    res = minimize(objective, np.log(x0), method="Nelder-Mead",
+    res = minimize(objective, np.log(list(x0.values())), method="Nelder-Mead",
                    options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6})
-    best = stats_for(res.x)
-    errors = {k: {q: (best[k][q] - targets[k][q]) / targets[k][q] * 100.0 for q in ("mean", "sd")} for k in FIT_STATS}
-    sim = {k: {"mean": best[k]["mean"], "sd": best[k]["sd"]} for k in FIT_STATS}
-    return PopulationFit(scenario_for(res.x)[1], targets, sim, errors, len(seen), count, seed)
+    values = values_for(res.x)
+    final, bundles = pop_for(res.x), {}
+    curve_targets = dict(curve_targets or {})
+    if mix is not None and "gradual" in curve_targets:
+        all_bundles = _fitted(base, values, 1.0)
+        sample = run_population(all_bundles, min(bundle_sample, count), seed, progress=progress, fit_weibull=False)
+        g_b, g_s = sample.curve_fractions["gradual"], final.curve_fractions["gradual"]
+        p = float(np.clip((curve_targets["gradual"] - g_s) / (g_b - g_s), 0.0, 1.0)) if g_b != g_s else mix.bundle_fraction
+        bundles = {"sample": sample.count, "strands": mix.bundle_strands, "gradual_share_of_bundles": g_b,
+                   "gradual_share_of_strands": g_s, "bundle_fraction": p}
+        values["population.bundle_fraction"] = p
+        final = run_population(_fitted(base, values, p), count, seed, progress=progress, fit_weibull=False)
+    elif mix is not None:
+        final = run_population(_fitted(base, values), count, seed, progress=progress, fit_weibull=False)
+    st = final.stats
+    errors = {k: {q: (st[k][q] - targets[k][q]) / targets[k][q] * 100.0 for q in ("mean", "sd")} for k in FIT_STATS}
+    sim = {k: {"mean": st[k]["mean"], "sd": st[k]["sd"]} for k in FIT_STATS}
+    curves = curve_shares(final.curve_fractions, curve_targets) if curve_targets else {}
+    return PopulationFit(values, targets, sim, errors, len(seen), count, seed, curve_targets, curves, {k: dict(v) for k, v in st.items()}, bundles)
 
 
 # ------------------------------------------------------------------ its files
@@ -344,8 +456,11 @@ def fit_doc(fit: PopulationFit) -> dict[str, Any]:
     --population --json`` prints)."""
     return {"mode": "population", "calibrated": fit.parameters, "targets": fit.targets,
             "simulated": fit.simulated, "errors_percent": fit.errors_percent,
-            "worst_error_percent": fit.worst_percent, "within_10_percent": fit.worst_percent <= 10.0,
-            "evaluations": fit.evaluations, "count": fit.count, "seed": fit.seed}
+            "worst_error_percent": fit.worst_percent, "curve_type_targets": fit.curve_targets,
+            "curve_types_simulated": fit.curve_simulated, "curve_type_errors_points": fit.curve_errors_points,
+            "target_percent": TARGET_PERCENT, "target_points": TARGET_POINTS, "targets_met": fit.targets_met,
+            "within_targets": not fit.missed, "missed": fit.missed, "statistics": fit.statistics,
+            "bundles": fit.bundles, "evaluations": fit.evaluations, "count": fit.count, "seed": fit.seed}
 
 
 def write_fit(out: Path, fit: PopulationFit, scn: Scenario) -> None:

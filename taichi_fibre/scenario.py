@@ -147,6 +147,9 @@ class Bond(_Strict):
     shear_strength: Pressure = Field(gt=0, description="tau_c [Pa]")
     radius_multiplier: Number = Field(1.0, ge=1e-3, le=10, description="lambda: bond radius = lambda R")
     weibull_modulus: Number | None = Field(None, ge=0.1, le=1000, description="per-bond strength scatter: Weibull modulus m")
+    weibull_reference_diameter: Length | None = Field(
+        None, gt=0, description="size effect: the Weibull scale is a bond's of this diameter, a bond of diameter d "
+                                "(volume ~ d^3) has scale sigma_c (d/d_ref)^(-3/m) (specimen.weibull_size_factor)")
 
     @field_validator("modulus", "tensile_strength")
     @classmethod
@@ -154,6 +157,13 @@ class Bond(_Strict):
         if isinstance(v, float) and not v > 0:
             raise ValueError(f"must be positive, got {v}")
         return v
+
+    @model_validator(mode="after")
+    def _size_effect(self):
+        if self.weibull_reference_diameter is not None and not self.weibull_modulus:
+            raise ValueError("weibull_reference_diameter needs weibull_modulus (the size effect is Weibull's: "
+                             "a bond's scale referred to the reference volume)")
+        return self
 
 
 def _choices(annotation) -> tuple | None:
@@ -273,6 +283,14 @@ class Calibrate(_Strict):
     candidates_per_round: Integer = Field(4, ge=1, le=64)
 
 
+class PopulationMix(_Strict):
+    """A population that mixes single strands and bundles (``fibre population``, ``fibre calibrate --population``)."""
+
+    bundle_fraction: Number = Field(ge=0, le=1, description="the share of a population's fibres drawn as bundles")
+    bundle_strands: Integer = Field(2, ge=2, le=19, description="strands of a bundle member, each of diameter "
+                                                                "d / sqrt(k) for the drawn (measured) diameter d")
+
+
 class Scenario(_Strict):
     """A validated scenario: the fibre, its materials, the test and the solver settings (SI inside)."""
 
@@ -287,6 +305,7 @@ class Scenario(_Strict):
     interface: Interface | None = None
     calibrate: Calibrate | None = None
     sweep: dict[str, Any] | None = None
+    population: PopulationMix | None = None
 
     @field_validator("name")
     @classmethod
@@ -305,6 +324,16 @@ class Scenario(_Strict):
         if self.fibre.strands > 1 and not kinds.get(self.test.kind).bundles:
             bundled = [k.name for k in kinds.KINDS.values() if k.bundles]
             raise ValueError(f"bundles (fibre.strands > 1) support {' and '.join(bundled)} tests only")
+        if self.population is not None and self.population.bundle_fraction > 0:
+            if self.interface is None:
+                raise ValueError("population.bundle_fraction > 0 needs an interface: block for its bundles "
+                                 "(modulus, tensile_strength, shear_strength)")
+            if not kinds.get(self.test.kind).bundles:
+                bundled = [k.name for k in kinds.KINDS.values() if k.bundles]
+                raise ValueError(f"population.bundle_fraction: bundles support {' and '.join(bundled)} tests only")
+            if self.fibre.strands > 1:
+                raise ValueError("population.bundle_fraction mixes single strands and bundles: fibre.strands "
+                                 "must be 1 (population.bundle_strands sets the bundles')")
         return self
 
     def distributions(self) -> dict[str, Any]:

@@ -202,6 +202,16 @@ def crimp_curve(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x, y, np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
 
 
+def weibull_size_factor(bond, diameter: float) -> float:
+    """The Weibull size effect on a bond's strength scale: (V / V_0)^(-1/m) = (d / d_ref)^(-3/m), V ~ d^3
+    the volume of a bond of diameter d (it spans one ball diameter), V_0 that at
+    ``bond.weibull_reference_diameter``; 1 without one. A strand of N = l / d such bonds then has the
+    weakest-link scale sigma_c (d_ref^3 / (d^2 l))^(1/m): its volume's, whatever the discretisation."""
+    if bond.weibull_reference_diameter is None:
+        return 1.0
+    return (diameter / bond.weibull_reference_diameter) ** (-3.0 / bond.weibull_modulus)
+
+
 def weakest_links(scn: Scenario, spec: Specimen, balls_per_strand: int) -> np.ndarray:
     """(strands,) the tensile strength of each strand's weakest bond [Pa]: a strand pulled straight
     first breaks there. With Weibull strengths and ``spec`` a short section of the fibre (a plan
@@ -211,7 +221,8 @@ def weakest_links(scn: Scenario, spec: Specimen, balls_per_strand: int) -> np.nd
     m = scn.bond.weibull_modulus
     if m and spec.n_balls // spec.strands < balls_per_strand:
         links = balls_per_strand - 1
-        weakest = np.full(spec.strands, scn.bond.tensile_strength * math.gamma(1.0 + 1.0 / m) * links ** (-1.0 / m))
+        weakest = np.full(spec.strands, scn.bond.tensile_strength * weibull_size_factor(scn.bond, scn.fibre.diameter)
+                          * math.gamma(1.0 + 1.0 / m) * links ** (-1.0 / m))
     return weakest
 
 
@@ -247,7 +258,9 @@ def build_chain(scn: Scenario) -> Specimen:
       last k the pulled end.
     - ``bond.weibull_modulus: m`` draws each axial bond's tensile strength
       from a Weibull distribution of modulus m and scale bond.tensile_strength
-      (shear strength in the same proportion), from ``seed``.
+      (shear strength in the same proportion), from ``seed``; with
+      ``bond.weibull_reference_diameter`` that scale is the reference
+      diameter's, times ``weibull_size_factor`` (thinner bonds are stronger).
 
     Contact candidates: balls up to two apart along a strand, and balls up to
     one apart along neighbouring strands (no general neighbour search).
@@ -280,6 +293,8 @@ def build_chain(scn: Scenario) -> Specimen:
     if scn.bond.weibull_modulus:
         rng = np.random.default_rng(scn.seed)
         w = rng.weibull(scn.bond.weibull_modulus, size=len(axial))
+        if scn.bond.weibull_reference_diameter is not None:  # the size effect (off: w as drawn, bitwise)
+            w = w * weibull_size_factor(scn.bond, d)
         bond_prop["tensile_strength"] = scn.bond.tensile_strength * w
         bond_prop["shear_strength"] = scn.bond.shear_strength * w
     neighbours = [(s, t) for s in range(k) for t in range(s + 1, k)

@@ -385,21 +385,32 @@ def population_doc(pop: Population) -> dict[str, Any]:
     return {"count": pop.count, "seed": pop.seed, "reference": pop.reference, "stats": pop.stats,
             "table1": table1_comparison(pop), "curve_types": pop.curve_fractions,
             "paper_curve_types": paper_curve_fractions(pop), "weibull_strength": pop.weibull,
-            "wall_time_s": pop.wall_time_s, "partial": False}
+            "wall_time_s": pop.wall_time_s, "partial": False, **mix_doc(pop)}
+
+
+def mix_doc(pop: Population) -> dict[str, Any]:
+    """A population that mixes strands and bundles: how many of its fibres are bundles (else nothing)."""
+    if pop.scenario.population is None:
+        return {}
+    mix = pop.scenario.population
+    return {"bundles": {"fraction": mix.bundle_fraction, "strands": mix.bundle_strands,
+                        "count": sum(d["strands"] > 1 for d in pop.drawn)}}
 
 
 def population_rows(drawn, rows: dict[int, dict]) -> tuple[list[str], list[list[Any]]]:
     """One row per finished fibre (``rows`` by fibre index), its drawn values first."""
     keys = ["max_force_N", "max_stress_MPa", "strain_percent", "elongation_mm", "work_of_rupture_mJ",
             "modulus_GPa", "modulus_cN_per_tex", "failure_mode", "broken_bonds", "curve_type", "status"]
+    mix = ["strands", "measured_diameter"] if drawn and "strands" in drawn[0] else []  # a population: mix
     cols = ["fibre", "seed", "diameter_m", "bond_modulus_Pa", "bond_tensile_strength_Pa"] + keys
+    cols += ["strands", "measured_diameter_m"] if mix else []
     out = []
     for d in drawn:
         r = rows.get(d["fibre"])
         if r is None:
             continue
         out.append([d["fibre"], d["seed"], d["fibre.diameter"], d["bond.modulus"], d["bond.tensile_strength"]]
-                   + [r.get(k) for k in keys])
+                   + [r.get(k) for k in keys] + [d[k] for k in mix])
     return cols, out
 
 

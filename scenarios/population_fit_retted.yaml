@@ -10,9 +10,9 @@ seed: 1
 fibre:  {length: 25 mm, density: 1480 kg/m^3,
          diameter: {distribution: normal, mean: 0.30 mm, sd: 0.057 mm, min: 0.15 mm}}
 ball:   {modulus: 1.25e7 Pa, stiffness_ratio: 1.0, friction: 1.0}
-bond:   {modulus: {distribution: lognormal, mean: 1.8e10 Pa, sd: 0.8e10 Pa}, stiffness_ratio: 1.0,
-         tensile_strength: 2200 MPa, shear_strength: 2200 MPa, radius_multiplier: 1.0,
-         weibull_modulus: 2.5, weibull_reference_diameter: 0.30 mm}
+bond:   {modulus: {distribution: lognormal, mean: 1.6624e10 Pa, sd: 9.7943e9 Pa}, stiffness_ratio: 1.0,
+         tensile_strength: 2414.9 MPa, shear_strength: 2414.9 MPa, radius_multiplier: 1.0,
+         weibull_modulus: 2.502, weibull_reference_diameter: 0.30 mm}
 interface: {modulus: 2.0e9 Pa, tensile_strength: 40 MPa, shear_strength: 40 MPa, radius_multiplier: 0.5}
 population: {bundle_fraction: 0.5, bundle_strands: 2}
 test:   {kind: tensile, pull_velocity: 2 mm/min, stop: first_break}

@@ -286,11 +286,12 @@ def fit_parameters(base: Scenario, source: str = "<population fit>") -> dict[str
     mod = base.bond.modulus
     if isinstance(mod, float):
         x0["bond.modulus"] = mod
-    elif mod.distribution == "values":
+    elif mod.distribution == "values" or not mod.sd > 0:
         from .errors import ScenarioError
 
         raise ScenarioError(source, "bond.modulus", "a population fit needs a plain value or a normal or lognormal "
-                                                    "distribution, not measured values")
+                                                    "distribution with a positive sd, not "
+                                                    + ("measured values" if mod.distribution == "values" else "sd 0"))
     else:
         x0.update({"bond.modulus.mean": mod.mean, "bond.modulus.sd": mod.sd})
     return x0

@@ -239,11 +239,16 @@ def test_bad_new_fields_one_line_exit_2(case, tmp_path):
     assert "Traceback" not in r.output and not out.exists()
 
 
-def test_population_fit_refuses_measured_modulus_values(tmp_path):
+@pytest.mark.parametrize("modulus,why", [
+    ({"distribution": "values", "values": ["1e10 Pa", "2e10 Pa"]}, "not measured values"),
+    ({"distribution": "lognormal", "mean": "1.7e10 Pa", "sd": "0 Pa"}, "not sd 0"),
+])
+def test_population_fit_refuses_a_modulus_it_cannot_fit(modulus, why, tmp_path):
     path = tmp_path / "values.yaml"
-    path.write_text(yaml.safe_dump(doc_with(_bond(modulus={"distribution": "values", "values": ["1e10 Pa", "2e10 Pa"]}))))
+    path.write_text(yaml.safe_dump(doc_with(_bond(modulus=modulus))))
     r = runner.invoke(app, ["calibrate", str(path), "--population", "--reference", "unretted", "--count", "10",
                             "--out", str(tmp_path / "o")])
     assert r.exit_code == 2, r.output
-    assert f"{path}: bond.modulus: a population fit needs a plain value or a normal or lognormal" in r.stderr
-    assert not (tmp_path / "o").exists()
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and f"{path}: bond.modulus: a population fit needs" in lines[0], r.stderr
+    assert why in lines[0] and not (tmp_path / "o").exists()

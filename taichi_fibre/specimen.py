@@ -218,6 +218,20 @@ def weibull_size_factor(bond, diameter: float) -> float:
     return (diameter / bond.weibull_reference_diameter) ** (-3.0 / bond.weibull_modulus)
 
 
+def draw_strengths(scn: Scenario, bond_prop: dict[str, np.ndarray]) -> None:
+    """With ``bond.weibull_modulus: m``, each axial bond's tensile strength (``bond_prop``, axial
+    bonds only) drawn from a Weibull distribution of modulus m and scale bond.tensile_strength
+    (times ``weibull_size_factor`` with a reference diameter), the shear strength in the same
+    proportion, from the scenario's seed; nothing without."""
+    if scn.bond.weibull_modulus:
+        rng = np.random.default_rng(scn.seed)
+        w = rng.weibull(scn.bond.weibull_modulus, size=len(bond_prop["tensile_strength"]))
+        if scn.bond.weibull_reference_diameter is not None:  # the size effect (off: w as drawn, bitwise)
+            w = w * weibull_size_factor(scn.bond, scn.fibre.diameter)
+        bond_prop["tensile_strength"] = scn.bond.tensile_strength * w
+        bond_prop["shear_strength"] = scn.bond.shear_strength * w
+
+
 def weakest_links(scn: Scenario, spec: Specimen, balls_per_strand: int) -> np.ndarray:
     """(strands,) the tensile strength of each strand's weakest bond [Pa]: a strand pulled straight
     first breaks there. With Weibull strengths and ``spec`` a short section of the fibre (a plan
@@ -302,13 +316,7 @@ def build_chain(scn: Scenario) -> Specimen:
         for name in ("kn_area", "ks_area", "ks_polar", "kn_inertia"):
             bond_prop[name] *= d / rest
         bond_prop["length0"] = rest
-    if scn.bond.weibull_modulus:
-        rng = np.random.default_rng(scn.seed)
-        w = rng.weibull(scn.bond.weibull_modulus, size=len(axial))
-        if scn.bond.weibull_reference_diameter is not None:  # the size effect (off: w as drawn, bitwise)
-            w = w * weibull_size_factor(scn.bond, d)
-        bond_prop["tensile_strength"] = scn.bond.tensile_strength * w
-        bond_prop["shear_strength"] = scn.bond.shear_strength * w
+    draw_strengths(scn, bond_prop)
     neighbours = [(s, t) for s in range(k) for t in range(s + 1, k)
                   if abs(np.linalg.norm(uv[s] - uv[t]) - d) < 1e-9 * d]
     bonds, props = [axial], [bond_prop]

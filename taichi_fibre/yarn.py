@@ -302,7 +302,7 @@ def build_yarn(scn: Scenario) -> Specimen:
     from scipy.spatial import cKDTree
 
     from .scenario import Interface
-    from .specimen import Specimen, bond_properties, contact_properties, perpendicular, unit
+    from .specimen import Specimen, bond_properties, contact_properties, draw_strengths, perpendicular, unit
 
     d = scn.fibre.diameter
     r = d / 2.0
@@ -335,11 +335,7 @@ def build_yarn(scn: Scenario) -> Specimen:
     axial = np.concatenate([index[np.stack([start[s] + np.arange(sizes[s] - 1), start[s] + np.arange(1, sizes[s])], 1)]
                             for s in range(k)])
     bond_prop = bonded(axial, bond_properties(scn.bond, r, r, d))
-    if scn.bond.weibull_modulus:
-        rng = np.random.default_rng(scn.seed)
-        w = rng.weibull(scn.bond.weibull_modulus, size=len(axial))
-        bond_prop["tensile_strength"] = scn.bond.tensile_strength * w
-        bond_prop["shear_strength"] = scn.bond.shear_strength * w
+    draw_strengths(scn, bond_prop)
     bonds, props = [axial], [bond_prop]
     if isinstance(scn.interface, Interface):
         across = cKDTree(pos).query_pairs(INTERFACE_REACH * d * (1.0 + 1e-12), output_type="ndarray")

@@ -190,5 +190,7 @@ def missing_unit(text: str, kind: str) -> str:
 
 
 def format_si(value: float, unit: str) -> str:
-    """A quantity written back with its unit, for the resolved scenario."""
-    return f"{value:.10g} {unit}"
+    """A quantity written back with its unit, for the resolved scenario: every digit (the shortest
+    text that reads back as the same float), so a resolved scenario reruns bitwise."""
+    text = next(t for t in (f"{value:.{p}g}" for p in range(10, 18)) if float(t) == value)
+    return f"{text} {unit}"

@@ -85,3 +85,20 @@ def test_missing_unit_hints_the_display_unit(text, kind, hint):
 def test_plain_numbers_stay_si_for_python():
     assert units.to_si(0.025, "length") == 0.025
     assert units.to_si("1.02e10", "pressure") == 1.02e10
+
+
+@settings(max_examples=300, deadline=None)
+@given(kind=st.sampled_from([k for k in units.KINDS if k != "twist"]),
+       value=st.floats(min_value=1e-30, max_value=1e30, allow_nan=False, allow_infinity=False))
+def test_a_resolved_quantity_reads_back_as_the_same_float(kind, value):
+    """scenario.resolved.yaml writes every quantity so that it reruns bitwise (a yarn's twist,
+    derived from its helix angle, was written to 10 digits and its rerun differed)."""
+    assert units.to_si(units.format_si(value, units.KINDS[kind][0]), kind) == value
+
+
+@settings(max_examples=100, deadline=None)
+@given(value=st.floats(min_value=1e-6, max_value=1e6, allow_nan=False, allow_infinity=False))
+def test_a_resolved_twist_reads_back_as_the_same_float(value):
+    from taichi_fibre import yarn
+
+    assert yarn.parse_twist(units.format_si(value, "turns/m")) == ("twist", value)

@@ -102,6 +102,9 @@ class Fibre(_Strict):
     direction: tuple[Number, Number, Number] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
     crimp: Crimp | None = None
     strands: Integer = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
+    packing: Literal["clear", "compact"] = Field(
+        "clear", description="a twisted yarn's rings: 'clear' (where the strands' helices clear each other) or "
+                             "'compact' (each ring on the one inside; README, Twisted yarns)")
     twist: Annotated[Any, QuantityKind("twist")] = Field(
         None, description="a twisted yarn: turns per metre ('200 turns/m') or the outer strands' helix angle ('10 deg')")
 
@@ -139,7 +142,8 @@ class Fibre(_Strict):
         d, k = info.data.get("diameter"), info.data.get("strands")
         if d is None or k is None:
             return twist
-        return yarn.check(k, typical(d), twist, bonded=False, crimped=info.data.get("crimp") is not None)
+        return yarn.check(k, typical(d), twist, bonded=False, crimped=info.data.get("crimp") is not None,
+                          compact=info.data.get("packing") == "compact", length=info.data.get("length"))
 
     @field_validator("direction")
     @classmethod
@@ -316,11 +320,14 @@ class Scenario(_Strict):
         if self.fibre.strands > 1 and self.interface is None:
             raise ValueError("fibre.strands > 1 needs an interface: block (modulus, tensile_strength, shear_strength), "
                              "or interface: none for strands held by their contacts only")
+        if self.fibre.packing == "compact" and self.fibre.twist is None:
+            raise ValueError("fibre.packing: compact lays a twisted yarn's rings; it needs fibre.twist (0 deg for straight)")
         if self.fibre.twist is not None and isinstance(self.interface, Interface):
             from . import yarn
 
             try:
-                yarn.check(self.fibre.strands, typical(self.fibre.diameter), self.fibre.twist, bonded=True, crimped=False)
+                yarn.check(self.fibre.strands, typical(self.fibre.diameter), self.fibre.twist, bonded=True, crimped=False,
+                           compact=self.fibre.packing == "compact", length=self.fibre.length)
             except ValueError as exc:
                 raise ValueError(f"fibre.twist: {exc}") from None
         from . import kinds

@@ -157,12 +157,16 @@ class Layout:
         return float(self.angle[-1])
 
 
-def layout(k: int, d: float, twist: float) -> Layout:
+def layout(k: int, d: float, twist: float, compact: bool = False) -> Layout:
+    """Where the strands lie (``compact``: each ring on the one inside, see ``compact_overlap``)."""
     core, counts = rings(k)
     radii, inner = [], 0.0
     for m, n in enumerate(counts):
         floor = inner + d if (core or m > 0) else 0.0
-        inner = ring_radius(n, d, twist, floor)
+        if compact:  # on the ring inside, or (no core) where its balls of one station touch untwisted
+            inner = floor if floor > 0.0 else ring_radius(n, d, 0.0, 0.0)
+        else:
+            inner = ring_radius(n, d, twist, floor)
         radii.append(inner)
     radius = [0.0] * core + [r for r, n in zip(radii, counts) for _ in range(n)]
     phase = [0.0] * core + [2.0 * math.pi * j / n for n in counts for j in range(n)]
@@ -171,13 +175,15 @@ def layout(k: int, d: float, twist: float) -> Layout:
                   phase=np.array(phase), angle=np.arctan(2.0 * math.pi * radius * twist))
 
 
-def twist_for_angle(k: int, d: float, angle: float) -> float:
+def twist_for_angle(k: int, d: float, angle: float, compact: bool = False) -> float:
     """The twist [turns/m] whose outer ring lies at the helix angle ``angle`` [rad] (0 <= angle < pi/2)."""
     from scipy.optimize import brentq
 
     if angle == 0.0:
         return 0.0
     target, limit = math.tan(angle), max_twist(k, d)
+    if compact:  # the radii do not depend on the twist
+        return target / (2.0 * math.pi * layout(k, d, 0.0, True).ring_radii[-1])
 
     def excess(t):
         return 2.0 * math.pi * layout(k, d, t).ring_radii[-1] * t - target
@@ -195,8 +201,10 @@ def ring_gaps(lay: Layout, d: float) -> list[float]:
     return [r - ri - d for r, ri in zip(outer, inner)]
 
 
-def check(k: int, d: float, value, bonded: bool, crimped: bool) -> float:
-    """The twist [turns/m] of ``fibre.twist: value``, or ValueError (a one-line reason)."""
+def check(k: int, d: float, value, bonded: bool, crimped: bool, compact: bool = False,
+          length: float | None = None) -> float:
+    """The twist [turns/m] of ``fibre.twist: value``, or ValueError (a one-line reason).
+    ``compact`` (``fibre.packing: compact``, with the yarn's ``length``): refused where balls overlap."""
     kind, x = parse_twist(value)
     if x < 0:
         raise ValueError(f"must be zero or positive (the strands are laid in Z twist), got {value!r}")
@@ -209,12 +217,20 @@ def check(k: int, d: float, value, bonded: bool, crimped: bool) -> float:
     if kind == "angle":
         if x >= 0.5 * math.pi:
             raise ValueError(f"a helix angle must be below 90 deg, got {value!r}")
-        twist = twist_for_angle(k, d, x)
+        twist = twist_for_angle(k, d, x, compact)
     else:
         twist = x
         if twist >= limit:
             raise ValueError(f"{twist:g} turns/m is too much twist: {rings(k)[1][-1]} strands of {d * 1e3:g} mm fit "
                              f"side by side in a ring only below 1/(n D) = {limit:g} turns/m")
+    if compact:
+        if length is not None:
+            least = compact_overlap(k, d, twist, length)
+            if least < d * (1.0 - 1e-9):
+                angle = math.degrees(math.atan(2.0 * math.pi * layout(k, d, twist, True).ring_radii[-1] * twist))
+                raise ValueError(f"packing: compact at {twist:.4g} turns/m ({angle:.3g} deg): balls of neighbouring "
+                                 f"strands would overlap (centres {least / d:.3g} D apart); less twist, or packing: clear")
+        return twist
     reach = (INTERFACE_REACH - 1.0) if bonded else MAX_RING_GAP
     gaps = ring_gaps(layout(k, d, twist), d)
     if gaps and max(gaps) > reach * d:
@@ -240,7 +256,7 @@ def ball_total(scn: Scenario) -> int:
 
     d = scn.fibre.diameter
     gauge = (ball_count(scn.fibre.length, d) - 1) * d
-    lay = layout(scn.fibre.strands, d, scn.fibre.twist)
+    lay = layout(scn.fibre.strands, d, scn.fibre.twist, compact(scn))
     return int(sum(strand_spacing(gauge, d, r, a)[0] for r, a in zip(lay.radius, lay.angle)))
 
 
@@ -267,21 +283,28 @@ def strand_spacing(gauge: float, d: float, r: float, angle: float) -> tuple[int,
     return gaps + 1, contour / gaps
 
 
+def compact(scn: Scenario) -> bool:
+    """``fibre.packing: compact``: each ring laid on the one inside."""
+    return getattr(scn.fibre, "packing", "clear") == "compact"
+
+
 def strand_paths(scn: Scenario) -> tuple[Layout, list[np.ndarray]]:
     """The layout and each strand's ball centres [m] (axis along x, before turning onto fibre.direction)."""
+    return _paths(scn.fibre.strands, scn.fibre.diameter, scn.fibre.twist, scn.fibre.length, compact(scn))
+
+
+def _paths(k: int, d: float, twist: float, length: float, packed: bool) -> tuple[Layout, list[np.ndarray]]:
     from .specimen import ball_count
 
-    d = scn.fibre.diameter
-    k = scn.fibre.strands
-    lay = layout(k, d, scn.fibre.twist)
-    gauge = (ball_count(scn.fibre.length, d) - 1) * d
+    lay = layout(k, d, twist, packed)
+    gauge = (ball_count(length, d) - 1) * d
     paths = []
     for r, phi, a in zip(lay.radius, lay.phase, lay.angle):
         n, ds = strand_spacing(gauge, d, r, a)
         s = np.arange(n) * ds
         z = s * math.cos(a)
         z[-1] = gauge  # the clamp's plane exactly
-        theta = phi + 2.0 * math.pi * scn.fibre.twist * z
+        theta = phi + 2.0 * math.pi * twist * z
         paths.append(np.column_stack([z, r * np.cos(theta), r * np.sin(theta)]))
     return lay, paths
 
@@ -351,6 +374,31 @@ def build_yarn(scn: Scenario) -> Specimen:
                     bond_prop={key: np.concatenate([p[key] for p in props]) for key in props[0]},
                     contact_prop=contact_properties(scn, radius),
                     axis=axis, strands=k, strand_sizes=tuple(sizes))
+
+
+def compact_overlap(k: int, d: float, twist: float, length: float) -> float:
+    """The least distance [m] between the centres of two balls of a compact yarn (``packing: compact``)
+    that are not neighbours along a strand: at least d where nothing overlaps.
+
+    Compact, each ring lies on the one inside (r_1 = D about the core): the continuous helices of a
+    twisted ring of 6 would then cut into each other (``helix_distance`` < D), but its strands'
+    balls stand at the same axial stations, so the neighbours of one station are the untwisted
+    chord apart (D) and those of the next station stand off by the step along the axis; the
+    balls nest as beads do, and up to some twist (about 30 deg for a 1+6 yarn) no two overlap."""
+    from scipy.spatial import cKDTree
+
+    _, paths = _paths(k, d, twist, length, True)
+    pos = np.concatenate(paths)
+    start = np.concatenate([[0], np.cumsum([len(p) for p in paths])])
+    pairs = cKDTree(pos).query_pairs(NEIGHBOUR_REACH * d, output_type="ndarray")
+    if not len(pairs):
+        return math.inf
+    lo, hi = pairs.min(axis=1), pairs.max(axis=1)
+    along = (hi - lo == 1) & ~np.isin(hi, start)  # neighbours along one strand (bonded)
+    pairs = pairs[~along]
+    if not len(pairs):
+        return math.inf
+    return float(np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1).min())
 
 
 def closest_approach(spec: Specimen) -> float:
@@ -524,7 +572,7 @@ def theory(scn: Scenario) -> dict:
 
     d, k = scn.fibre.diameter, scn.fibre.strands
     gauge = (ball_count(scn.fibre.length, d) - 1) * d
-    lay = layout(k, d, scn.fibre.twist or 0.0)
+    lay = layout(k, d, scn.fibre.twist or 0.0, compact(scn))
     rod = rod_stiffness(scn)
     per_strand = np.array([strand_stiffness(rod, r, a, gauge) for r, a in zip(lay.radius, lay.angle)])
     stiffness = float(per_strand.sum())
@@ -533,11 +581,44 @@ def theory(scn: Scenario) -> dict:
             "outer_helix_angle_rad": lay.outer_angle, "gauge_m": gauge, "layout": lay}
 
 
-def hearle_modulus_ratio(angle: float) -> float:
-    """Continuous-filament yarn theory (Hearle, Grosberg & Backer 1969, no lateral contraction):
-    E_yarn / E_fibre = cos^2 alpha for the surface helix angle alpha, the yarn stress taken over
-    the yarn's cross-section."""
-    return math.cos(angle) ** 2
+def hearle_modulus_ratio(angle: float, poisson: float = 0.0) -> float:
+    """Continuous-filament yarn theory (Hearle, Grosberg & Backer 1969), a continuum of filaments
+    filling the yarn, each on a helix of angle theta (tan theta = (r / R) tan alpha), strained
+    e (cos^2 theta - nu sin^2 theta) when the yarn is strained e and its radii shrink by nu e:
+    E_yarn / E_fibre = (1 / (pi R^2)) int cos^2 theta (cos^2 theta - nu sin^2 theta) 2 pi r dr
+    = (1 + nu) cos^2 alpha - nu ln(sec^2 alpha) / tan^2 alpha; cos^2 alpha without lateral
+    contraction (nu = 0). The yarn stress is the force over the yarn's cross-section (fibre
+    substance cut square to the axis); alpha the surface helix angle."""
+    if angle == 0.0:
+        return 1.0
+    u = math.tan(angle) ** 2
+    return (1.0 + poisson) / (1.0 + u) - poisson * math.log1p(u) / u
+
+
+def filament_ratios(lay: Layout, poisson: float = 0.0) -> dict:
+    """The same theory strand by strand for a yarn of k strands at helix angles theta_j (the
+    ``layout``'s centre lines): strand j strained e (cos^2 theta_j - nu sin^2 theta_j), its
+    tension's axial part times cos theta_j, so the force is EA e sum_j cos theta_j (cos^2 theta_j -
+    nu sin^2 theta_j). As modulus (and, for linear strands of one breaking strain that fail when
+    the most strained, the straight core, breaks, as strength) over the untwisted yarn's:
+    ``code``: yarn stress = force / (k A), the code's (sum over k); ``hearle``: force over the
+    yarn's cross-section sum_j A / cos theta_j, which tends to ``hearle_modulus_ratio`` as the
+    strands fill the section as a continuum."""
+    c = np.cos(lay.angle)
+    per = c * (c**2 - poisson * (1.0 - c**2))
+    return {"code": float(per.mean()), "hearle": float(per.sum() / (1.0 / c).sum())}
+
+
+def continuous_filament(scn: Scenario, poisson: float = 0.0) -> dict:
+    """The friction-only yarn's modulus [Pa] and strength [Pa] by ``filament_ratios`` (the code's
+    yarn stress, force / (k pi D^2 / 4)): the untwisted yarn's times the ratio. Untwisted: the
+    strands' parallel sum (``theory``) and a straight strand's bond strength, lambda^2 sigma_t
+    (a parallel bond of radius lambda R carrying the axial force alone)."""
+    lay = layout(scn.fibre.strands, scn.fibre.diameter, scn.fibre.twist or 0.0, compact(scn))
+    ratio = filament_ratios(lay, poisson)["code"]
+    e0 = theory(scn.with_overrides({"fibre.twist": 0.0}))["modulus_Pa"]
+    strength = scn.bond.radius_multiplier ** 2 * scn.bond.tensile_strength
+    return {"ratio": ratio, "modulus_Pa": e0 * ratio, "strength_Pa": strength * ratio, "layout": lay}
 
 
 def parallel_stiffness(scn: Scenario) -> float:
@@ -578,3 +659,36 @@ def axial_transit(scn: Scenario, spec: Specimen) -> float:
     lay, d = th["layout"], scn.fibre.diameter
     sizes = [strand_spacing(th["gauge_m"], d, r, a)[0] for r, a in zip(lay.radius, lay.angle)]
     return float(max(math.sqrt(spec.mass[0] * (n - 1) / k) for n, k in zip(sizes, th["strand_stiffness_N_per_m"])))
+
+
+# ---- the curves a twist sweep draws (sweep.write_sweep) ------------------------
+def _twists(scn: Scenario, twists) -> np.ndarray:
+    return np.linspace(0.0, max(twists), 41) if max(twists) > 0 else np.zeros(1)
+
+
+def angle_scale(scn: Scenario, twists) -> tuple[str, np.ndarray, np.ndarray]:
+    """(label, twists [turns/m], the outer ring's helix angles [deg]) for a twist sweep's top axis."""
+    d, k = scn.fibre.diameter, scn.fibre.strands
+    t = _twists(scn, twists)
+    angle = [math.degrees(layout(k, d, x, compact(scn)).outer_angle) for x in t]
+    return "outer strands' helix angle [deg]", t, np.array(angle)
+
+
+def sweep_theory(scn: Scenario, output: str, twists) -> list[tuple[str, np.ndarray, list[float]]]:
+    """The theory curves a twist sweep of a yarn without interface bonds draws: the modulus by
+    continuous-filament theory (``continuous_filament``: strands held by their contacts, no lateral
+    contraction) and by the clamped helices (``theory``: strands held only at the grips), the
+    strength by continuous-filament theory (the core breaks first). None with interface bonds."""
+    from .scenario import Interface
+
+    if isinstance(scn.interface, Interface) or output not in ("modulus_GPa", "max_stress_MPa"):
+        return []
+    t = _twists(scn, twists)
+    points = [scn.with_overrides({"fibre.twist": float(x)}) for x in t]
+    cf = [continuous_filament(p) for p in points]
+    if output == "max_stress_MPa":
+        return [("continuous-filament theory: the core breaks first (strength × Σ cos³θ_j / k)", t,
+                 [c["strength_Pa"] * 1e-6 for c in cf])]
+    return [("continuous-filament theory, no lateral contraction (E × Σ cos³θ_j / k)", t,
+             [c["modulus_Pa"] * 1e-9 for c in cf]),
+            ("strands held only at the grips (clamped helices)", t, [theory(p)["modulus_Pa"] * 1e-9 for p in points])]

@@ -209,6 +209,10 @@ CASES = [
      "fibre.twist: at 344.6 turns/m a ring lies 0.359 D off the one inside, beyond 0.2 D, the gap that interface bonds"),
     ("twist-ring-floats-off", yarn_variant("80 deg"),
      "fibre.twist: at 482.7 turns/m a ring lies 4.5 D off the one inside, beyond 0.5 D, as far as the strands"),
+    ("packing-word", yarn_variant("10 deg", packing="tight"), "fibre.packing: Input should be 'clear' or 'compact'"),
+    ("packing-without-twist", yarn_variant(None, packing="compact"), "fibre.packing: compact lays a twisted yarn's rings"),
+    ("packing-compact-overlap", yarn_variant("35 deg", packing="compact"),
+     "fibre.twist: packing: compact at 327.8 turns/m (35 deg): balls of neighbouring strands would overlap"),
     ("interface-word", yarn_variant("10 deg", interface="nothing"), "interface: Input should be a valid dictionary"),
     ("strands-without-interface", yarn_variant("10 deg", interface=None), "or interface: none for strands held"),
     # names: file-name-safe slugs (the results folder is results/<name>/)

@@ -10,10 +10,11 @@ from taichi_fibre import specimen, yarn
 D = 1e-4  # 0.1 mm strands
 
 
-def yarn_scenario(twist, k=7, length="5 mm", interface="none", **sections):
+def yarn_scenario(twist, k=7, length="5 mm", interface="none", packing="clear", **sections):
     """A short yarn of 0.1 mm strands. Contacts are made negligible (E_c = 1e-3 Pa: kn 1e-13 of
     the bonds' kn_bar A): the strands are held only at the grips."""
-    base = dict(name="yarn", fibre={"length": length, "diameter": "0.1 mm", "strands": k, "twist": twist},
+    base = dict(name="yarn", fibre={"length": length, "diameter": "0.1 mm", "strands": k, "twist": twist,
+                                    "packing": packing},
                 interface=interface, ball={"modulus": "1e-3 Pa", "friction": 0.0},
                 bond={"modulus": "1.05e10 Pa", "tensile_strength": "700 MPa", "shear_strength": "700 MPa"},
                 test={"kind": "tensile", "stop": "target_stress", "target_stress": "1 MPa"})
@@ -218,27 +219,118 @@ def test_simulated_yarn_meets_the_theory_up_to_20_deg():
         assert close(r.modulus_GPa, s.modulus_GPa, 0.01), (scn.fibre.twist, r.modulus_GPa, s.modulus_GPa)
 
 
-@pytest.mark.xfail(strict=False, reason="needs the general contact detection of issue 16 (contacts found between any "
-                                        "balls that come close, not the fixed list of yarn.build_yarn); measured with "
-                                        "the fixed list: 0.942 and 0.260 against cos^2 alpha's 0.970 and 0.883 at 10 and 20 deg")
+# ---- the friction-only yarn: continuous-filament theory ------------------------------
+@pytest.mark.parametrize("poisson", [0.0, 0.3, 0.5])
+@pytest.mark.parametrize("degrees", [5, 20, 40])
+def test_hearle_closed_form_is_the_integral_over_the_section(poisson, degrees):
+    """E_yarn / E_fibre = (1 / pi R^2) int cos^2 theta (cos^2 theta - nu sin^2 theta) 2 pi r dr,
+    tan theta = (r / R) tan alpha, against quadrature; cos^2 alpha without lateral contraction."""
+    from scipy.integrate import quad
+
+    a = math.radians(degrees)
+
+    def integrand(x):
+        th = math.atan(x * math.tan(a))
+        return math.cos(th) ** 2 * (math.cos(th) ** 2 - poisson * math.sin(th) ** 2) * 2 * x
+
+    assert close(yarn.hearle_modulus_ratio(a, poisson), quad(integrand, 0.0, 1.0, epsabs=1e-14)[0], 1e-10)
+    if poisson == 0.0:
+        assert close(yarn.hearle_modulus_ratio(a), math.cos(a) ** 2, 1e-12)
+
+
+def test_filament_ratios_of_a_cored_ring():
+    """A 1+6 yarn: the core strained as the yarn, the ring e cos^2 theta: (1 + 6 cos^3 theta) / 7
+    over k A, and (1 + 6 cos^3 theta) / (1 + 6 / cos theta) over the yarn's cross-section, both below
+    the continuum's cos^2 alpha (the 1+6 yarn has all its ring at the surface angle)."""
+    lay = yarn.layout(7, D, yarn.twist_for_angle(7, D, math.radians(20), True), True)
+    c = math.cos(math.radians(20))
+    r = yarn.filament_ratios(lay)
+    assert close(r["code"], (1 + 6 * c**3) / 7, 1e-12) and close(r["hearle"], (1 + 6 * c**3) / (1 + 6 / c), 1e-12)
+    assert r["hearle"] < r["code"] < yarn.hearle_modulus_ratio(math.radians(20)) < 1
+
+
+@pytest.mark.parametrize("k", [3, 6, 7, 19])
+@pytest.mark.parametrize("degrees", [0, 12, 25, 30])
+def test_compact_rings_lie_on_the_ring_inside_and_no_balls_overlap(k, degrees):
+    """packing: compact: each ring at r_(m-1) + D (no core: the untwisted touching radius);
+    the helices would cut into each other once twisted, the balls, at one axial station in every
+    strand of a ring, do not (up to 30 deg), and the outer ring lies at the asked angle."""
+    scn = yarn_scenario(f"{degrees} deg", k=k, length="3 mm", packing="compact")
+    lay = yarn.layout(k, D, scn.fibre.twist, True)
+    core, counts = yarn.rings(k)
+    first = D if core else D / (2 * math.sin(math.pi / counts[0]))
+    assert np.allclose(lay.ring_radii, first + D * np.arange(len(counts)), rtol=1e-12)
+    spec = specimen.build_chain(scn)
+    assert yarn.closest_approach(spec) >= D * (1 - 1e-9)
+    assert close(yarn.compact_overlap(k, D, scn.fibre.twist, 3e-3), yarn.closest_approach(spec), 1e-12)
+    assert close(math.degrees(lay.outer_angle), degrees, 1e-9) if degrees else lay.outer_angle == 0.0
+    if degrees >= 12 and core:  # laid clear, the same twist would lift the ring off the core
+        assert yarn.helix_distance(lay.ring_radii[0], counts[0], scn.fibre.twist) < D * (1 - 1e-3)
+        assert yarn.layout(k, D, scn.fibre.twist).ring_radii[0] > D * (1 + 1e-3)
+
+
+def test_compact_packing_refused_where_balls_overlap():
+    with pytest.raises(Exception, match="balls of neighbouring strands would overlap"):
+        yarn_scenario("35 deg", packing="compact")
+
+
+def friction_yarn(twist, name, stop, packing="compact", **ball):
+    """The friction-only yarn of scenarios/sweep_twist_friction*.yaml: interface: none, mu = 1, the ball
+    modulus the bond's (a strand as stiff across as along: the theory's radii kept)."""
+    return yarn_scenario(twist, name=name, packing=packing, ball={"modulus": "1.05e10 Pa", "friction": 1.0, **ball},
+                         test={"kind": "tensile", **stop})
+
+
 @pytest.mark.slow
 def test_friction_only_yarn_follows_continuous_filament_theory():
-    """Hearle, Grosberg & Backer (1969): a yarn of continuous strands held by friction, their radii
-    kept (no lateral contraction), has the modulus E_fibre cos^2 alpha at the surface helix angle
-    alpha, the yarn stress over the yarn's cross-section (each strand's section projected on it,
-    A / cos theta_j: our modulus, over k pi D^2 / 4, divided by the mean of 1 / cos theta_j).
-    Here: interface: none, real contacts (mu = 1) stiff enough that the strands hardly press into
-    each other (E_c = 1e9 Pa, a tenth of the bond modulus), pulled to 50 MPa, about 0.5 % strain."""
+    """Hearle, Grosberg & Backer (1969), strand by strand (``yarn.filament_ratios``): the core
+    strained as the yarn, a ring strand at helix angle theta strained e cos^2 theta (radii
+    kept, no lateral contraction), so E_yarn = E_fibre sum cos^3 theta_j / k with the yarn stress
+    force / (k pi D^2 / 4). Compact packing, contacts as stiff as the bonds, pulled to 50 MPa
+    (about 0.5 %): within 5 % at 10 and 20 deg (measured 1.001 and 1.019), exact untwisted.
+    Laid clear (packing: clear) the 20 deg ring floats 5 um off the core and slackens by drawing
+    in onto it (strand strain falls by dr / r sin^2 theta, 0.6 % for 5 um, more than the pull
+    gives it): far below the theory (measured 0.32)."""
     from taichi_fibre.runner import run_batch
 
-    twists = ["0 deg", "10 deg", "20 deg"]
-    scns = [yarn_scenario(t, name=f"fric-{i}", ball={"modulus": "1e9 Pa", "friction": 1.0},
-                          test={"kind": "tensile", "stop": "target_stress", "target_stress": "50 MPa"})
-            for i, t in enumerate(twists)]
+    stop = {"stop": "target_stress", "target_stress": "50 MPa"}
+    scns = [friction_yarn(t, f"fric-{i}", stop) for i, t in enumerate(["0 deg", "10 deg", "20 deg"])]
+    scns.append(friction_yarn("20 deg", "fric-clear", stop, packing="clear"))
     results = run_batch(scns)
-    e0 = results[0].modulus_GPa
-    assert close(e0 * 1e9, 1.05e10, 1e-6)
+    assert all(r.status == "done" and r.extra["quasi_static"] for r in results)
+    assert close(results[0].modulus_GPa * 1e9, 1.05e10, 1e-6)
+    for scn, r in zip(scns[1:3], results[1:3]):
+        expected = yarn.continuous_filament(scn)["modulus_Pa"]
+        assert close(r.modulus_GPa * 1e9, expected, 0.05), (scn.fibre.twist, r.modulus_GPa, expected)
+    clear = yarn.continuous_filament(scns[3])["modulus_Pa"]
+    assert results[3].modulus_GPa * 1e9 < 0.5 * clear
+
+
+@pytest.mark.slow
+def test_friction_only_yarn_strength_falls_with_twist():
+    """Continuous-filament theory: linear strands of one breaking strain, the core (straight,
+    strained as the yarn) breaks first, so the strength falls as the modulus, (1/k) sum cos^3
+    theta_j of the untwisted yarn's lambda^2 sigma_t. The theory is an upper bound: nothing in
+    the yarn is strained more than its core on average, and any local stress breaks it sooner.
+    Measured, the first bond to break is a ring strand's at a grip, before the core reaches its
+    breaking strain: the grips hold each strand's end square while the helix straightens
+    (its angle falls by about sin theta cos theta e) everywhere else, so the ring bends where it
+    leaves the grip (the classic jaw break of a yarn test), which the theory, without ends,
+    leaves out. Hence the lower tolerance: 10 % below the theory (measured 0.954 at 10 deg and
+    0.950 at 20 deg; 0.91 to 0.98 from 5 to 25 deg in the sweep of the README)."""
+    from taichi_fibre.runner import run_batch
+
+    stop = {"stop": "load_drop", "load_drop": 0.5}
+    scns = [friction_yarn(t, f"fric-{i}", stop) for i, t in enumerate(["0 deg", "10 deg", "20 deg"])]
+    results = run_batch(scns)
+    assert all(r.status == "done" for r in results)
+    assert close(results[0].max_stress_MPa, 700.0, 1e-3)  # untwisted: the straight strands' bond strength
+    strengths = [r.max_stress_MPa for r in results]
+    assert strengths[0] > strengths[1] > strengths[2]
     for scn, r in zip(scns[1:], results[1:]):
-        lay = yarn.layout(7, D, scn.fibre.twist)
-        projected = float(np.mean(1.0 / np.cos(lay.angle)))  # yarn cross-section / sum of strand sections
-        assert close(r.modulus_GPa / projected / e0, yarn.hearle_modulus_ratio(lay.outer_angle), 0.05)
+        expected = yarn.continuous_filament(scn)["strength_Pa"] * 1e-6
+        assert 0.90 * expected <= r.max_stress_MPa <= 1.01 * expected, (scn.fibre.twist, r.max_stress_MPa, expected)
+        sizes = specimen.build_chain(scn).strand_sizes
+        ends = np.cumsum([0] + [n - 1 for n in sizes])  # strand j's axial bonds: ends[j] .. ends[j + 1] - 1
+        at_grips = {b for j in range(1, len(sizes)) for b in (ends[j], ends[j + 1] - 1)}  # the ring's end bonds
+        assert r.failed_bond in at_grips, (scn.fibre.twist, r.failed_bond)

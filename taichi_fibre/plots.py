@@ -564,11 +564,27 @@ def _calibration_two(cal, name: str):
 
 
 # ------------------------------------------------------------------ fibre sweep
+def _along(v, x, y):
+    """y(v) through the points (x, y) (x increasing), straight on beyond the ends (an axis's margins)."""
+    import numpy as np
+
+    v = np.asarray(v, float)
+    out = np.interp(v, x, y)
+    if len(x) > 1:
+        lo, hi = v < x[0], v > x[-1]
+        out = np.where(lo, y[0] + (v - x[0]) * (y[1] - y[0]) / (x[1] - x[0]), out)
+        out = np.where(hi, y[-1] + (v - x[-1]) * (y[-1] - y[-2]) / (x[-1] - x[-2]), out)
+    return out
+
+
 @_styled
 def sweep_figure(path: str, x_si: Sequence[float], y: Sequence[float | None], output: str, title: str,
-                 fit: dict | None = None, fit_factor: float | None = None):
+                 fit: dict | None = None, fit_factor: float | None = None, theory: Sequence | None = None,
+                 top: tuple | None = None):
     """One output against one parameter (its display unit). ``fit``: slope, intercept, r2 of a
-    line fitted against the parameter times ``fit_factor`` (the sweep's display unit)."""
+    line fitted against the parameter times ``fit_factor`` (the sweep's display unit).
+    ``theory``: curves (label, x [SI], y [output's unit]) drawn as lines; ``top``: (label, x [SI],
+    the same points in the top axis's unit) for a second, monotone scale of the parameter above."""
     import numpy as np
 
     pname, punit, factor = style.parameter(path)
@@ -584,10 +600,18 @@ def sweep_figure(path: str, x_si: Sequence[float], y: Sequence[float | None], ou
         ax.plot(xs, slope * xs + fit["intercept"], "-", color=style.OURS, lw=1.0,
                 label=f"least squares: slope {style.number(slope, 4)} "
                       f"{style.unit(output) or '1'}/{punit or '1'}, R² = {fit['r2']:.4f}")
-    spread = _flat(ax, yv)
+    for i, (label, tx, ty) in enumerate(theory or ()):
+        ax.plot(np.asarray(tx, float) * factor, ty, ("--", ":", "-.")[i % 3], color="0.2", lw=1.1, label=label)
+    spread = _flat(ax, list(yv) + [v for _, _, ty in theory or () for v in ty])
+    if top is not None:
+        tlabel, tx, tv = top
+        tx = np.asarray(tx, float) * factor
+        second = ax.secondary_xaxis("top", functions=(lambda v: _along(v, tx, tv), lambda v: _along(v, tv, tx)))
+        second.set_xlabel(tlabel)
     ax.set_xlabel(style.with_unit(pname, punit))
     ax.set_ylabel(style.label(output))
-    ax.set_title(title + (f"\nflat within {style.number(spread, 2)} % (max − min over mean)" if spread is not None else ""))
+    ax.set_title(title + (f"\nflat within {style.number(spread, 2)} % (max − min over mean)" if spread is not None else ""),
+                 pad=30 if top is not None else None)  # above the top axis's label
     missing = int(np.isnan(yv).sum())
     if missing:
         ax.text(0.02, 0.02, f"{missing} point(s) without a value (unfinished)", transform=ax.transAxes, fontsize=7)

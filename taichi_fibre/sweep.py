@@ -275,11 +275,18 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
     if len(sweep.paths) == 1 and numeric:
         path = sweep.paths[0]
         x = [pt.params[path] for pt in sweep.points]
+        extra = {}
+        if path == "fibre.twist" and scn.fibre.strands > 1:  # a yarn: the theory, and the helix angle above
+            from . import yarn
+
+            extra = {"top": yarn.angle_scale(scn, x)}
         for name in plotted:
             y = [r.as_dict()[name] for r in sweep.results]
             fit = sweep.fits.get(name)
+            if extra:
+                extra["theory"] = yarn.sweep_theory(scn, name, x)
             fig = plots.sweep_figure(path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
-                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0])
+                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0], **extra)
             plots.save(fig, out / f"sweep_{name}.png")
     elif len(sweep.paths) == 2 and len(numeric) == 2:
         grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]

@@ -287,10 +287,10 @@ def test_friction_only_yarn_follows_continuous_filament_theory():
     strained as the yarn, a ring strand at helix angle theta strained e cos^2 theta (radii
     kept, no lateral contraction), so E_yarn = E_fibre sum cos^3 theta_j / k with the yarn stress
     force / (k pi D^2 / 4). Compact packing, contacts as stiff as the bonds, pulled to 50 MPa
-    (about 0.5 %): within 5 % at 10 and 20 deg (measured 1.001 and 1.019), exact untwisted.
+    (about 0.5 %): within 5 % at 10 and 20 deg (measured 1.001 and 1.020), exact untwisted.
     Laid clear (packing: clear) the 20 deg ring floats 5 um off the core and slackens by drawing
     in onto it (strand strain falls by dr / r sin^2 theta, 0.6 % for 5 um, more than the pull
-    gives it): far below the theory (measured 0.32)."""
+    gives it): far below the theory (measured 0.325)."""
     from taichi_fibre.runner import run_batch
 
     stop = {"stop": "target_stress", "target_stress": "50 MPa"}
@@ -334,3 +334,31 @@ def test_friction_only_yarn_strength_falls_with_twist():
         ends = np.cumsum([0] + [n - 1 for n in sizes])  # strand j's axial bonds: ends[j] .. ends[j + 1] - 1
         at_grips = {b for j in range(1, len(sizes)) for b in (ends[j], ends[j + 1] - 1)}  # the ring's end bonds
         assert r.failed_bond in at_grips, (scn.fibre.twist, r.failed_bond)
+
+
+def test_twist_sweep_draws_the_theories():
+    """A twist sweep of a yarn without interface bonds draws continuous-filament theory (modulus and
+    strength) and the clamped helices (modulus), from the untwisted values up to the last twist,
+    and the outer helix angle on a top axis that keeps the bottom's scale beyond the points."""
+    from taichi_fibre import plots
+
+    scn = friction_yarn("0 deg", "sweep", {"stop": "target_stress", "target_stress": "50 MPa"})
+    last = yarn.twist_for_angle(7, D, math.radians(20), True)
+    modulus = yarn.sweep_theory(scn, "modulus_GPa", [0.0, last])
+    strength = yarn.sweep_theory(scn, "max_stress_MPa", [0.0, last])
+    assert len(modulus) == 2 and len(strength) == 1 and yarn.sweep_theory(scn, "strain_percent", [0.0, last]) == []
+    at_last = yarn.continuous_filament(scn.with_overrides({"fibre.twist": last}))
+    (_, t, cf), (_, _, grips) = modulus
+    assert close(t[-1], last, 1e-12) and close(cf[0], 10.5, 1e-9) and close(cf[-1], at_last["modulus_Pa"] * 1e-9, 1e-9)
+    assert close(grips[0], 10.5, 1e-9) and grips[-1] < 0.3 * cf[-1]  # held only at the grips: far softer
+    assert close(strength[0][2][0], 700.0, 1e-9) and close(strength[0][2][-1], 700.0 * at_last["ratio"], 1e-9)
+    bonded = yarn_scenario("0 deg", interface={"modulus": "2 GPa", "tensile_strength": "40 MPa", "shear_strength": "40 MPa"})
+    assert yarn.sweep_theory(bonded, "modulus_GPa", [0.0, last]) == []
+    label, t, angle = yarn.angle_scale(scn, [0.0, last])
+    assert "helix angle" in label and close(angle[-1], 20.0, 1e-9) and angle[0] == 0.0
+    assert np.allclose(plots._along([-50.0, 0.0, 2 * last], t, angle), [-50.0 * angle[1] / t[1], 0.0,
+                       20.0 + last * (angle[-1] - angle[-2]) / (t[-1] - t[-2])])
+    fig = plots.sweep_figure("fibre.twist", [0.0, last], [10.5, 9.1], "modulus_GPa", "t", theory=modulus,
+                             top=(label, t, angle))
+    labels = [line.get_label() for line in fig.axes[0].get_lines()]
+    assert all(c[0] in labels for c in modulus)

@@ -1,6 +1,7 @@
 """Regenerate the example figures of the README (docs/figures/*.png).
 
-    python docs/figures/make.py        # from the repository root; about a minute and a half on 2 cores
+    python docs/figures/make.py        # from the repository root; about a minute and a half on 2 cores,
+                                       # and a few minutes more for the two twist sweeps
 
 Runs the ``fibre`` commands listed in COMMANDS, unchanged except for 100 dpi
 (``style.DPI``), in a temporary folder, and copies one figure of each kind here.
@@ -34,6 +35,8 @@ COMMANDS = [
     (["sweep", "scenarios/unretted.yaml", "--vary", "fibre.length=15mm,20mm,25mm,30mm",
       "--vary", "bond.modulus=9e9,9.5e9,1.02e10,1.05e10,1.1e10", "--outputs", "elongation_mm"],
      {"sweep_elongation_mm.png": "sweep_heatmap.png"}),
+    (["sweep", "scenarios/sweep_twist_friction.yaml"], {"sweep_modulus_GPa.png": "sweep_twist_modulus.png"}),
+    (["sweep", "scenarios/sweep_twist_friction_strength.yaml"], {"sweep_max_stress_MPa.png": "sweep_twist_strength.png"}),
     (["population", "scenarios/population_unretted.yaml", "--count", "200"],
      {"histograms.png": "histograms.png", "weibull.png": "weibull.png"}),
     # crimped fibres, so that panels (a) and (b) both have curves (a single strand is never gradual)

@@ -276,7 +276,8 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
         path = sweep.paths[0]
         x = [pt.params[path] for pt in sweep.points]
         extra = {}
-        if path == "fibre.twist" and scn.fibre.strands > 1:  # a yarn: the theory, and the helix angle above
+        if path == "fibre.twist" and scn.fibre.strands > 1 and isinstance(scn.fibre.diameter, float):
+            # a yarn of one diameter: the theory, and the helix angle above
             from . import yarn
 
             extra = {"top": yarn.angle_scale(scn, x)}

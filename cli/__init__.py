@@ -133,7 +133,8 @@ def _preload(args: list[str]) -> None:
     start is left to the command's own ``runtime.init`` to report.
     """
     names = [a.split("=")[0] for a in args]
-    words = [a for a in args if not a.startswith("-")]
+    # the words, less the value of ``fibre --plot-format FORMAT`` (the one option before the command)
+    words = [a for i, a in enumerate(args) if not a.startswith("-") and (i == 0 or args[i - 1] != "--plot-format")]
     if not words or words[0] not in ENGINE_COMMANDS or {"--help", "-h"} & set(names):
         return
     if words[0] == "run" and "--no-plot" not in names:  # its curve.png, drawn on another core

@@ -78,6 +78,7 @@ def save(fig, path: Path, dpi: float | None = None) -> Path:
 
 # ------------------------------------------------------------------ the painter process
 _PAINTER: list = []  # the child process start_painter started, until paint hands it its figure
+PAINT_TIMEOUT_S = 30.0  # a painter that has not drawn by then is killed and the figure drawn here
 
 
 def start_painter(only_if_idle: bool = True) -> None:
@@ -94,8 +95,11 @@ def start_painter(only_if_idle: bool = True) -> None:
     busy = only_if_idle and (not hasattr(os, "getloadavg") or os.getloadavg()[0] > (os.cpu_count() or 1) - 1)
     if _PAINTER or busy:
         return
+    # this process's own package, whatever the working folder holds (``-m`` would look there first)
+    root = str(Path(__file__).resolve().parents[1])
+    code = f"import sys; sys.path[0] = {root!r}; from taichi_fibre import plots; sys.exit(plots._paint_main())"
     try:
-        _PAINTER.append(subprocess.Popen([sys.executable, "-m", "taichi_fibre.plots"], stdin=subprocess.PIPE,
+        _PAINTER.append(subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL))
     except OSError:
         return
@@ -103,11 +107,15 @@ def start_painter(only_if_idle: bool = True) -> None:
 
 def stop_painter() -> None:
     """End a painter that was given no figure (it exits at the end of its input)."""
+    import subprocess
+
     while _PAINTER:
         proc = _PAINTER.pop()
-        proc.stdin.close()
-        proc.wait()
-        proc.stdout.close()
+        try:
+            proc.communicate(b"", timeout=PAINT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def paint(figure: str, path: Path, *args, **kwargs) -> Path:
@@ -117,26 +125,34 @@ def paint(figure: str, path: Path, *args, **kwargs) -> Path:
     are those of drawing it here."""
     import pickle
 
+    import subprocess
+
     proc = _PAINTER.pop() if _PAINTER and not _CAPTURED else None
     if proc is not None:
         try:
-            pickle.dump((figure, str(path), FORMAT, args, kwargs), proc.stdin)
-            proc.stdin.close()
-            written = proc.stdout.read().decode()
-            if proc.wait() == 0 and written:
-                return Path(written)
-        except (OSError, pickle.PicklingError, AttributeError, TypeError):
+            job = pickle.dumps((figure, str(path), FORMAT, args, kwargs))
+            written, _ = proc.communicate(job, timeout=PAINT_TIMEOUT_S)
+            if proc.returncode == 0 and written:
+                return Path(written.decode())
+        except (OSError, ValueError, subprocess.TimeoutExpired, pickle.PicklingError, AttributeError, TypeError):
             pass
         finally:  # also on Ctrl-C while waiting: no painter writes on after the command
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-            proc.stdout.close()
     return save(globals()[figure](*args, **kwargs), path)
 
 
+def _paint_main() -> int:
+    """The painter process: ``_paint_one``, exit 1 on any failure (its parent then draws the figure)."""
+    try:
+        return _paint_one()
+    except Exception:
+        return 1
+
+
 def _paint_one() -> int:
-    """The painter (``python -m taichi_fibre.plots``): import matplotlib, read one pickled figure
+    """The painter (``start_painter``'s child): import matplotlib, read one pickled figure
     job on stdin, save it, write its path on stdout. Exit 1 on any failure (the parent then
     draws it itself), 0 without a word when the input ends before a job."""
     import pickle
@@ -868,13 +884,3 @@ def measured_curves_figure(m):
     _legend_below(fig, ax, ncols=1)
     return fig
 
-
-if __name__ == "__main__":
-    import sys
-
-    from taichi_fibre import plots  # the package's module, not this __main__ copy
-
-    try:
-        sys.exit(plots._paint_one())
-    except Exception:
-        sys.exit(1)

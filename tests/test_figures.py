@@ -481,3 +481,29 @@ def test_an_unused_painter_ends_quietly():
     proc = plots._PAINTER[0]
     plots.stop_painter()
     assert proc.returncode == 0 and not plots._PAINTER
+
+
+def test_the_painter_runs_this_package_and_never_hangs_the_command(unretted_run, tmp_path, monkeypatch):
+    """A ``taichi_fibre`` folder in the working directory does not draw the figure (the painter
+    imports this process's package), and a painter that stops answering is killed after
+    PAINT_TIMEOUT_S and the figure drawn here."""
+    import os
+    import signal
+
+    r = unretted_run[1]
+    here = plots.save(plots.curve_figure(r), tmp_path / "here.png")
+    fake = tmp_path / "cwd" / "taichi_fibre"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text("raise SystemExit(3)\n")
+    monkeypatch.chdir(fake.parent)
+    plots.start_painter(only_if_idle=False)
+    proc = plots._PAINTER[0]
+    assert plots.paint("curve_figure", tmp_path / "there.png", r).read_bytes() == here.read_bytes()
+    assert proc.returncode == 0  # the painter drew it, with this package
+
+    monkeypatch.setattr(plots, "PAINT_TIMEOUT_S", 2.0)
+    plots.start_painter(only_if_idle=False)
+    proc = plots._PAINTER[0]
+    os.kill(proc.pid, signal.SIGSTOP)
+    assert plots.paint("curve_figure", tmp_path / "stuck.png", r).read_bytes() == here.read_bytes()
+    assert proc.returncode is not None and not plots._PAINTER  # killed, not left behind

@@ -4,6 +4,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 INSTALLED = """
 import importlib.util, json
 from importlib import metadata
@@ -109,3 +111,18 @@ def test_each_command_calls_one_use_case_of_the_library():
     allowed = {("signals", "reset"), ("signals", "exit_code"), ("git_revision", None)}
     for fn in others:
         assert set(_library_calls(fn, imported)) <= allowed, fn.name
+
+
+@pytest.mark.parametrize("args, painted", [
+    (["run", "s.yaml"], True), (["--plot-format", "svg", "run", "s.yaml"], True),
+    (["run", "s.yaml", "--no-plot"], False), (["show", "s.yaml"], False), (["run", "--help"], False)])
+def test_the_painter_starts_for_fibre_run_only(monkeypatch, args, painted):
+    """``fibre run`` (whatever global option comes first) starts the figure painter; others do not."""
+    import taichi_fibre_cli as cli_main
+    from taichi_fibre import commands, plots
+
+    started = []
+    monkeypatch.setattr(plots, "start_painter", lambda: started.append(True))
+    monkeypatch.setattr(commands, "preload_kernels", lambda: None)
+    cli_main._preload(args)
+    assert bool(started) == painted

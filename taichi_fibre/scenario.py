@@ -310,6 +310,10 @@ class PopulationMix(_Strict):
                                                                 "d / sqrt(k) for the drawn (measured) diameter d")
 
 
+# The values a population draws per fibre (a distribution in the scenario) and their quantity kinds.
+DRAWN = {"fibre.diameter": "length", "bond.modulus": "pressure", "bond.tensile_strength": "pressure"}
+
+
 class Scenario(_Strict):
     """A validated scenario: the fibre, its materials, the test and the solver settings (SI inside)."""
 
@@ -369,7 +373,7 @@ class Scenario(_Strict):
     def distributions(self) -> dict[str, Any]:
         """Dotted path -> distribution, for every value drawn per fibre of a population."""
         out = {}
-        for path in ("fibre.diameter", "bond.modulus", "bond.tensile_strength"):
+        for path in DRAWN:
             v = get_path(self, path)
             if isinstance(v, BaseModel):
                 out[path] = v
@@ -378,7 +382,10 @@ class Scenario(_Strict):
     def draw(self, rng) -> "Scenario":
         """One concrete fibre: every distribution replaced by a draw."""
         values = {p: d.draw(rng) for p, d in self.distributions().items()}
-        return self.with_overrides(values) if values else self
+        if not values:
+            return self
+        drawn = ", ".join(f"{p} = {display(v, DRAWN[p]):.6g} {units.SHOWN[DRAWN[p]][0]}" for p, v in values.items())
+        return self.with_overrides(values, f"scenario {self.name!r}, a fibre drawn with {drawn}")
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<override>") -> "Scenario":
         """A copy with dotted-path values replaced (and validated)."""

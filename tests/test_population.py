@@ -150,3 +150,22 @@ def test_fitted_population_is_the_readme_table(tmp_path):
     assert err["max_force_N"]["sd"] <= 5 and err["max_stress_MPa"]["sd"] <= 5 and err["modulus_cN_per_tex"]["mean"] <= 5
     assert err["elongation_mm"]["mean"] > 5  # linear bonds: see the README, The modulus
     assert abs(doc["curve_types"]["gradual"] - 0.20) <= 0.05 and doc["bundles"]["count"] == 27
+
+
+def test_a_drawn_fibre_that_is_refused_names_its_scenario_and_draw():
+    """A twist that a drawn diameter cannot take is refused naming the scenario and the drawn value."""
+    from taichi_fibre.errors import FibreError
+    from taichi_fibre.population import draw
+    from taichi_fibre import scenario_from_dict
+
+    scn = scenario_from_dict({
+        "name": "pop_tw", "seed": 3,
+        "fibre": {"length": "2 mm", "strands": 7, "twist": "40 deg",
+                  "diameter": {"distribution": "normal", "mean": "0.1 mm", "sd": "0.03 mm", "min": "0.05 mm"}},
+        "ball": {"modulus": "1.25e7 Pa", "stiffness_ratio": 1.0, "friction": 1.0},
+        "bond": {"modulus": "1.05e10 Pa", "stiffness_ratio": 1.0, "tensile_strength": "700 MPa",
+                 "shear_strength": "700 MPa", "radius_multiplier": 1.0},
+        "interface": "none", "test": {"kind": "tensile", "pull_velocity": "2 mm/min", "stop": "first_break"}})
+    with pytest.raises(FibreError, match=r"scenario 'pop_tw', a fibre drawn with fibre.diameter = [0-9.]+ mm: "
+                                         r"fibre.twist: .* too much twist"):
+        draw(scn, 6, 3)

@@ -101,7 +101,7 @@ class Fibre(_Strict):
     density: Density = Field(1480.0, gt=0, description="fibre particle density [kg/m^3]")
     direction: tuple[Number, Number, Number] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
     crimp: Crimp | None = None
-    strands: Integer = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
+    strands: Integer = Field(1, ge=1, le=61, description="parallel strands of a technical fibre (bundle)")
     twist: Annotated[Any, QuantityKind("twist")] = Field(
         None, description="a twisted yarn: turns per metre ('200 turns/m') or the outer strands' helix angle ('10 deg')")
 

@@ -5,8 +5,8 @@ turns per metre, so the cross-section turns rigidly along the axis and no
 strand crosses another):
 
 - 2 to 6 strands: one ring about the axis (a plied yarn, no core strand);
-  7 or 19 strands: a straight core strand and full rings of 6 and 12
-  (concentric lay, as a 1+6+12 wire strand).
+  7, 19, 37 or 61 strands: a straight core strand and full rings of 6, 12,
+  18 and 24 (concentric lay, as a 1+6+12 wire strand).
 - Ring m lies at the smallest radius r_m at which its strands overlap neither
   the ring inside (r_m >= r_{m-1} + D) nor each other (the least distance
   between the centre lines of two neighbouring helices of the ring, found
@@ -46,7 +46,7 @@ NEIGHBOUR_REACH = 1.5
 # A ring may lift off the ring inside (or the core) by at most this many diameters: further out it
 # no longer packs as a yarn (a twisted 1+6 ring floats 0.9 D off its core at 60 deg, 54 D at 89 deg).
 MAX_RING_GAP = 0.5
-YARN_COUNTS = (2, 3, 4, 5, 6, 7, 19)
+YARN_COUNTS = (2, 3, 4, 5, 6, 7, 19, 37, 61)  # one ring; a core and full rings of 6, 12, 18, 24 (1 + 3m(m+1))
 
 _TWIST_UNITS = {"turns/m": 1.0, "turn/m": 1.0, "tpm": 1.0, "1/m": 1.0, "/m": 1.0,
                 "turns/cm": 1e2, "turn/cm": 1e2, "1/cm": 1e2, "turns/mm": 1e3, "turn/mm": 1e3, "1/mm": 1e3,
@@ -85,12 +85,13 @@ def parse_twist(value) -> tuple[str, float]:
 
 def rings(k: int) -> tuple[bool, tuple[int, ...]]:
     """(a core strand?, strands per ring) of a twisted yarn of k strands."""
-    if k in (7, 19):
-        return True, (6,) if k == 7 else (6, 12)
+    if k in YARN_COUNTS and k > 6:  # a core and m full rings, ring j of 6 j strands: k = 1 + 3 m (m + 1)
+        m = next(m for m in range(1, k) if 1 + 3 * m * (m + 1) == k)
+        return True, tuple(6 * j for j in range(1, m + 1))
     if 2 <= k <= 6:
         return False, (k,)
-    raise ValueError(f"a twisted yarn takes 2 to 6 strands (one ring, no core strand), 7 or 19 "
-                     f"(a core strand and full rings of 6 and 12); got {k}")
+    raise ValueError(f"a twisted yarn takes 2 to 6 strands (one ring, no core strand), 7, 19, 37 or 61 "
+                     f"(a core strand and full rings of 6, 12, 18 and 24); got {k}")
 
 
 def max_twist(k: int, d: float) -> float:
@@ -201,7 +202,7 @@ def check(k: int, d: float, value, bonded: bool, crimped: bool) -> float:
     if x < 0:
         raise ValueError(f"must be zero or positive (the strands are laid in Z twist), got {value!r}")
     if k == 1:
-        raise ValueError("a twist needs a yarn of several strands (fibre.strands 2 to 6, 7 or 19)")
+        raise ValueError("a twist needs a yarn of several strands (fibre.strands 2 to 6, 7, 19, 37 or 61)")
     if crimped:
         raise ValueError("a twisted yarn's strands are helices; fibre.crimp is not supported with fibre.twist")
     rings(k)  # the strand count

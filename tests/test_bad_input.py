@@ -157,7 +157,7 @@ CASES = [
     # integers in range: numpy seeds, int32 step counters
     ("seed-negative", variant(lambda r: r.update(seed=-1)), "seed: Input should be greater than or equal to 0"),
     ("seed-too-large", variant(lambda r: r.update(seed=2**32)), "seed: Input should be less than or equal to 4294967295"),
-    ("strands-too-many", variant(setitem("fibre", "strands", 20)), "fibre.strands"),
+    ("strands-too-many", variant(setitem("fibre", "strands", 62)), "fibre.strands: Input should be less than or equal to 61"),
     ("record-points-too-many", variant(setitem("solver", "record_points", 100_001)), "solver.record_points"),
     ("min-steps-too-many", variant(setitem("solver", "min_steps", 2_000_000_001)), "solver.min_steps: Input should be less"),
     ("max-steps-past-int32", variant(setitem("solver", "max_steps", 2**31)), "solver.max_steps: Input should be less"),

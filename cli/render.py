@@ -187,10 +187,9 @@ def wrote(folder, what: str) -> None:
 def run(outcome) -> None:
     """``fibre run``: the result and the files written."""
     console.print(result_table(outcome.result))
-    figures = [f for f in outcome.files if f.startswith("curve.") and f != "curve.csv"]
-    named = ["result.json", "curve.csv", "scenario.resolved.yaml", *figures, "vtk/balls.pvd", "vtk/bonds.pvd",
-             "dump.lammpstrj"]
-    wrote(outcome.folder, f" ({', '.join(f for f in named if f in outcome.files)})")
+    from taichi_fibre.commands import run_named
+
+    wrote(outcome.folder, f" ({', '.join(run_named(outcome.files))})")
 
 
 def calibration(outcome) -> None:

@@ -116,24 +116,25 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         if frames:
             chunk = min(frames.values())
         with _progress(display, 1, scn.name) as update:
-            last_frame = {}
+            last_frame = {}  # per series ("vtk", "dump"): the step of its last frame
 
-            def due(every, batch):
-                """A frame each time the step passes a multiple of ``every`` (a paused test's launches end
-                off the multiples), at a pause, and the last one."""
-                step = int(batch.steps[0])
-                before = last_frame.get(every, -1)
+            def due(name, batch):
+                """A frame of series ``name`` each time the step passes a multiple of its interval (a paused
+                test's launches end off the multiples), at a pause, and the last one. Kept per series, not
+                per interval: two series at the same interval each get every frame."""
+                every, step = frames[name], int(batch.steps[0])
+                before = last_frame.get(name, -1)
                 if step == before:
                     return False
                 if step // every > before // every or not batch.running[0]:
-                    last_frame[every] = step
+                    last_frame[name] = step
                     return True
                 return False
 
             def on_chunk(batch):
-                if series is not None and due(frames["vtk"], batch):
+                if series is not None and due("vtk", batch):
                     series.snapshot(batch)
-                if trajectory is not None and due(frames["dump"], batch):
+                if trajectory is not None and due("dump", batch):
                     trajectory.snapshot(batch)
                 if checkpoint_every and batch.running.any():
                     folder.keep(output.CHECKPOINT, output.checkpoint_bytes(batch))
@@ -678,6 +679,19 @@ def _quantity(option: str, value, kind: str, example: str) -> float:
     if not (math.isfinite(si) and si > 0):
         raise FibreError(f"{option}: must be positive, got {value!r}")
     return si
+
+
+# What the "wrote" line of ``fibre run`` names, in this order (the figures after the scenario), where written.
+RUN_NAMED = ("result.json", "curve.csv", "scenario.resolved.yaml", "vtk/balls.pvd", "vtk/bonds.pvd",
+             "vtk/contacts.pvd", DUMP_FILE, "dump.contacts.lammpstrj")
+
+
+def run_named(files: Sequence[str]) -> list[str]:
+    """The files of a ``fibre run`` folder (``Outcome.files``) its "wrote" line names: the results,
+    the curve figures, the ParaView series (balls, bonds, contacts) and the dumps (balls, contacts)."""
+    figures = [f for f in files if f.startswith("curve.") and f != "curve.csv"]
+    named = [*RUN_NAMED[:3], *figures, *RUN_NAMED[3:]]
+    return [f for f in named if f in files]
 
 
 def _check_time(plans, max_time, source: str, threads: int | None, copies: int = 1) -> None:

@@ -69,12 +69,14 @@ def memory_limit_bytes() -> int:
 
 
 def check_size(scn: Scenario, source: str) -> int:
-    """Refuse, before allocating anything, a fibre that cannot fit in memory."""
+    """Refuse, before allocating anything, a specimen that cannot fit in memory; its balls (all of
+    them: a kind may add some to the scenario's fibre, as the crossing's second fibre)."""
     n = ball_count(scn.fibre.length, scn.fibre.diameter) * scn.fibre.strands
     if scn.fibre.twist is not None:  # a yarn's strands are helices, longer than the yarn
         from .yarn import ball_total
 
         n = ball_total(scn)
+    n = kinds.get(scn.test.kind).specimen_balls(n)
     need = n * BYTES_PER_BALL
     limit = memory_limit_bytes()
     if n > 2**31 - 1 or need > limit:
@@ -213,8 +215,11 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
                         last=spec.n_balls - 1)
     loading = kinds.get(scn.test.kind).load(setup)
     kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
+    # every ball the engine will advance: the specimen after its kind's loads (which may add balls), or,
+    # planned from a section, the whole fibre's balls as the kind's specimen holds them
+    balls = spec.n_balls if build else kinds.get(scn.test.kind).specimen_balls(n * k)
     plan = Plan(
-        kind=scn.test.kind, n_balls=spec.n_balls if build else n * k, strands=k, length_m=scn.fibre.length,
+        kind=scn.test.kind, n_balls=balls, strands=k, length_m=scn.fibre.length,
         gauge_length_m=gauge, diameter_m=d,
         ball_mass_kg=float(spec.mass[0]), bond_kn_bar_Pa_per_m=kn_bar, bond_ks_bar_Pa_per_m=ks_bar,
         bond_axial_stiffness_N_per_m=float(k_axial),
@@ -223,9 +228,9 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
         speedup=loading.speedup, expected_extension_m=loading.expected_extension,
         expected_steps=int(loading.expected_steps), record_every=int(loading.record_every),
         max_steps=int(loading.max_steps),
-        ball_steps=int(n * k) * int(loading.expected_steps),
-        estimated_wall_time_s=int(n * k) * int(loading.expected_steps) / BALL_STEPS_PER_SECOND,
-        derived_from_section=not build and spec.n_balls != n * k,
+        ball_steps=int(balls) * int(loading.expected_steps),
+        estimated_wall_time_s=int(balls) * int(loading.expected_steps) / BALL_STEPS_PER_SECOND,
+        derived_from_section=not build and spec.n_balls != balls,
     )
     if refuse:
         refuse_unfinishable(plan, scn, source)

@@ -82,6 +82,12 @@ class TestKind:
     plots_curve: ClassVar[bool] = False   # a load-extension curve worth a figure (curve.png)
     paced: ClassVar[bool] = False         # loaded at a pace (a speed-up) that ``slower`` can halve
 
+    def specimen_balls(self, fibre_balls: int) -> int:
+        """The balls this kind's specimen has for a scenario fibre of ``fibre_balls`` balls (a kind
+        whose ``load`` adds balls, as the crossing's second fibre, says so here): what the plan
+        counts, its memory check and its work estimate."""
+        return fibre_balls
+
     def check(self, test) -> None:
         """Raise ValueError when the test: block is incomplete or inconsistent for this kind."""
 

@@ -72,6 +72,10 @@ class Crossing(TestKind):
                   "friction_coefficient", "theory_friction_coefficient", "crossing_contacts")
 
     # ---- scenario checks ----------------------------------------------
+    def specimen_balls(self, fibre_balls: int) -> int:
+        """Fibre A and fibre B, of the same balls (``load`` appends B)."""
+        return 2 * fibre_balls
+
     def check(self, test) -> None:
         lo, hi = ANGLE_RANGE_DEG
         angle = test.crossing_angle_deg
@@ -95,7 +99,7 @@ class Crossing(TestKind):
             raise ScenarioError(source, "fibre.strands", "a crossing test is of two single-strand fibres")
         if scn.fibre.crimp is not None:
             raise ScenarioError(source, "fibre.crimp", "a crossing test lays two straight fibres; remove the crimp")
-        if plan.n_balls < 3:
+        if plan.n_balls // 2 < 3:  # the plan counts both fibres
             raise ScenarioError(source, "fibre.length", "a crossing test needs fibres of at least three balls")
         kn, _, _ = pair_stiffness(scn, d / 2.0)
         if scn.test.normal_load / kn > 0.05 * d:

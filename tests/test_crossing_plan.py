@@ -1,0 +1,48 @@
+"""The crossing kind's plan counts both fibres: its balls, its work, its wall time and its memory."""
+import pytest
+
+from conftest import scenario
+from taichi_fibre import loading, specimen
+from taichi_fibre.errors import ScenarioError
+
+
+def crossing(length="3 mm"):
+    return scenario(fibre={"length": length}, ball={"friction": 0.5},
+                    test={"kind": "crossing", "crossing_angle_deg": 60.0, "normal_load": "2e-5 N"})
+
+
+def test_the_plan_counts_fibre_b():
+    scn = crossing()
+    n = specimen.ball_count(scn.fibre.length, scn.fibre.diameter)
+    spec, _, plan = loading.prepare(scn)
+    assert spec.n_balls == 2 * n == plan.n_balls
+    assert plan.ball_steps == 2 * n * plan.expected_steps
+    assert plan.estimated_wall_time_s == pytest.approx(plan.ball_steps / loading.BALL_STEPS_PER_SECOND, rel=1e-12)
+    assert loading.check_size(scn, "<test>") == 2 * n
+
+
+def test_a_plan_derived_without_laying_out_counts_both_fibres_too():
+    """``fibre show`` past SECTION_ABOVE_BALLS derives the plan from a section: the same balls, and the
+    work counted on them (its steps come from the section's fibre B, lighter than the whole one)."""
+    scn = crossing()
+    built = loading.prepare(scn)[2]
+    derived = loading.prepare(scn, build=False)[2]
+    assert derived.n_balls == built.n_balls
+    assert derived.derived_from_section and derived.ball_steps == derived.n_balls * derived.expected_steps
+
+
+def test_the_memory_check_counts_fibre_b(monkeypatch):
+    """A crossing whose fibre A alone would fit but A and B together do not is refused."""
+    scn = crossing()
+    n = specimen.ball_count(scn.fibre.length, scn.fibre.diameter)
+    monkeypatch.setattr(loading, "memory_limit_bytes", lambda: int(1.5 * n * loading.BYTES_PER_BALL))
+    with pytest.raises(ScenarioError, match=f"fibre.length: {2 * n} balls would need"):
+        loading.prepare(scn)
+    tensile = scenario(fibre={"length": "3 mm"})
+    loading.prepare(tensile)  # the same fibre alone fits
+
+
+def test_fibres_of_two_balls_are_refused():
+    scn = crossing(length="0.5 mm")  # floor(0.5 / 0.34) + 1 = 2 balls a fibre
+    with pytest.raises(ScenarioError, match="fibre.length: a crossing test needs fibres of at least three balls"):
+        loading.prepare(scn)

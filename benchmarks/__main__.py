@@ -20,9 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).with_name("results") / "latest.json"
 
 
-def throughput(fibres: int, threads: int, ball_steps: float, minimal: bool = False) -> dict:
+def throughput(fibres: int, threads: int, ball_steps: float, minimal: bool = False, scenario: Path | None = None) -> dict:
     cmd = [sys.executable, "-m", "benchmarks.engine_throughput", "--fibres", str(fibres), "--threads",
-           str(threads), "--ball-steps", str(ball_steps)] + (["--minimal"] if minimal else [])
+           str(threads), "--ball-steps", str(ball_steps)] + (["--minimal"] if minimal else []) \
+        + (["--scenario", str(scenario)] if scenario else [])
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -42,9 +43,26 @@ def fibre_run_wall(scenario: Path, cache_dir: str) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run of the harness)")
+    ap.add_argument("--yarn", type=int, metavar="ROUNDS", default=0,
+                    help="only the yarn against LAMMPS, ROUNDS rounds taking turns (prints; writes results/yarn.json)")
     args = ap.parse_args()
     scale = 0.1 if args.quick else 1.0
     cores = os.cpu_count() or 1
+    if args.yarn:
+        from rich.console import Console
+
+        from . import lammps
+
+        notes: list = []
+        rows = yarn_rows(scale, cores, lammps.find_lmp(), notes, repeats=args.yarn)
+        path = OUT.with_name("yarn.json")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"machine": {"cores": cores}, "yarn": rows, "notes": notes}, indent=2) + "\n")
+        Console().print(yarn_table(rows))
+        for n in notes:
+            print(f"note: {n}")
+        print(f"\nwrote {path.relative_to(ROOT)}")
+        return
 
     from taichi_fibre.engine import runtime
 
@@ -95,6 +113,9 @@ def main() -> None:
             except Exception as exc:  # report, do not hide
                 report["notes"].append(f"LAMMPS {side * side} fibres on {ranks} ranks failed: {exc}")
 
+    # 2b. the 7-strand twisted yarn held by friction (contacts on), against LAMMPS on the same balls and bonds
+    report["yarn"] = yarn_rows(scale, cores, lmp, report["notes"])
+
     # 4. time to an answer
     closed = plan.gauge_length_m * scn.bond.tensile_strength / scn.bond.modulus
     run_batch([scn])  # warm the kernels
@@ -139,6 +160,56 @@ def main() -> None:
     OUT.write_text(json.dumps(report, indent=2) + "\n")
     print_table(report)
     print(f"\nwrote {OUT.relative_to(ROOT)}")
+
+
+YARN = ROOT / "benchmarks" / "yarn_7_friction.yaml"
+
+
+def yarn_rows(scale: float, cores: int, lmp: str | None, notes: list, repeats: int = 1) -> list[dict]:
+    """The 7-strand yarn held by friction (contacts on): taichi-fibre on 1 thread and all cores, LAMMPS
+    (benchmarks/yarn_bpm.lmp on the same balls, bonds and start, written from our specimen) on 1 and 2
+    ranks, the same steps; ``repeats`` rounds, the codes taking turns (a shared machine drifts)."""
+    import numpy as np
+
+    from taichi_fibre.runner import prepare_all
+    from taichi_fibre.scenario import load_scenario
+
+    from . import lammps
+
+    scn = load_scenario(YARN)
+    yp = prepare_all([scn])[0]
+    for name in ("tensile_strength", "shear_strength"):  # unbreakable, as engine_throughput makes them
+        yp.specimen.bond_prop[name][:] = np.inf
+    rows = []
+    for _ in range(repeats):
+        for n in (1, 2):
+            ours = dict(throughput(1, cores if n == 2 else 1, 2e7 * scale, scenario=YARN), code="taichi-fibre")
+            rows.append(ours)
+            if lmp is None:
+                continue
+            try:  # the same steps as timed in ours
+                rows.append(dict(lammps.run_yarn(yp.specimen, scn, yp.plan.timestep_s, ours["steps"], n, lmp=lmp),
+                                 code="LAMMPS"))
+            except Exception as exc:  # report, do not hide
+                notes.append(f"LAMMPS yarn on {n} ranks failed: {exc}")
+    return rows
+
+
+def yarn_table(rows: list[dict]):
+    from rich.table import Table
+
+    ty = Table(title="7-strand twisted yarn held by friction, contacts on (benchmarks/yarn_7_friction.yaml)")
+    for col in ("code", "threads/ranks", "balls", "steps", "contacts at the end", "M ball-steps/s",
+                "M ball-steps per CPU-s"):
+        ty.add_column(col, justify="right")
+    for e in rows:
+        contacts = e.get("contacts_unbonded", e.get("contacts"))
+        per_cpu = e.get("ball_steps_per_cpu_s")
+        ty.add_row(e["code"] if e["code"] == "LAMMPS" else f"taichi-fibre ({e.get('backend', 'jit')})",
+                   str(e.get("threads", e.get("ranks"))), str(e.get("balls", e.get("atoms"))), str(e["steps"]),
+                   "-" if contacts is None else f"{contacts:g}", f"{e['ball_steps_per_s'] / 1e6:.3f}",
+                   "-" if per_cpu is None else f"{per_cpu / 1e6:.3f}")
+    return ty
 
 
 def targets(report: dict) -> list[dict]:
@@ -197,6 +268,7 @@ def print_table(report: dict) -> None:
     for e in report["lammps"]:
         t.add_row("LAMMPS BPM", str(e["fibres"]), str(e["ranks"]), f"{e['ball_steps_per_s'] / 1e6:.2f}")
     c.print(t)
+    c.print(yarn_table(report.get("yarn", [])))
     a = report["time_to_answer"]
     t2 = Table(title="time to an answer: one unretted test to the closed-form elongation")
     for col in ("run", "steps", "error (%)", "wall (s)"):

@@ -14,15 +14,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def full_model_batch(n_fibres: int):
-    """The unretted fibre, n_fibres copies, bonds made unbreakable so every fibre runs all steps."""
+UNRETTED = ROOT / "scenarios" / "unretted.yaml"
+YARN = ROOT / "benchmarks" / "yarn_7_friction.yaml"
+
+
+def full_model_batch(n_fibres: int, scenario: Path = UNRETTED):
+    """The unretted fibre (or ``scenario``'s specimen, e.g. the 7-strand yarn), n_fibres copies,
+    bonds made unbreakable so every fibre runs all steps."""
     import dataclasses
 
     from taichi_fibre.engine.state import Batch
     from taichi_fibre.runner import prepare_all
     from taichi_fibre.scenario import load_scenario
 
-    scn = load_scenario(ROOT / "scenarios" / "unretted.yaml")
+    scn = load_scenario(scenario)
     p = prepare_all([scn])[0]
     for name in ("tensile_strength", "shear_strength"):
         p.specimen.bond_prop[name][:] = np.inf
@@ -61,6 +66,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--ball-steps", type=float, default=2e7)
     ap.add_argument("--minimal", action="store_true")
+    ap.add_argument("--scenario", type=Path, default=UNRETTED, help="the specimen (default the unretted fibre)")
     args = ap.parse_args()
 
     import os
@@ -74,7 +80,7 @@ def main() -> None:
         rt = runtime.init(threads=args.threads, backend="jit")
     else:
         rt = runtime.init()
-    b, n_balls = full_model_batch(args.fibres)
+    b, n_balls = full_model_batch(args.fibres, args.scenario)
     steps = max(50, int(args.ball_steps / (args.fibres * n_balls)))
     if args.minimal:
         kernel = minimal_kernel()
@@ -88,12 +94,22 @@ def main() -> None:
         wall = time.perf_counter() - t0
     else:
         b.advance(10)
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         b.advance(steps)
         wall = time.perf_counter() - t0
-    print(json.dumps({"fibres": args.fibres, "threads": args.threads, "steps": steps, "balls": n_balls,
-                      "wall_s": wall, "ball_steps_per_s": args.fibres * n_balls * steps / wall,
-                      "model": "minimal" if args.minimal else "full", "backend": rt.backend}))
+        cpu = time.process_time() - c0
+    out = {"fibres": args.fibres, "threads": args.threads, "steps": steps, "balls": n_balls,
+           "wall_s": wall, "ball_steps_per_s": args.fibres * n_balls * steps / wall,
+           "model": "minimal" if args.minimal else "full", "backend": rt.backend}
+    if args.scenario != UNRETTED:
+        out["scenario"] = args.scenario.name
+    if not args.minimal:  # the CPU seconds of the process over the timed steps (a shared machine's wall
+        # time counts the waits for a core); the pairs touching at the end, not bonded (the yarn's strand on strand)
+        out["cpu_s"] = cpu
+        out["ball_steps_per_cpu_s"] = args.fibres * n_balls * steps / cpu
+        touching = b.contacts(0)
+        out["contacts_unbonded"] = int((~touching.bonded).sum())
+    print(json.dumps(out))
 
 
 if __name__ == "__main__":

@@ -106,7 +106,7 @@ def write_yarn(spec, scn, folder: Path) -> dict[str, str]:
     return {"DATA": str(folder / "yarn.data"), "COEFFS": str(folder / "coeffs.lmp"), "K": str(k), "N": str(n),
             "LO": str(n - k + 1), "KC": repr(float(pc["kn"][0])), "KT": repr(float(pc["ks"][0])),
             "MU": repr(float(pc["friction"][0])), "DAMP": repr(scn.solver.damping),
-            "SKIN": repr(0.1 * 2 * float(spec.radius.max()))}
+            "SKIN": repr(0.1 * 2 * float(spec.radius.max())), "CUT": repr(3.0 * 2 * float(spec.radius.max()))}
 
 
 def run_yarn(spec, scn, dt: float, steps: int, ranks: int = 1, lmp: str | None = None) -> dict:

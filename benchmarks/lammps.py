@@ -41,27 +41,39 @@ def deck_variables(scn, plan, n_side: int, velocity: float, steps: int, halt: bo
 def run(scn, plan, n_side: int = 1, ranks: int = 1, velocity: float = 1.0, steps: int = 100_000,
         halt: bool = True, lmp: str | None = None) -> dict:
     """Run the deck; return loop time, steps, atoms, extension at the end and ball-steps per second."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out, res = _run_deck(DECK, deck_variables(scn, plan, n_side, velocity, steps, halt), ranks, lmp, tmp,
+                             r"RESULT steps (\d+) extension ([0-9.eE+-]+)")
+    return {**out, "fibres": n_side * n_side, "extension_m": float(res[2])}
+
+
+def _run_deck(deck: Path, variables: dict[str, str], ranks: int, lmp: str | None, cwd: str, result: str):
+    """Run ``deck`` with ``variables`` on ``ranks`` ranks in ``cwd``: (loop time, ranks, steps, atoms,
+    ball-steps per second and, where LAMMPS says its CPU use, CPU seconds; the match of ``result``)."""
     lmp = lmp or find_lmp()
     if lmp is None:
         raise FileNotFoundError("LAMMPS (lmp) not found; install the bench extra: pip install -e '.[bench]'")
-    cmd = [lmp, "-in", str(DECK), "-log", "none"]
-    for k, v in deck_variables(scn, plan, n_side, velocity, steps, halt).items():
+    cmd = [lmp, "-in", str(deck), "-log", "none"]
+    for k, v in variables.items():
         cmd += ["-var", k, v]
     if ranks > 1:
         mpirun = str(Path(lmp).with_name("mpirun")) if Path(lmp).with_name("mpirun").exists() else "mpirun"
         cmd = [mpirun, "-np", str(ranks)] + cmd
-    with tempfile.TemporaryDirectory() as tmp:
-        out = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=900)
-    text = out.stdout + out.stderr
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=900)
+    text = proc.stdout + proc.stderr
     loop = re.search(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", text)
-    res = re.search(r"RESULT steps (\d+) extension ([0-9.eE+-]+)", text)
-    if out.returncode != 0 or loop is None or res is None:
-        tail = "\n".join(text.splitlines()[-5:])
-        raise RuntimeError(f"LAMMPS failed (exit {out.returncode}):\n{tail}")
+    res = re.search(result, text)
+    if proc.returncode != 0 or loop is None or res is None:
+        tail = "\n".join(text.splitlines()[-8:])
+        raise RuntimeError(f"LAMMPS failed (exit {proc.returncode}):\n{tail}")
     wall, procs, n_steps, atoms = float(loop[1]), int(loop[2]), int(loop[3]), int(loop[4])
-    return {"loop_time_s": wall, "ranks": procs, "steps": n_steps, "atoms": atoms,
-            "fibres": n_side * n_side, "extension_m": float(res[2]),
-            "ball_steps_per_s": atoms * n_steps / wall}
+    out = {"loop_time_s": wall, "ranks": procs, "steps": n_steps, "atoms": atoms,
+           "ball_steps_per_s": atoms * n_steps / wall}
+    use = re.search(r"([0-9.]+)% CPU use with", text)  # LAMMPS's CPU time over its loop time, per rank
+    if use is not None and float(use[1]) > 0:
+        out["cpu_s"] = wall * float(use[1]) / 100.0 * procs
+        out["ball_steps_per_cpu_s"] = atoms * n_steps / out["cpu_s"]
+    return out, res
 
 
 YARN_DECK = Path(__file__).with_name("yarn_bpm.lmp")
@@ -112,30 +124,7 @@ def write_yarn(spec, scn, folder: Path) -> dict[str, str]:
 def run_yarn(spec, scn, dt: float, steps: int, ranks: int = 1, lmp: str | None = None) -> dict:
     """The yarn deck on ``spec`` for ``steps`` steps of ``dt``: loop time, atoms, ball-steps per
     second and the pairs in contact at the end (unbonded: special_bonds excludes bonded pairs)."""
-    lmp = lmp or find_lmp()
-    if lmp is None:
-        raise FileNotFoundError("LAMMPS (lmp) not found; install the bench extra: pip install -e '.[bench]'")
     with tempfile.TemporaryDirectory() as tmp:
-        variables = write_yarn(spec, scn, Path(tmp))
-        variables.update(DT=repr(dt), STEPS=str(steps))
-        cmd = [lmp, "-in", str(YARN_DECK), "-log", "none"]
-        for k, v in variables.items():
-            cmd += ["-var", k, v]
-        if ranks > 1:
-            mpirun = str(Path(lmp).with_name("mpirun")) if Path(lmp).with_name("mpirun").exists() else "mpirun"
-            cmd = [mpirun, "-np", str(ranks)] + cmd
-        out = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=900)
-    text = out.stdout + out.stderr
-    loop = re.search(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", text)
-    res = re.search(r"RESULT steps (\d+) contacts ([0-9.eE+-]+)", text)
-    if out.returncode != 0 or loop is None or res is None:
-        tail = "\n".join(text.splitlines()[-8:])
-        raise RuntimeError(f"LAMMPS failed (exit {out.returncode}):\n{tail}")
-    wall, procs, n_steps, atoms = float(loop[1]), int(loop[2]), int(loop[3]), int(loop[4])
-    out = {"loop_time_s": wall, "ranks": procs, "steps": n_steps, "atoms": atoms, "contacts": float(res[2]),
-           "ball_steps_per_s": atoms * n_steps / wall}
-    use = re.search(r"([0-9.]+)% CPU use with", text)  # LAMMPS's CPU time over its loop time, per rank
-    if use is not None and float(use[1]) > 0:
-        out["cpu_s"] = wall * float(use[1]) / 100.0 * procs
-        out["ball_steps_per_cpu_s"] = atoms * n_steps / out["cpu_s"]
-    return out
+        variables = {**write_yarn(spec, scn, Path(tmp)), "DT": repr(dt), "STEPS": str(steps)}
+        out, res = _run_deck(YARN_DECK, variables, ranks, lmp, tmp, r"RESULT steps (\d+) contacts ([0-9.eE+-]+)")
+    return {**out, "contacts": float(res[2])}

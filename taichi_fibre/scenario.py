@@ -101,7 +101,7 @@ class Fibre(_Strict):
     density: Density = Field(1480.0, gt=0, description="fibre particle density [kg/m^3]")
     direction: tuple[Number, Number, Number] = Field((1.0, 0.0, 0.0), description="fibre axis in space")
     crimp: Crimp | None = None
-    strands: Integer = Field(1, ge=1, le=19, description="parallel strands of a technical fibre (bundle)")
+    strands: Integer = Field(1, ge=1, le=61, description="parallel strands of a technical fibre (bundle)")
     packing: Literal["clear", "compact"] = Field(
         "clear", description="a twisted yarn's rings: 'clear' (where the strands' helices clear each other) or "
                              "'compact' (each ring on the one inside; README, Twisted yarns)")

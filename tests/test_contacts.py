@@ -346,3 +346,15 @@ def test_a_checkpoint_of_a_batch_whose_lists_grew_restores_into_a_fresh_batch():
     b.advance(40)
     np.testing.assert_array_equal(a.pos, b.pos)
     assert sorted(map(tuple, a.contact_list(0).tolist())) == sorted(map(tuple, b.contact_list(0).tolist()))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 120), spread=st.floats(0.5, 20.0), reach=st.floats(0.1, 3.0))
+def test_the_set_up_neighbour_search_finds_every_close_pair(seed, n, spread, reach):
+    """engine.state.pairs_within (the plan's neighbour search, NumPy only) against all pairs."""
+    from taichi_fibre.engine.state import pairs_within
+
+    pos = np.random.default_rng(seed).uniform(-spread, spread, size=(n, 3))
+    found = {tuple(p) for p in pairs_within(pos, reach).tolist()}
+    brute = {(i, j) for i in range(n) for j in range(i + 1, n) if np.sum((pos[j] - pos[i]) ** 2) < reach * reach}
+    assert found == brute

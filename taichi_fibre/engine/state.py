@@ -128,14 +128,38 @@ def pair_contacts(prop: dict[str, np.ndarray], radius: np.ndarray, pairs: np.nda
             "friction": np.minimum(prop["friction"][a], prop["friction"][b]), "reach": radius[a] + radius[b]}
 
 
+def pairs_within(pos: np.ndarray, reach: float) -> np.ndarray:
+    """(p, 2) every ball pair (a < b) whose centres are closer than ``reach``: balls sorted into
+    cubic cells of side ``reach``, each ball against the 27 cells around its own (NumPy only,
+    which is cheap to import: this runs in every plan)."""
+    n = len(pos)
+    if n < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    cell = np.floor((pos - pos.min(axis=0)) / reach).astype(np.int64) + 1  # a margin of one cell
+    dims = cell.max(axis=0) + 2
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    found = []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):
+                near = key + (dx * dims[1] + dy) * dims[2] + dz
+                lo = np.searchsorted(sorted_key, near, "left")
+                count = np.searchsorted(sorted_key, near, "right") - lo
+                a = np.repeat(np.arange(n), count)
+                within = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+                b = order[np.repeat(lo, count) + within]
+                keep = a < b
+                found.append(np.stack([a[keep], b[keep]], axis=1))
+    pairs = np.concatenate(found)
+    d2 = ((pos[pairs[:, 1]] - pos[pairs[:, 0]]) ** 2).sum(axis=1)
+    return pairs[d2 < reach * reach]
+
+
 def near_pairs(pos: np.ndarray, radius: np.ndarray, bonds: np.ndarray, factor: float) -> np.ndarray:
     """(p, 2) the unbonded ball pairs (a < b) whose centres are within ``factor`` (ra + rb), in order."""
-    from scipy.spatial import cKDTree
-
-    if len(pos) < 2:
-        return np.zeros((0, 2), dtype=np.int64)
-    pairs = cKDTree(pos).query_pairs(2.0 * factor * float(np.max(radius)), output_type="ndarray").astype(np.int64)
-    pairs = np.sort(pairs, axis=1)
+    pairs = pairs_within(pos, 2.0 * factor * float(np.max(radius)))
     dist = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
     pairs = pairs[dist <= factor * (radius[pairs[:, 0]] + radius[pairs[:, 1]])]
     if len(bonds):

@@ -17,7 +17,6 @@ def main() -> None:
     try:
         code = _run(sys.argv[1:])
         _wait_for_preload()  # here, where Ctrl-C is still caught, not at interpreter exit
-        _stop_painter()
     except KeyboardInterrupt as exc:
         import signal
 
@@ -114,17 +113,8 @@ def _wait_for_preload() -> None:
         commands.wait_for_preload()
 
 
-def _stop_painter() -> None:
-    """End a figure painter the command did not use (a refusal before any figure, say)."""
-    if "taichi_fibre.plots" in sys.modules:  # else none was started
-        from taichi_fibre import plots
-
-        plots.stop_painter()
-
-
 def _preload(args: list[str]) -> None:
-    """Load the AOT kernels in the background while Typer, rich and the input are read, and
-    for ``fibre run`` start the painter of its curve.png (``plots.start_painter``).
+    """Load the AOT kernels in the background while Typer, rich and the input are read.
 
     Only for an engine command on the CPU with all cores (what ``runtime.init``
     will then ask for); anything else loads nothing here. The module is
@@ -135,13 +125,7 @@ def _preload(args: list[str]) -> None:
     names = [a.split("=")[0] for a in args]
     # the words, less the value of ``fibre --plot-format FORMAT`` (the one option before the command)
     words = [a for i, a in enumerate(args) if not a.startswith("-") and (i == 0 or args[i - 1] != "--plot-format")]
-    if not words or words[0] not in ENGINE_COMMANDS or {"--help", "-h"} & set(names):
-        return
-    if words[0] == "run" and "--no-plot" not in names:  # its curve.png, drawn on another core
-        from taichi_fibre import plots
-
-        plots.start_painter()
-    if "--threads" in names:
+    if not words or words[0] not in ENGINE_COMMANDS or {"--help", "-h", "--threads"} & set(names):
         return
     if "--arch" in names:
         k = names.index("--arch")

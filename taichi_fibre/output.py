@@ -243,4 +243,4 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
     if plot and kinds.get(result.kind).plots_curve:
         from . import plots
 
-        plots.paint("curve_figure", out / "curve.png", result, measured=measured)
+        plots.save(plots.curve_figure(result, measured=measured), out / "curve.png")

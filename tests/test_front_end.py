@@ -113,16 +113,17 @@ def test_each_command_calls_one_use_case_of_the_library():
         assert set(_library_calls(fn, imported)) <= allowed, fn.name
 
 
-@pytest.mark.parametrize("args, painted", [
-    (["run", "s.yaml"], True), (["--plot-format", "svg", "run", "s.yaml"], True),
-    (["run", "s.yaml", "--no-plot"], False), (["show", "s.yaml"], False), (["run", "--help"], False)])
-def test_the_painter_starts_for_fibre_run_only(monkeypatch, args, painted):
-    """``fibre run`` (whatever global option comes first) starts the figure painter; others do not."""
+
+@pytest.mark.parametrize("args, preloaded", [
+    (["run", "s.yaml"], True), (["--plot-format", "svg", "run", "s.yaml"], True), (["show", "s.yaml"], False),
+    (["run", "--help"], False), (["run", "s.yaml", "--threads", "1"], False), (["run", "s.yaml", "--arch", "cuda"], False)])
+def test_the_kernels_preload_for_engine_commands_only(monkeypatch, args, preloaded):
+    """An engine command on the CPU with all cores (whatever global option comes first) starts
+    loading the kernels before Typer is imported; others load nothing."""
     import taichi_fibre_cli as cli_main
-    from taichi_fibre import commands, plots
+    from taichi_fibre import commands
 
     started = []
-    monkeypatch.setattr(plots, "start_painter", lambda: started.append(True))
-    monkeypatch.setattr(commands, "preload_kernels", lambda: None)
+    monkeypatch.setattr(commands, "preload_kernels", lambda: started.append(True))
     cli_main._preload(args)
-    assert bool(started) == painted
+    assert bool(started) == preloaded

@@ -213,7 +213,10 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
                         area=specimen.fibre_area(d, k), timestep=dt, critical_timestep=dt_crit,
                         transit=slowest_transit(scn, spec, n, k_axial), tdir=perpendicular(spec.axis),
                         last=spec.n_balls - 1)
-    loading = kinds.get(scn.test.kind).load(setup)
+    try:
+        loading = kinds.get(scn.test.kind).load(setup)
+    except ValueError as exc:  # a kind that finds its loads impossible says why, naming the field
+        raise ScenarioError(source, None, str(exc)) from None
     kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
     # every ball the engine will advance: the specimen after its kind's loads (which may add balls), or,
     # planned from a section, the whole fibre's balls as the kind's specimen holds them

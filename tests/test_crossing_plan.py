@@ -46,3 +46,19 @@ def test_fibres_of_two_balls_are_refused():
     scn = crossing(length="0.5 mm")  # floor(0.5 / 0.34) + 1 = 2 balls a fibre
     with pytest.raises(ScenarioError, match="fibre.length: a crossing test needs fibres of at least three balls"):
         loading.prepare(scn)
+
+
+@pytest.mark.parametrize("over, field, words", [
+    ({"ball": {"friction": 0.5, "stiffness_ratio": 0.001}}, None, "solver.timestep_safety: the time step"),
+    ({"test": {"slide_distance": "1e-9 m"}}, "test.slide_distance", "before it slides"),
+    ({"test": {"normal_load": "1e-12 N"}}, "test.normal_load", "too little for the balls' positions"),
+])
+def test_a_crossing_that_cannot_measure_friction_is_refused_in_one_line(over, field, words):
+    """A contact stiffer in shear than the time step allows, a slide shorter than B's elastic
+    travel before it slides (it would report a friction coefficient below mu) and a load too
+    small for the positions to resolve: refused before running, naming the field."""
+    test = {"kind": "crossing", "crossing_angle_deg": 60.0, "normal_load": "2e-5 N", **over.get("test", {})}
+    scn = scenario(fibre={"length": "3 mm"}, ball=over.get("ball", {"friction": 0.5}), test=test)
+    with pytest.raises(ScenarioError) as err:
+        loading.prepare(scn, "x.yaml")
+    assert err.value.field == field and words in str(err.value) and str(err.value).startswith("x.yaml: ")

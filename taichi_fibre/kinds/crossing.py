@@ -42,6 +42,8 @@ PULL_OVER_FRICTION = 2.0         # the pull rises to this many times the frictio
 MIN_PULL = 0.1                   # ... and to at least this fraction of N (a frictionless pair)
 SLIDE_TIME_FACTOR = 10           # the step cap: this many times the expected steps
 RECORDS = 400                    # curve records over the expected steps
+MIN_SLIDE_STICKS = 3.0           # a slide must be at least this many stick displacements, or B never slides
+MIN_STICK_OF_LENGTH = 1e-12      # the stick displacement must be at least this fraction of the fibre length
 DEFAULT_SLIDE_STICKS = 20.0      # test.slide_distance's default: this many times the stick displacement mu N / ks
 MAX_DROP = 0.01                  # a slide s lowers B over A's round ball by s^2 / (4 R): at most this part of the overlap
 
@@ -108,6 +110,18 @@ class Crossing(TestKind):
                                 f"diameters into each other (kn {kn:.3g} N/m); a linear contact is for overlaps "
                                 "up to 0.05 D")
         overlap = scn.test.normal_load / kn
+        _, ks, mu = pair_stiffness(scn, d / 2.0)
+        stick = max(mu, MIN_PULL) * float(scn.test.normal_load) / ks  # B's elastic travel before it slides
+        if stick < MIN_STICK_OF_LENGTH * scn.fibre.length:
+            raise ScenarioError(source, "test.normal_load",
+                                f"{scn.test.normal_load:.3g} N moves B by {stick:.3g} m before it slides, too little "
+                                f"for the balls' positions to resolve (at least {MIN_STICK_OF_LENGTH:g} of "
+                                f"fibre.length); press harder")
+        if self.slide(scn, d) < MIN_SLIDE_STICKS * stick:
+            raise ScenarioError(source, "test.slide_distance",
+                                f"{self.slide(scn, d):.3g} m is less than {MIN_SLIDE_STICKS:g} times B's elastic "
+                                f"travel before it slides (mu N / ks = {stick:.3g} m): the test would end before "
+                                "B slides and report a friction coefficient below mu")
         longest = 2.0 * math.sqrt(MAX_DROP * overlap * d / 2.0)
         if self.slide(scn, d) > longest:
             raise ScenarioError(source, "test.slide_distance",
@@ -151,7 +165,10 @@ class Crossing(TestKind):
         pull = max(PULL_OVER_FRICTION * mu, MIN_PULL) * load
         spec.force_rate[last] = pull / (ramp_steps * dt) * axis
         if critical_timestep(spec) < dt:
-            raise ValueError(f"the time step {dt:.4g} s is above the critical step of the crossing specimen")
+            raise ValueError(f"solver.timestep_safety: the time step {dt:.4g} s is above the critical step "
+                             f"{critical_timestep(spec):.4g} s of the two fibres in contact (ball.stiffness_ratio "
+                             f"{scn.ball.stiffness_ratio:g} makes their contact's shear stiffness kn / ratio); lower "
+                             "solver.timestep_safety or raise ball.stiffness_ratio")
         slide = self.slide(scn, d)
         # after the pull passes mu N (half the ramp when it rises to twice that): sliding under the
         # excess pull, at most pull - mu N, on B's mass

@@ -266,6 +266,21 @@ def strand_extent(scn: Scenario, d: float) -> tuple[int, float]:
     return n, float(np.interp((n - 1) * d, arc, x))
 
 
+def frame(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The fibre's axis and two unit vectors across it (right-handed)."""
+    axis = unit(scn.fibre.direction)
+    t1 = perpendicular(axis)
+    return axis, t1, np.cross(axis, t1)
+
+
+def equal_balls(scn: Scenario, total: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(radius [m], mass [kg], moment of inertia [kg m^2]) of ``total`` solid balls of the fibre's
+    diameter and density."""
+    r = scn.fibre.diameter / 2.0
+    mass = np.full(total, scn.fibre.density * 4.0 / 3.0 * math.pi * r**3)
+    return np.full(total, r), mass, 0.4 * mass * r**2
+
+
 def build_chain(scn: Scenario) -> Specimen:
     """The paper's virtual fibre, and beyond: strands of equal balls, bonded neighbours.
 
@@ -291,12 +306,9 @@ def build_chain(scn: Scenario) -> Specimen:
         from .yarn import build_yarn
 
         return build_yarn(scn)
-    d = scn.fibre.diameter
+    d, k = scn.fibre.diameter, scn.fibre.strands
     r = d / 2.0
-    k = scn.fibre.strands
-    axis = unit(scn.fibre.direction)
-    t1 = perpendicular(axis)
-    t2 = np.cross(axis, t1)
+    axis, t1, t2 = frame(scn)
     line = axial_positions(scn, d)
     n = len(line)
     uv = strand_offsets(k, d)
@@ -304,9 +316,7 @@ def build_chain(scn: Scenario) -> Specimen:
     centre = np.outer(line[:, 0], axis) + np.outer(line[:, 1], t1)
     pos = (centre[:, None, :] + uv[None, :, 0, None] * t1 + uv[None, :, 1, None] * t2).reshape(n * k, 3)
     total = n * k
-    radius = np.full(total, r)
-    mass = np.full(total, scn.fibre.density * 4.0 / 3.0 * math.pi * r**3)
-    inertia = 0.4 * mass * r**2
+    radius, mass, inertia = equal_balls(scn, total)
 
     i = np.arange(n - 1)
     axial = np.concatenate([np.stack([idx(i, s), idx(i + 1, s)], axis=1) for s in range(k)])

@@ -326,14 +326,11 @@ def build_yarn(scn: Scenario) -> Specimen:
     from scipy.spatial import cKDTree
 
     from .scenario import Interface
-    from .specimen import Specimen, bond_properties, contact_properties, draw_strengths, perpendicular, unit
+    from .specimen import Specimen, bond_properties, contact_properties, draw_strengths, equal_balls, frame
 
-    d = scn.fibre.diameter
+    d, k = scn.fibre.diameter, scn.fibre.strands
     r = d / 2.0
-    k = scn.fibre.strands
-    axis = unit(scn.fibre.direction)
-    t1 = perpendicular(axis)
-    t2 = np.cross(axis, t1)
+    axis, t1, t2 = frame(scn)
     _, paths = strand_paths(scn)
     sizes = [len(p) for p in paths]
     start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
@@ -344,9 +341,7 @@ def build_yarn(scn: Scenario) -> Specimen:
     pos = (np.outer(local[order, 0], axis) + np.outer(local[order, 1], t1) + np.outer(local[order, 2], t2))
     strand = np.repeat(np.arange(k), sizes)[order]
     total = len(pos)
-    radius = np.full(total, r)
-    mass = np.full(total, scn.fibre.density * 4.0 / 3.0 * math.pi * r**3)
-    inertia = 0.4 * mass * r**2
+    radius, mass, inertia = equal_balls(scn, total)
 
     def bonded(pairs, spec_row):
         rest = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)

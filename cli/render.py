@@ -54,7 +54,7 @@ def plan_table(p, title: str) -> Table:
     from taichi_fibre.units import display
 
     rows = [
-        ("balls n = floor(l/D) + 1", p.n_balls),
+        ("balls (all strands and fibres; n = floor(l/D) + 1 per straight strand)", p.n_balls),
         ("gauge length (n-1)D [mm]", display(p.gauge_length_m, "length")),
         ("ball mass [kg]", p.ball_mass_kg),
         ("bond kn_bar [Pa/m]", p.bond_kn_bar_Pa_per_m),

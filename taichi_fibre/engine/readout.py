@@ -133,7 +133,8 @@ class Contacts:
 def contacts(batch, f: int) -> Contacts:
     """The pairs touching at the balls' positions now. The list the kernel keeps was built for the
     positions at the start of the last step; when the balls may since have closed a gap left out
-    of it, the unbonded pairs are found again here (a k-d tree), their shear history from the list."""
+    of it, the unbonded pairs are found again here (``state.near_pairs``), their shear history from
+    the list."""
     from .state import near_pairs
 
     b0 = int(batch.fi[f, L.FI_BALL0])
@@ -144,11 +145,14 @@ def contacts(batch, f: int) -> Contacts:
     if 2.0 * batch.ff[f, L.FF_TRAVEL] >= batch.ff[f, L.FF_CON_GAP]:
         bs = ball_slice(batch, f)
         found = near_pairs(batch.pos[bs], radius[bs], batch.bond_balls[ks] - b0, 1.0) + b0
-        listed = {pair: k for k, pair in enumerate(map(tuple, free.tolist()))}
+        n = np.int64(len(batch.pos))
+        listed, wanted = free[:, 0] * n + free[:, 1], found[:, 0] * n + found[:, 1]
+        order = np.argsort(listed)
+        at = order[np.minimum(np.searchsorted(listed[order], wanted), max(len(listed) - 1, 0))] if len(listed) \
+            else np.zeros(len(found), dtype=np.int64)
+        kept = (listed[at] == wanted) if len(listed) else np.zeros(len(found), dtype=bool)
         shear = np.zeros((len(found), 3))
-        for k, pair in enumerate(map(tuple, found.tolist())):
-            if pair in listed:
-                shear[k] = free_shear[listed[pair]]
+        shear[kept] = free_shear[at[kept]]
         free, free_shear = found, shear
     ctype, ct0, nct = batch.ball_ctype, batch.fi[f, L.FI_CT0], batch.fi[f, L.FI_NCT]
     free_rows = ct0 + ctype[free[:, 0]] * nct + ctype[free[:, 1]]

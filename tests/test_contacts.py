@@ -89,7 +89,6 @@ def test_broad_phase_finds_the_touching_pairs_brute_force_finds(seed, n, box):
             d = np.linalg.norm(p[local[:, 1]] - p[local[:, 0]], axis=1)
             listed = {tuple(x) for x in local[d < s.radius[local[:, 0]] + s.radius[local[:, 1]]].tolist()}
             assert listed == brute_force(p, s.radius, s.bonds)
-            assert int(batch.records(f)["contacts"][-1]) >= 0
 
 
 def test_contacts_readout_matches_brute_force_after_random_motion():
@@ -237,7 +236,12 @@ def test_crossing_fibres_press_with_the_load_and_slide_at_mu_n(angle):
     assert result.status == "done", result.status
     assert x["crossing_contacts"] == 1
     assert abs(x["normal_force_N"] - x["theory_normal_force_N"]) < 0.01 * x["theory_normal_force_N"]
-    assert abs(x["overlap_mm"] - x["theory_overlap_mm"]) < 0.01 * x["theory_overlap_mm"]
+    kn = 0.5 * 4.0 * (scn.fibre.diameter / 2.0) * scn.ball.modulus  # two equal balls' 4 R E_c in series
+    overlap_mm = 2e-5 / kn * 1e3
+    assert abs(x["theory_overlap_mm"] - overlap_mm) < 1e-12 * overlap_mm
+    assert abs(x["overlap_mm"] - overlap_mm) < 0.01 * overlap_mm
+    # the stored shear over the normal force: mu once it slips (the force balance of sliding is
+    # test_a_fibre_sliding_on_another_resists_with_mu_n's)
     assert abs(x["friction_coefficient"] - 0.5) < 0.01 * 0.5
     assert x["friction_force_N"] > 0.0 and result.curve.contacts[-1] >= 1
 
@@ -271,9 +275,9 @@ def test_crossing_refuses_bad_input_in_one_line(tmp_path, test, field, words):
 
 
 def test_crossing_fields_belong_to_crossing_tests():
-    from taichi_fibre.errors import ScenarioError  # noqa: F401
+    from taichi_fibre.errors import ScenarioError
 
-    with pytest.raises(Exception, match="crossing_angle_deg belongs to crossing tests"):
+    with pytest.raises(ScenarioError, match="crossing_angle_deg belongs to crossing tests"):
         scenario(test={"crossing_angle_deg": 60.0})
 
 

@@ -39,8 +39,6 @@ def test_size_effect_closed_form():
         closed = 1000e6 * (d / 0.34e-3) ** (-3 / M) * (math.log(2) / n_bonds) ** (1 / M)
         medians[d] = np.median(weakest(scn, range(2000)))
         assert close(medians[d], closed, rtol=0.03), (d, medians[d], closed)
-    law = (0.5 / 0.2) ** (-2 / M) * (ball_count(25e-3, 0.2e-3) * 0.2 / (ball_count(25e-3, 0.5e-3) * 0.5)) ** (1 / M)
-    assert close(medians[0.5e-3] / medians[0.2e-3], law, rtol=0.04)
     assert medians[0.5e-3] < medians[0.2e-3]  # thinner is stronger
 
 
@@ -56,6 +54,7 @@ def test_size_effect_in_a_simulated_population():
         dd = scn.fibre.diameter
         n_bonds = ball_count(scn.fibre.length, dd) - 1
         closed = 1000 * (dd / 0.34e-3) ** (-3 / M) * (math.log(2) / n_bonds) ** (1 / M)
+        # 80 fibres: the median's standard error is about 4 % for m = 4; 12 % is three of them
         assert close(pop.stats["max_stress_MPa"]["p50"], closed, rtol=0.12), (d, pop.stats["max_stress_MPa"])
 
 

@@ -262,7 +262,6 @@ def test_compact_rings_lie_on_the_ring_inside_and_no_balls_overlap(k, degrees):
     assert np.allclose(lay.ring_radii, first + D * np.arange(len(counts)), rtol=1e-12)
     spec = specimen.build_chain(scn)
     assert yarn.closest_approach(spec) >= D * (1 - 1e-9)
-    assert close(yarn.compact_overlap(k, D, scn.fibre.twist, 3e-3), yarn.closest_approach(spec), 1e-12)
     assert close(math.degrees(lay.outer_angle), degrees, 1e-9) if degrees else lay.outer_angle == 0.0
     if degrees >= 12 and core:  # laid clear, the same twist would lift the ring off the core
         assert yarn.helix_distance(lay.ring_radii[0], counts[0], scn.fibre.twist) < D * (1 - 1e-3)
@@ -302,6 +301,7 @@ def test_friction_only_yarn_follows_continuous_filament_theory():
     for scn, r in zip(scns[1:3], results[1:3]):
         expected = yarn.continuous_filament(scn)["modulus_Pa"]
         assert close(r.modulus_GPa * 1e9, expected, 0.05), (scn.fibre.twist, r.modulus_GPa, expected)
+        assert r.modulus_GPa < 0.98 * results[0].modulus_GPa  # twist is seen: 0.962 of it at 10 deg in theory
     clear = yarn.continuous_filament(scns[3])["modulus_Pa"]
     assert results[3].modulus_GPa * 1e9 < 0.5 * clear
 

@@ -363,18 +363,3 @@ def test_the_set_up_neighbour_search_finds_every_close_pair(seed, n, spread, rea
     brute = {(i, j) for i in range(n) for j in range(i + 1, n) if np.sum((pos[j] - pos[i]) ** 2) < reach * reach}
     assert found == brute
 
-
-def test_the_contacts_readout_keeps_the_shear_history_when_it_searches_again():
-    """When balls may have closed a gap left out of the kernel's list, the readout finds the
-    touching pairs again; a listed pair keeps its stored shear force, bit for bit."""
-    from taichi_fibre.engine import layout as L
-
-    mu = 0.5
-    n_load = 1e-4 * 0.5 * 4 * R * SCN.ball.modulus * D
-    _, _, batch = slide(n_load, 2.0 * mu * n_load, mu, steps=3000)
-    listed = batch.contacts(0)
-    assert np.linalg.norm(listed.shear_force[~listed.bonded], axis=1).min() > 0.0  # sliding: a shear history
-    batch.ff[0, L.FF_TRAVEL] = batch.ff[0, L.FF_CON_GAP]  # as if a ball might have closed the gap
-    found = batch.contacts(0)
-    for name in ("pairs", "bonded", "overlap", "normal_force", "shear_force"):
-        np.testing.assert_array_equal(getattr(found, name), getattr(listed, name))

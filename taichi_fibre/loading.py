@@ -46,6 +46,7 @@ class Plan:
     ball_steps: int                 # balls x expected steps: the work of the test
     estimated_wall_time_s: float    # at BALL_STEPS_PER_SECOND on one thread
     derived_from_section: bool = False  # time step from a short section (fibre show of a long fibre)
+    stages: tuple = ()                  # a scheduled pull's (speed-up, expected steps) per stage; () at one speed
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -234,6 +235,7 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
         ball_steps=int(balls) * int(loading.expected_steps),
         estimated_wall_time_s=int(balls) * int(loading.expected_steps) / BALL_STEPS_PER_SECOND,
         derived_from_section=not build and spec.n_balls != balls,
+        stages=tuple(loading.stages),
     )
     if refuse:
         refuse_unfinishable(plan, scn, source)

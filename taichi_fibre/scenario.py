@@ -258,10 +258,16 @@ class Solver(_Strict):
     timestep: Union[Literal["auto"], Time] = Field("auto", description="'auto' or a step [s] below the critical one")
     speedup: Union[Literal["auto"], Number] = Field("auto", description="pull speed-up factor; 1 = the real speed")
     quasi_static_ratio: Number = Field(15.0, ge=1e-3, le=1e6, description="auto speed-up: test time in axial wave transit times")
-    min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the expected end")
+    min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the expected end (a scheduled pull: a resolution at the break of at most 1/min_steps)")
     affine_start: bool = Field(True, description="start on the steady quasi-static velocity field (tensile: affine; "
                                                  "cantilever/torsion: the rate of the static response to the ramp)")
     force_speedup: bool = Field(False, description="run an explicit speed-up that leaves fewer than min_steps steps")
+    grip_schedule: bool = Field(True, description="tensile, one straight strand, auto speed-up: the grip runs fast to "
+                                                  "98 % of the expected travel to the break, then slow (break_resolution)")
+    break_resolution: Number = Field(1e-4, gt=0, le=0.01, description="scheduled pull: grip travel per step in the slow "
+                                                                      "stage, relative to the expected travel")
+    schedule_transits: Number = Field(2.0, ge=0.1, le=1e4, description="scheduled pull: the fast stage lasts this many "
+                                                                       "axial wave transits")
     record_points: Integer = Field(400, ge=10, le=100_000, description="curve points recorded per test")
     max_steps: Integer = Field(200_000_000, gt=0, le=MAX_STEPS, description="hard cap on steps per test")
     static_tolerance: Number = Field(1e-7, gt=0, lt=1, description="cantilever/torsion: relative change that counts as static")

@@ -52,6 +52,7 @@ class Loading:
     simulated_pull_velocity: float = 0.0  # the grip velocity simulated [m/s]
     speedup: float = 0.0
     expected_extension: float = 0.0       # the grip's travel to the expected end [m]
+    stages: tuple = ()                    # a scheduled pull's stages: ((speed-up, expected steps), ...)
 
 
 @dataclass

@@ -20,7 +20,7 @@ from ..engine.state import Control, Watch
 from ..quantities import Length
 from ..units import display
 from .base import Loading, Outcome, Setup, finite_or_none
-from .tensile import Tensile, affine_profile
+from .tensile import Tensile, static_start
 
 BRANCH_FIT = (0.2, 0.8)
 BRANCH_RECORDS = 50      # records at least over the shortest branch  # the part of a branch fitted for its slope, as fractions of the cycle's peak force
@@ -86,7 +86,7 @@ class Cyclic(Tensile):
             batch.set_watch(f, Watch("extension", above=True, level=ahead[0], then="pause") if ahead else None)
         batch.set_grip_velocity(f, v * axis)
         if scn.solver.affine_start:  # turn the steady quasi-static velocity field round with the grip
-            batch.set_velocities(f, affine_profile(batch.balls(f).pos, axis, v, prepared.plan.strands))
+            batch.set_velocities(f, static_start(scn, prepared.specimen, v, batch.balls(f).pos))
         batch.resume(f)
 
     # ---- results -----------------------------------------------------

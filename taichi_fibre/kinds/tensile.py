@@ -2,20 +2,34 @@
 
 Both grips hold their balls in translation and rotation, as a tester's jaws
 hold the fibre. Quasi-static scheme: the grip moves faster than the real
-2 mm/min by a speed-up factor S. With ``speedup: auto`` the test is made to
-last ``quasi_static_ratio`` times the slowest time scale (``loading.
-slowest_transit``) up to the expected first break (each fibre's own weakest
-bond, less a crimp's crest bending, plus its straightening), and at least
-``min_steps`` steps, which bounds the resolution of the elongation to
-1/min_steps; the balls start on the steady affine velocity profile (v_i = v
-s_i / s_last), so no start-up wave has to die out. The measured indicators
-(``quasi_static_measures``): the imbalance |F_pulled - F_fixed| / F_pulled
-at peak force and its largest value over the loading, the kinetic energy
-at peak over the grip's work, and a verdict.
+2 mm/min by a speed-up factor S, and the balls start on the static velocity
+field of that pull (``static_start``: the series-spring profile of each
+straight strand, v_i = v sum_{j<i} 1/k_j / sum_j 1/k_j, the affine one for
+a uniform chain; a crimp's affine one; a yarn's helices' own), so no
+start-up wave has to die out.
+
+- A single straight strand (``grip_schedule``, speed-up auto): its static
+  start is exact, the motion of a pulled chain of linear springs at any
+  speed, and its first break is known in closed form (``breaking_forces``,
+  ``compliances``). The grip runs fast (``solver.schedule_transits`` axial
+  transits) to 1 - SWITCH_MARGIN of the expected travel, then, the balls put
+  on the static profile of the slow speed, slow (travel per step
+  ``solver.break_resolution`` of the expected travel) to the break.
+- Else (bundles, crimp, yarns, other stop rules) at one speed: with
+  ``speedup: auto`` the test lasts ``quasi_static_ratio`` times the slowest
+  time scale (``loading.slowest_transit``) up to the expected first break,
+  and at least ``min_steps`` steps, which bounds the resolution of the
+  elongation to 1/min_steps.
+
+The measured indicators (``quasi_static_measures``): the imbalance
+|F_pulled - F_fixed| / F_pulled at peak force and its largest value over the
+loading, the kinetic energy at peak over the grip's work, the grip's travel
+per step at the break over the elongation, and a verdict.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -27,6 +41,93 @@ from ..units import display
 from .base import Loading, Outcome, Setup, TestKind, finite_or_none
 
 
+def series_profile(spec, v: float) -> np.ndarray:
+    """The static velocity field of straight strands pulled at ``v`` along the axis, each a chain
+    of springs in series: every bond of a strand carries the same force, so bond j stretches at
+    v (1/k_j) / sum_j (1/k_j) and ball i moves at v sum_{j<i} (1/k_j) / sum_j (1/k_j), k_j =
+    kn_bar A of the bond (``bond_prop["kn_area"]``). Per strand (ball i k + s, its bonds laid
+    strand by strand, as ``build_chain`` lays them); the first ``strands`` balls at rest. For a
+    uniform chain it is the affine profile v s_i / s_last."""
+    k = spec.strands
+    per = spec.n_balls // k - 1
+    compliance = 1.0 / np.asarray(spec.bond_prop["kn_area"][: k * per], dtype=np.float64).reshape(k, per)
+    along = np.cumsum(compliance, axis=1)
+    share = np.zeros((per + 1, k))
+    share[1:] = (along / along[:, -1:]).T  # ball i of strand s is row i, column s
+    vel = np.outer(v * share.reshape(-1), spec.axis)
+    vel[:k] = 0.0
+    return vel
+
+
+def static_start(scn, spec, v: float, pos: np.ndarray | None = None) -> np.ndarray:
+    """The balls' velocities at the start of a pull at ``v`` (and at each change of speed): the
+    series-spring profile of straight strands (``series_profile``), the affine one of a crimped
+    fibre (``affine_profile``, of ``pos``, the balls now: default the specimen's), which straightens
+    by bending first and has no closed-form static path. (A yarn: ``yarn.static_velocities``.)"""
+    if scn.fibre.crimp is not None:
+        return affine_profile(spec.pos if pos is None else pos, spec.axis, v, spec.strands)
+    return series_profile(spec, v)
+
+
+def strand_bonds(spec) -> np.ndarray:
+    """(strands, bonds per strand) the axial bonds of each strand, from the fixed end (not a yarn)."""
+    k = spec.strands
+    per = spec.n_balls // k - 1
+    return np.arange(k * per).reshape(k, per)
+
+
+# The grip speed schedule of a single straight strand: the slow stage starts at 1 - SWITCH_MARGIN of
+# the expected travel to the break. A break before it is a wrong prediction; it shows as a coarse
+# resolution at the break (the fast stage's travel per step), which the verdict refuses.
+SWITCH_MARGIN = 0.02
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """A scheduled pull: fast to ``switch`` [m] of grip travel, then slow to the break (SI)."""
+
+    switch: float          # grip travel at which the slow stage starts [m]
+    fast: float            # fast stage's grip velocity [m/s]
+    slow: float            # slow stage's grip velocity [m/s]
+    fast_steps: int
+    slow_steps: int        # expected, to the expected break
+
+    @staticmethod
+    def of(scn, kind: str, strands: int, travel: float, transit: float, dt: float) -> "Schedule | None":
+        """The schedule of a test whose grip's expected travel to its end is ``travel``, or None
+        where the pull runs at one speed.
+
+        Scheduled: a tensile test of one straight strand (no crimp, no twist) on its static start
+        (``affine_start``) at speed-up auto, stopping at its first break or a target stress: there
+        the static start is the exact motion of the pulled chain at any speed (every bond carries the
+        same force, no ball accelerates), so the answer does not depend on the fast stage's speed, and
+        the expected travel is exact (the weakest bond's force times the strand's compliance). The
+        fast stage's length is then no matter of accuracy: it lasts ``schedule_transits`` (2) axial
+        transits so that the quasi-static indicators, which open one transit in (before it a wave
+        from the grip has not reached the fixed end), watch the force balance over at least one
+        transit before the slow stage: a start that is not static (a stiffness the profile does not
+        know) shows there. The slow stage moves ``break_resolution`` of the expected travel per step:
+        the resolution of the elongation and of the force at the break."""
+        solver, test = scn.solver, scn.test
+        if not (solver.grip_schedule and solver.speedup == "auto" and solver.affine_start and kind == "tensile"
+                and strands == 1 and scn.fibre.crimp is None and scn.fibre.twist is None
+                and test.stop in ("first_break", "target_stress") and travel > 0.0):
+            return None
+        switch = (1.0 - SWITCH_MARGIN) * travel
+        fast_steps = max(1, math.ceil(solver.schedule_transits * transit / dt))
+        fast = switch / (fast_steps * dt)
+        slow = solver.break_resolution * travel / dt
+        if not test.pull_velocity <= slow < fast:  # the real speed is as slow already: one speed
+            return None
+        return Schedule(switch, fast, slow, fast_steps, math.ceil(SWITCH_MARGIN / solver.break_resolution))
+
+    @staticmethod
+    def of_plan(scn, plan) -> "Schedule | None":
+        """The schedule a plan was made with (the same numbers: a resumed run carries on with it)."""
+        return Schedule.of(scn, plan.kind, plan.strands, plan.expected_extension_m, plan.wave_transit_time_s,
+                           plan.timestep_s)
+
+
 def affine_profile(pos: np.ndarray, axis: np.ndarray, v: float, k: int) -> np.ndarray:
     """The steady velocity field of a fibre pulled quasi-statically at ``v`` along ``axis``:
     v_i = v s_i / s_last, s the distance from the fixed end along the axis (the first ``k`` balls at rest)."""
@@ -36,8 +137,9 @@ def affine_profile(pos: np.ndarray, axis: np.ndarray, v: float, k: int) -> np.nd
     return vel
 
 
-# Quasi-static verdict: a test is quasi_static when (beside running at least solver.min_steps
-# steps) its largest force imbalance over the loading and its kinetic energy at peak stay below these.
+# Quasi-static verdict: a test is quasi_static when (beside a resolution of the elongation of at least
+# 1/solver.min_steps: at least min_steps steps at one speed, the travel per step at the break for a
+# scheduled pull) its largest force imbalance over the loading and its kinetic energy at peak stay below these.
 IMBALANCE_LIMIT = 0.05    # |F_pull - F_fixed| / F_peak over the loading (one axial transit to the first break)
 KINETIC_LIMIT = 0.01      # free kinetic energy at peak / the grip's work up to the peak
 GRADUAL_LOAD = 0.2        # a curve is gradual when this much of the peak force is still carried after the first break
@@ -72,8 +174,16 @@ def quasi_static_measures(prepared, reading, records) -> dict:
       does not vanish with the affine start: for a chain pulled steadily it is
       (t_transit / t_test)^2 / 3, so it shows a pull too fast for the fibre's
       slowest time scale even where the forces balance.
+    - ``resolution_at_break``: the grip's travel over the step of the first break
+      (of the stop, for a target stress) over the elongation: the resolution of
+      the elongation and of the force there. At one speed 1/steps or so; for a
+      scheduled pull (``Schedule``) the slow stage's, ``break_resolution``,
+      unless the break came before the slow stage (a wrong prediction): then the
+      fast stage's, tens of times coarser.
     - ``quasi_static``: both at most their limits (IMBALANCE_LIMIT, KINETIC_LIMIT)
-      and no forced speed-up below ``solver.min_steps``.
+      and a resolution of at least 1/``solver.min_steps``: for a scheduled pull
+      ``resolution_at_break`` at most 1/min_steps, at one speed no forced
+      speed-up below ``solver.min_steps`` steps.
     """
     scn, plan = prepared.scenario, prepared.plan
     steps, force, reaction = records["step"], records["force"], records["reaction"]
@@ -86,16 +196,43 @@ def quasi_static_measures(prepared, reading, records) -> dict:
     if start <= reading.peak_step <= end:  # the peak itself, between records or not
         imbalances.append(abs(peak - reading.reaction_at_peak_N))
     imbalance = float(max(imbalances)) / peak if imbalances and peak > 0.0 else None
+    schedule = Schedule.of_plan(scn, plan)
     kinetic = None
     at = np.flatnonzero(steps <= reading.peak_step)
-    if len(at) and reading.work_at_peak_J > 0.0:
-        free = records["kinetic"][at[-1]] - grip_kinetic_energy(prepared.specimen)
-        kinetic = max(float(free), 0.0) / reading.work_at_peak_J
-    forced = scn.solver.speedup != "auto" and plan.expected_steps < scn.solver.min_steps  # --force-speedup
-    verdict = not forced and imbalance is not None and kinetic is not None \
+    if len(at) and reading.work_at_peak_J > 0.0:  # the grip's own at its speed then (the specimen holds the first)
+        grip = grip_kinetic_energy(prepared.specimen) * (grip_speed(schedule, plan, records, steps[at[-1]])
+                                                         / plan.simulated_pull_velocity_m_per_s) ** 2
+        kinetic = max(float(records["kinetic"][at[-1]] - grip), 0.0) / reading.work_at_peak_J
+    resolution = resolution_at_break(schedule, scn, plan, reading, records)
+    if schedule is not None:
+        coarse = resolution is None or resolution > 1.0 / scn.solver.min_steps
+    else:
+        coarse = scn.solver.speedup != "auto" and plan.expected_steps < scn.solver.min_steps  # --force-speedup
+    verdict = not coarse and imbalance is not None and kinetic is not None \
         and imbalance <= IMBALANCE_LIMIT and kinetic <= KINETIC_LIMIT
     return {"quasi_static_max_imbalance": finite_or_none(imbalance),
-            "kinetic_energy_fraction_at_peak": finite_or_none(kinetic), "quasi_static": bool(verdict)}
+            "kinetic_energy_fraction_at_peak": finite_or_none(kinetic),
+            "resolution_at_break": finite_or_none(resolution), "quasi_static": bool(verdict)}
+
+
+def resolution_at_break(schedule: Schedule | None, scn, plan, reading, records) -> float | None:
+    """The grip's travel over the step of the first break (or of the end, without one) over the
+    elongation at peak; None before any extension. A scheduled pull's stage at that step is read
+    from its records: the switch is recorded (its pause), the first record at or past its travel."""
+    end = reading.break_step if reading.break_step is not None else reading.steps
+    elongation = reading.crossing_extension_m if scn.test.stop == "target_stress" else reading.extension_at_peak_m
+    if not elongation > 0.0:
+        return None
+    return grip_speed(schedule, plan, records, end) * plan.timestep_s / elongation
+
+
+def grip_speed(schedule: Schedule | None, plan, records, step: int) -> float:
+    """The grip's speed over the step that led to ``step`` [m/s]: a scheduled pull's slow stage's once
+    its switch (recorded: its pause, the first record at or past its travel) came before ``step``."""
+    if schedule is None:
+        return plan.simulated_pull_velocity_m_per_s
+    past = np.flatnonzero(records["extension"] >= schedule.switch)
+    return schedule.slow if len(past) and records["step"][past[0]] < step else schedule.fast
 
 
 def quasi_static_line(r) -> str:
@@ -123,7 +260,8 @@ class Tensile(TestKind):
     uses = ("pull_velocity", "stop", "target_stress", "load_drop")
     bundles = True
     extra_keys = ("break_step", "break_time_s", "curve_type", "quasi_static", "quasi_static_max_imbalance",
-                  "kinetic_energy_fraction_at_peak", "target_stress_MPa", "theory_elongation_mm")
+                  "kinetic_energy_fraction_at_peak", "resolution_at_break", "target_stress_MPa",
+                  "theory_elongation_mm")
     plots_curve = True
     paced = True
 
@@ -135,40 +273,82 @@ class Tensile(TestKind):
 
     # ---- loads -------------------------------------------------------
     @staticmethod
-    def breaking_stresses(setup: Setup) -> np.ndarray:
-        """Each strand's expected axial stress at its first break [Pa]: that of its weakest bond
-        (with Weibull strengths, its own draws), less the bending stress E_bar R kappa_0 that a
-        crimp's sharpest crest takes when pulled straight (never below zero)."""
+    def _full(setup: Setup) -> bool:
+        """Whether the specimen is the whole fibre (not a short section that a derived plan lays)."""
+        spec = setup.specimen
+        return spec.n_balls // spec.strands == setup.balls_per_strand
+
+    @classmethod
+    def breaking_forces(cls, setup: Setup) -> np.ndarray:
+        """(strands,) each strand's expected axial force at its first break [N]: pulled straight,
+        every bond of a strand carries the same force, so the first to break is the one of the least
+        (sigma_j - E_bar R_j kappa_0) A_j, each bond its own tensile strength sigma_j (with Weibull
+        strengths, its own draw), area A_j and radius R_j, less the bending stress that a crimp's
+        sharpest crest takes when pulled straight (never below zero). From a short section of a
+        Weibull fibre (a derived plan): the expected weakest of the whole strand's draws
+        (``weakest_links``) on the section's least bond area."""
         from ..specimen import crimp_peak_curvature, weakest_links
 
         scn, spec = setup.scenario, setup.specimen
-        weakest = weakest_links(scn, spec, setup.balls_per_strand)
+        bonds = strand_bonds(spec)
+        prop = spec.bond_prop
+        strength, area = prop["tensile_strength"][bonds], prop["area"][bonds]
+        if scn.bond.weibull_modulus and not cls._full(setup):
+            strength = np.broadcast_to(weakest_links(scn, spec, setup.balls_per_strand)[:, None], bonds.shape)
         if scn.fibre.crimp is not None:
-            bend = scn.bond.modulus * spec.bond_prop["radius"][0] * crimp_peak_curvature(scn)
-            weakest = np.maximum(weakest - bend, 0.0)
-        return weakest
+            strength = np.maximum(strength - scn.bond.modulus * prop["radius"][bonds] * crimp_peak_curvature(scn), 0.0)
+        return (strength * area).min(axis=1)
 
-    def travel(self, setup: Setup, stress: float | None = None) -> float:
-        """The grip's travel until the fibre carries the axial ``stress`` [m] (default: the first
-        break's, or the target stress): a crimped strand straightens first."""
+    @classmethod
+    def compliances(cls, setup: Setup) -> np.ndarray:
+        """(strands,) each strand's axial compliance sum_j 1/k_j [m/N], k_j = kn_bar A of its bonds
+        (springs in series; uniform bonds: exactly (n-1)/k). From a short section: its bonds' mean
+        compliance times the whole strand's bonds."""
+        k = setup.specimen.bond_prop["kn_area"][strand_bonds(setup.specimen)]
+        links = setup.balls_per_strand - 1
+        uniform = (k == k[:, :1]).all(axis=1)
+        return np.where(uniform, links / k[:, 0], (1.0 / k).mean(axis=1) * links if not cls._full(setup)
+                        else (1.0 / k).sum(axis=1))
+
+    @classmethod
+    def breaking_stresses(cls, setup: Setup) -> np.ndarray:
+        """(strands,) each strand's expected axial stress at its first break [Pa]: ``breaking_forces``
+        over the strand's least bond area (a yarn: its strands' weakest bonds, ``weakest_links``)."""
+        from ..specimen import weakest_links
+
+        if setup.scenario.fibre.twist is not None:
+            return weakest_links(setup.scenario, setup.specimen, setup.balls_per_strand)
+        return cls.breaking_forces(setup) / setup.specimen.bond_prop["area"][strand_bonds(setup.specimen)].min(axis=1)
+
+    def travel(self, setup: Setup, last: bool = False) -> float:
+        """The grip's travel to the test's expected end [m]: to the first break, the first strand's
+        force at break times its compliance, min_s F_s C_s (``last``: the last strand's, max_s); to a
+        target stress, the force sigma A over the strands' parallel stiffness, F / sum_s (1/C_s). A
+        crimped strand straightens first ((n-1) D less the gauge length); a twisted yarn at its
+        stiffest (``yarn.travel``)."""
         scn = setup.scenario
-        target = stress is None and scn.test.stop == "target_stress"
-        if stress is None:
-            stress = scn.test.target_stress if scn.test.stop == "target_stress" else \
-                float(self.breaking_stresses(setup).min())
-        if scn.fibre.twist is not None:  # a twisted yarn, at its stiffest (yarn.travel); no crimp
+        target = scn.test.stop == "target_stress" and not last
+        if scn.fibre.twist is not None:  # a twisted yarn (no crimp)
             from ..yarn import travel
 
+            stress = scn.test.target_stress if target else float(self.breaking_stresses(setup).min())
             return travel(scn, stress, yarn_stress=target)
+        compliance = self.compliances(setup)
+        if target:
+            stretch = scn.test.target_stress * setup.area / float((1.0 / compliance).sum())
+        else:
+            to_break = self.breaking_forces(setup) * compliance
+            stretch = float(to_break.max() if last else to_break.min())
         arc = (setup.balls_per_strand - 1) * setup.diameter
-        return setup.gauge_length * stress / scn.bond.modulus + (arc - setup.gauge_length)
+        return stretch + (arc - setup.gauge_length)
 
     def pull(self, setup: Setup, expected_ext: float, travel: float) -> tuple[float, float, float, int]:
         """Pull the last balls (one per strand) along the axis, held in rotation as a grip holds
-        them: (real velocity, simulated velocity, speed-up, expected steps) for a test whose
-        monotone pull reaches ``expected_ext`` and whose grip travels ``travel`` in all."""
+        them, the balls on their static start (``static_start``): (real velocity, simulated velocity,
+        speed-up, expected steps) for a test whose monotone pull at one speed reaches ``expected_ext``
+        and whose grip travels ``travel`` in all."""
         scn, spec, dt = setup.scenario, setup.specimen, setup.timestep
-        solver, k = scn.solver, setup.strands
+        solver = scn.solver
         v_real = scn.test.pull_velocity
         if solver.speedup == "auto":
             duration = max(solver.quasi_static_ratio * setup.transit, solver.min_steps * dt)
@@ -176,20 +356,31 @@ class Tensile(TestKind):
         else:
             speedup = float(solver.speedup)
         v_sim = v_real * speedup
-        expected_steps = max(1, math.ceil(travel / (v_sim * dt)))
+        self.grip(setup, v_sim)
+        return v_real, v_sim, speedup, max(1, math.ceil(travel / (v_sim * dt)))
+
+    @staticmethod
+    def grip(setup: Setup, v: float) -> None:
+        """Hold the last balls (one per strand) at ``v`` along the axis, and start the balls on the static
+        velocity field of that pull (``solver.affine_start``)."""
+        scn, spec, k = setup.scenario, setup.specimen, setup.strands
         spec.fix_translation[-k:] = True
         spec.fix_rotation[-k:] = True
-        spec.velocity[-k:] = v_sim * spec.axis
-        if solver.affine_start and scn.fibre.twist is not None:  # a yarn: its helices' static response
+        spec.velocity[-k:] = v * spec.axis
+        if scn.solver.affine_start and scn.fibre.twist is not None:  # a yarn: its helices' static response
             from ..yarn import static_velocities
 
-            spec.vel0[:], spec.spin0[:] = static_velocities(scn, spec, v_sim)
-        elif solver.affine_start:
-            spec.vel0[:] = affine_profile(spec.pos, spec.axis, v_sim, k)
-        return v_real, v_sim, speedup, expected_steps
+            spec.vel0[:], spec.spin0[:] = static_velocities(scn, spec, v)
+        elif scn.solver.affine_start:
+            spec.vel0[:] = static_start(scn, spec, v)
 
     def slower(self, scn, plan):
-        """The same pull at half the speed-up (at least the real speed); None at the real speed already."""
+        """The same pull at half the pace: half the speed-up (at least the real speed), a scheduled
+        pull's both stages (its fast stage twice as long, its slow stage's travel per step halved);
+        None at the real speed already."""
+        if Schedule.of_plan(scn, plan) is not None:
+            return scn.with_overrides({"solver.schedule_transits": 2.0 * scn.solver.schedule_transits,
+                                       "solver.break_resolution": scn.solver.break_resolution / 2.0})
         if plan.speedup <= 1.0:
             return None
         return scn.with_overrides({"solver.speedup": max(1.0, plan.speedup / 2.0)})
@@ -204,22 +395,52 @@ class Tensile(TestKind):
 
     def load(self, setup: Setup) -> Loading:
         scn = setup.scenario
-        expected_ext = self.travel(setup)  # to the first break (or the target): the quasi-static part
-        end = max(expected_ext, self.travel(setup, float(self.breaking_stresses(setup).max()))) \
-            if scn.test.stop == "load_drop" else expected_ext  # a bundle's last strand breaks last
-        v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, end)
-        record_every = max(1, expected_steps // scn.solver.record_points)
-        max_steps = self.max_steps(setup, expected_steps)
         test = scn.test
+        expected_ext = self.travel(setup)  # to the first break (or the target): the quasi-static part
+        end = max(expected_ext, self.travel(setup, last=True)) \
+            if test.stop == "load_drop" else expected_ext  # a bundle's last strand breaks last
         watch = None
         if test.stop == "target_stress":
             watch = Watch("force", above=True, level=test.target_stress * setup.area)
         elif test.stop == "load_drop":
             watch = Watch("force", above=False, level=1.0 - test.load_drop, relative_to_peak=True)
+        schedule = Schedule.of(scn, self.name, setup.strands, end, setup.transit, setup.timestep)
+        stages = ()
+        if schedule is None:
+            v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, end)
+        else:  # fast to the switch, where on_pause slows the grip down
+            v_real, v_sim = test.pull_velocity, schedule.fast
+            speedup = v_sim / v_real
+            self.grip(setup, v_sim)
+            expected_steps = schedule.fast_steps + schedule.slow_steps
+            watch = Watch("extension", above=True, level=schedule.switch, then="pause")
+            stages = ((speedup, schedule.fast_steps), (schedule.slow / v_real, schedule.slow_steps))
+        record_every = max(1, expected_steps // scn.solver.record_points)
+        max_steps = self.max_steps(setup, expected_steps)
         control = Control(dt=setup.timestep, damping=scn.solver.damping, max_steps=max_steps,
                           record_every=record_every, tdir=setup.tdir, stop_on_break=test.stop != "load_drop",
                           watch=watch)
-        return Loading(control, expected_steps, record_every, max_steps, v_real, v_sim, speedup, end)
+        return Loading(control, expected_steps, record_every, max_steps, v_real, v_sim, speedup, end, stages)
+
+    def on_pause(self, batch, f: int, prepared) -> None:
+        """A scheduled pull at its switch: the grip slows down to the slow stage's speed, every free
+        ball is put on the static profile of that speed (positions untouched: for a straight strand
+        the exact static path, so no wave is launched), and the test's own stop rule takes over (a
+        target stress's watch; the first break). Read from the batch and the plan, so a resumed
+        checkpoint carries on."""
+        from ..specimen import fibre_area
+
+        scn, spec, plan = prepared.scenario, prepared.specimen, prepared.plan
+        schedule = Schedule.of_plan(scn, plan)
+        watch = batch.watch(f)
+        if schedule is None or watch is None or watch.quantity != "extension":
+            batch.finish(f)
+            return
+        batch.set_watch(f, Watch("force", above=True, level=scn.test.target_stress * fibre_area(plan.diameter_m, plan.strands))
+                        if scn.test.stop == "target_stress" else None)
+        batch.set_grip_velocity(f, schedule.slow * spec.axis)
+        batch.set_velocities(f, static_start(scn, spec, schedule.slow))
+        batch.resume(f)
 
     def refuse(self, plan, scn, source: str) -> None:
         from ..errors import ScenarioError
@@ -232,8 +453,19 @@ class Tensile(TestKind):
                                 f"quasi-static; lower it, or pass --force-speedup to run it anyway")
 
     def theory(self, scn, plan) -> dict[str, float]:
-        """Elongation at failure of a straight uniform chain: (n-1) D sigma_c / E_bar."""
+        """Elongation at failure of a straight uniform chain: (n-1) D sigma_c / E_bar (for any straight
+        single strand the result gives F_break sum_j 1/k_j of its own bonds: ``closed_form_elongation``)."""
         return {"elongation_m": plan.gauge_length_m * scn.bond.tensile_strength / scn.bond.modulus}
+
+    @staticmethod
+    def closed_form_elongation(spec) -> float:
+        """The grip's travel at the first break of one straight strand: its weakest bond's force
+        min_j(sigma_j A_j) times its compliance sum_j 1/k_j (springs in series; (n-1) D sigma_c / E_bar
+        for uniform bonds)."""
+        prop = spec.bond_prop
+        k = prop["kn_area"]
+        compliance = len(k) / k[0] if (k == k[0]).all() else float((1.0 / k).sum())
+        return float((prop["tensile_strength"] * prop["area"]).min()) * compliance
 
     def record_capacity(self, scn, plan) -> int:
         if scn.test.stop == "load_drop":
@@ -264,8 +496,8 @@ class Tensile(TestKind):
         extra.update(quasi_static_measures(prepared, reading, records))
         peak = reading.peak_force_N or 0.0
         imbalance = abs(peak - reading.reaction_at_peak_N) / peak if peak > 0 else None
-        if scn.fibre.strands == 1 and scn.fibre.crimp is None and not scn.bond.weibull_modulus:
-            extra["theory_elongation_mm"] = display(prepared.theory["elongation_m"], "length")  # a straight uniform chain
+        if scn.fibre.strands == 1 and scn.fibre.crimp is None and scn.fibre.twist is None:  # one straight strand
+            extra["theory_elongation_mm"] = display(self.closed_form_elongation(prepared.specimen), "length")
         return Outcome(status=status, elongation_m=float(elong), modulus_Pa=modulus,
                        imbalance=finite_or_none(imbalance) if imbalance is not None else None, extra=extra)
 
@@ -330,7 +562,7 @@ class Tensile(TestKind):
             ("maximum force [N]", r.max_force_N),
             ("maximum stress [MPa]", r.max_stress_MPa),
             ("elongation at maximum force [mm]", r.elongation_mm),
-            ("closed form (n-1)D σc/Ē [mm]", r.extra.get("theory_elongation_mm")),
+            ("closed form min(σA) Σ1/k [mm]", r.extra.get("theory_elongation_mm")),
             ("extension at break [mm]", r.extension_at_break_mm),
             ("strain (on fibre length) [%]", r.strain_percent),
             ("work of rupture [mJ]", r.work_of_rupture_mJ),
@@ -341,6 +573,7 @@ class Tensile(TestKind):
             ("quasi-static imbalance |F_pull-F_fixed|/F", r.quasi_static_imbalance),
             ("largest imbalance over the loading", r.extra.get("quasi_static_max_imbalance")),
             ("kinetic energy / grip work at peak", r.extra.get("kinetic_energy_fraction_at_peak")),
+            ("grip travel per step at the break / elongation", r.extra.get("resolution_at_break")),
             ("quasi-static", r.extra.get("quasi_static")),
             *([("change at half the speed-up [%]", r.extra["convergence_percent"])]
               if "convergence_percent" in r.extra else []),
@@ -348,10 +581,14 @@ class Tensile(TestKind):
         ]
 
     def plan_rows(self, p) -> list:
+        stages = [row for i, (speedup, steps) in enumerate(p.stages)
+                  for row in ((f"{('fast', 'slow')[i]} stage: speed-up", speedup),
+                              (f"{('fast', 'slow')[i]} stage: expected steps", steps))]
         return [
             ("pull velocity [mm/min]", display(p.pull_velocity_m_per_s, "velocity")),
-            ("quasi-static speed-up", p.speedup),
+            ("quasi-static speed-up" + (" (fast stage)" if stages else ""), p.speedup),
             ("simulated pull velocity [m/s]", p.simulated_pull_velocity_m_per_s),
+            *stages,
             ("expected extension at the end [mm]", display(p.expected_extension_m, "length")),
         ]
 

@@ -151,8 +151,9 @@ def test_the_kinetic_indicator_shows_a_pull_too_fast_where_the_forces_balance():
     """On its affine start a uniform chain is exactly static at any speed: the force imbalance is
     ~1e-12 even at 752 m/s in 35 steps. The kinetic energy at peak over the grip's work does not
     vanish: (t_transit / t_test)^2 / 3 for a steady pull, 1/675 at the auto speed-up (15 transits),
-    far above 1 at 752 m/s; the verdict says so."""
-    base = scenario()
+    far above 1 at 752 m/s; the verdict says so. (At one speed; a scheduled pull's slow stage keeps it
+    to (t_transit / t_slow)^2 / 3, t_slow the time it would take to the break: test_schedule.py.)"""
+    base = scenario(solver={"grip_schedule": False})
     fast = base.with_overrides({"solver.speedup": 752.0 / (2e-3 / 60), "solver.force_speedup": True})
     auto, quick = run_batch([base, fast])
     assert quick.steps < 40 and quick.quasi_static_imbalance < 1e-9  # the old indicator sees nothing
@@ -176,7 +177,7 @@ def test_the_imbalance_over_the_loading_shows_a_start_up_wave():
 
 
 def test_check_convergence_runs_the_test_at_half_the_pace_in_the_same_batch():
-    base = scenario(fibre={"length": "5 mm"})
+    base = scenario(fibre={"length": "5 mm"}, solver={"grip_schedule": False})  # one speed: half the speed-up
     fast = base.with_overrides({"solver.affine_start": False, "solver.quasi_static_ratio": 1, "solver.min_steps": 50})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -213,8 +214,10 @@ def test_a_strand_left_whole_after_the_first_break_fails_gradually():
 # ---- 7. Weibull fibres paced on their own weakest bond -----------------------------------------
 def test_a_weibull_fibre_is_paced_on_its_weakest_bond():
     """The expected extension is that of the fibre's weakest bond, so the pull reaches it in the
-    quasi-static time and at least solver.min_steps steps (428 steps when paced on the scale)."""
-    scn = scenario(bond={"weibull_modulus": 3.0, "tensile_strength": "1000 MPa", "shear_strength": "1000 MPa"})
+    quasi-static time and at least solver.min_steps steps (428 steps when paced on the scale). At one
+    speed; the schedule's slow stage on it: tests/test_schedule.py."""
+    scn = scenario(bond={"weibull_modulus": 3.0, "tensile_strength": "1000 MPa", "shear_strength": "1000 MPa"},
+                   solver={"grip_schedule": False})
     p = prepare_all([scn])[0]
     weakest = p.specimen.axial_strengths().min()
     assert weakest < 0.5 * scn.bond.tensile_strength

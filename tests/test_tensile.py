@@ -52,7 +52,8 @@ def test_bonds_in_series_stiffness():
 
 
 def test_halving_the_speedup_changes_elongation_by_less_than_0p2_percent():
-    base = load_scenario(SCENARIOS / "unretted.yaml")
+    """At one speed (a scheduled pull has no quasi_static_ratio: tests/test_schedule.py)."""
+    base = load_scenario(SCENARIOS / "unretted.yaml", ["solver.grip_schedule=false"])
     ratio = base.solver.quasi_static_ratio
     fast, slow = run_batch([base, base.with_overrides({"solver.quasi_static_ratio": 2 * ratio})])
     assert slow.speedup == pytest.approx(fast.speedup / 2, rel=1e-12)

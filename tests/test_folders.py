@@ -146,7 +146,7 @@ def test_a_foreign_file_with_a_result_name_is_not_replaced(tmp_path):
 # ---------------------------------------------------------------- --resume continues only what is the same
 def test_resume_only_with_the_same_inputs(interrupt_after, tmp_path):
     out = tmp_path / "s"
-    args = ["sweep", UNRETTED, "--vary", "fibre.length=3mm,40mm", "--out", out]
+    args = ["sweep", UNRETTED, "--vary", "fibre.length=3mm,400mm", "--out", out]
     interrupt_after(6)
     assert invoke(*args).exit_code == 130
     assert manifest(out)["state"] == "partial"
@@ -169,7 +169,7 @@ def test_resume_only_with_the_same_inputs(interrupt_after, tmp_path):
                                  '{"points": [{"name": "a", "elongation_mm": NaN}]}'])
 def test_malformed_resume_state_is_refused(interrupt_after, tmp_path, bad):
     out = tmp_path / "s"
-    args = ["sweep", UNRETTED, "--vary", "fibre.length=3mm,40mm", "--out", out]
+    args = ["sweep", UNRETTED, "--vary", "fibre.length=3mm,400mm", "--out", out]
     interrupt_after(6)
     assert invoke(*args).exit_code == 130
     (out / "sweep.json").write_text(bad)
@@ -184,7 +184,7 @@ def test_malformed_resume_state_is_refused(interrupt_after, tmp_path, bad):
 def test_sigterm_during_a_sweep_keeps_finished_points(interrupt_after, tmp_path):
     out = tmp_path / "s"
     interrupt_after(6, signal.SIGTERM)
-    r = invoke("sweep", UNRETTED, "--vary", "fibre.length=3mm,40mm", "--out", out)
+    r = invoke("sweep", UNRETTED, "--vary", "fibre.length=3mm,400mm", "--out", out)
     assert r.exit_code == 143, r.output
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["partial"] is True and len(doc["points"]) == 1
@@ -224,14 +224,14 @@ def test_interrupted_before_any_result_leaves_nothing(interrupt_after, tmp_path)
 def test_checkpointed_run_resumes_bitwise(interrupt_after, tmp_path):
     full, cut = tmp_path / "full", tmp_path / "cut"
     assert invoke("run", UNRETTED, "--out", full, "--no-plot").exit_code == 0
-    interrupt_after(4)  # three checkpoints of 500 steps are written first
-    r = invoke("run", UNRETTED, "--out", cut, "--no-plot", "--checkpoint-every", "500")
+    interrupt_after(4)  # checkpoints of 100 steps are written first (in the fast stage: the run ends at step 637)
+    r = invoke("run", UNRETTED, "--out", cut, "--no-plot", "--checkpoint-every", "100")
     assert r.exit_code == 130 and "--resume" in r.stderr, r.output
     assert manifest(cut)["state"] == "partial" and "checkpoint.npz" in manifest(cut)["files"]
     (cut / "lab-notes.txt").write_text("mine")
     interrupt_after(None)
     assert invoke("run", UNRETTED, "--out", cut, "--no-plot").exit_code == 2  # partial: no silent replace
-    r = invoke("run", UNRETTED, "--out", cut, "--no-plot", "--checkpoint-every", "500", "--resume")
+    r = invoke("run", UNRETTED, "--out", cut, "--no-plot", "--checkpoint-every", "100", "--resume")
     assert r.exit_code == 0, r.output
     assert result_numbers(cut) == result_numbers(full)
     assert (cut / "curve.csv").read_bytes() == (full / "curve.csv").read_bytes()
@@ -247,7 +247,7 @@ def test_an_interrupted_force_run_leaves_no_old_result_under_its_inputs(interrup
     (out / "mine.txt").write_text("mine")
     interrupt_after(4)
     r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--force", "--set", "bond.modulus=1.1e10 Pa",
-               "--checkpoint-every", "500")
+               "--checkpoint-every", "100")
     assert r.exit_code == 130, r.output
     m = manifest(out)
     assert m["state"] == "partial" and m["files"] == ["checkpoint.npz"]
@@ -344,7 +344,7 @@ def test_a_plan_that_cannot_finish_is_refused_before_it_runs(tmp_path):
     for cmd in ("run", "show"):
         extra = ["--out", tmp_path / cmd] if cmd == "run" else []
         r = invoke(cmd, UNRETTED, "--set", "solver.max_steps=100", *extra)
-        assert r.exit_code == 2 and "solver.max_steps" in r.stderr and "3,427 steps" in r.stderr, r.output
+        assert r.exit_code == 2 and "solver.max_steps" in r.stderr and "657 steps" in r.stderr, r.output
     assert not (tmp_path / "run").exists()
 
 
@@ -411,13 +411,13 @@ def test_a_checkpoint_is_used_only_with_its_recorded_checksum(interrupt_after, t
 
     out = tmp_path / "c"
     interrupt_after(3)
-    assert invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500").exit_code == 130
+    assert invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "100").exit_code == 130
     interrupt_after(None)
     with np.load(out / "checkpoint.npz") as z:
         arrays = {k: z[k] for k in z.files}
     arrays["bond_balls"][:] = 10**8  # indices far out of range: the kernel would read wild memory
     np.savez(out / "checkpoint.npz", **arrays)
-    r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500", "--resume")
+    r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "100", "--resume")
     assert r.exit_code == 2 and "checksum" in r.stderr, r.output
 
 
@@ -510,7 +510,10 @@ def test_a_diverged_point_does_not_discard_the_sweep(tmp_path, monkeypatch):
     real = loading.critical_timestep
     monkeypatch.setattr(loading, "critical_timestep", lambda spec: 3.0 * real(spec))
     out = tmp_path / "s"
-    r = invoke("sweep", UNRETTED, "--set", "fibre.length=3 mm", "--vary", "solver.timestep_safety=0.3,1.0", "--out", out)
+    # (at one speed: under the grip schedule the unstable point breaks a bond before its forces turn non-finite,
+    # and says not quasi-static: tests/test_schedule.py)
+    r = invoke("sweep", UNRETTED, "--set", "fibre.length=3 mm", "--set", "solver.grip_schedule=false",
+               "--vary", "solver.timestep_safety=0.3,1.0", "--out", out)
     assert r.exit_code == 3 and "diverged" in r.stderr, r.output
     points = json.loads((out / "sweep.json").read_text())["points"]
     assert [p["status"] for p in points] == ["done", "diverged"] and points[0]["elongation_mm"] > 0
@@ -538,9 +541,9 @@ def test_a_checkpoint_interrupted_while_saved_falls_back_to_the_one_before(inter
         real(src, dst)
 
     monkeypatch.setattr(folders.os, "replace", replace)
-    invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500")
+    invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "100")
     monkeypatch.setattr(folders.os, "replace", real)
-    r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "500", "--resume")
+    r = invoke("run", UNRETTED, "--out", out, "--no-plot", "--checkpoint-every", "100", "--resume")
     assert r.exit_code == 0, r.output
     assert invoke("run", UNRETTED, "--out", tmp_path / "full", "--no-plot").exit_code == 0
     assert result_numbers(out) == result_numbers(tmp_path / "full")

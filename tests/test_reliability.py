@@ -26,13 +26,16 @@ def unstable_timestep(monkeypatch):
     monkeypatch.setattr(loading, "critical_timestep", lambda spec: 20.0 * real(spec))
 
 
+# At one speed: under the grip schedule the oscillation of a step 20 times too long breaks a bond before the
+# forces turn non-finite, and the result says not quasi-static (tests/test_schedule.py).
 def test_divergence_is_detected_and_diagnosed(unstable_timestep):
     with pytest.raises(DivergedError, match=r"diverged .* at step \d+ of fibre 0"):
-        run_batch([scenario(fibre={"length": "5 mm"})])
+        run_batch([scenario(fibre={"length": "5 mm"}, solver={"grip_schedule": False})])
 
 
 def test_divergence_exit_code_3_and_no_files(unstable_timestep, tmp_path):
-    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--out", str(tmp_path / "o")])
+    r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--out", str(tmp_path / "o"),
+                            "--set", "solver.grip_schedule=false"])
     assert r.exit_code == 3, r.output
     assert "diverged" in r.stderr
     assert not (tmp_path / "o").exists()
@@ -60,8 +63,8 @@ def ctrl_c_after(monkeypatch):
 
 def test_interrupted_sweep_keeps_finished_points_and_resumes(ctrl_c_after, tmp_path, monkeypatch):
     out = tmp_path / "s"
-    args = ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=3mm,40mm", "--out", str(out)]
-    ctrl_c_after(6)  # 3000 steps: the 3 mm fibre is done, the 40 mm one is not
+    args = ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=3mm,400mm", "--out", str(out)]
+    ctrl_c_after(6)  # 3000 steps: the 3 mm fibre is done (298 steps), the 400 mm one is not (7 500)
     r = runner.invoke(app, args)
     assert r.exit_code == 130, r.output
     doc = json.loads((out / "sweep.json").read_text())
@@ -76,14 +79,14 @@ def test_interrupted_sweep_keeps_finished_points_and_resumes(ctrl_c_after, tmp_p
     done = json.loads((out / "sweep.json").read_text())
     assert done["partial"] is False and len(done["points"]) == 2
     assert done["points"][0]["elongation_mm"] == first
-    fresh = run_batch([load_scenario(SCENARIOS / "unretted.yaml", ["fibre.length=40mm"])])[0]
+    fresh = run_batch([load_scenario(SCENARIOS / "unretted.yaml", ["fibre.length=400mm"])])[0]
     assert done["points"][1]["elongation_mm"] == fresh.elongation_mm
 
 
 def test_interrupted_calibration_resumes_from_saved_candidates(ctrl_c_after, tmp_path):
     out = tmp_path / "c"
     args = ["calibrate", str(SCENARIOS / "calibrate_unretted.yaml"), "--solve", "--out", str(out)]
-    ctrl_c_after(14)  # a few rounds in
+    ctrl_c_after(5)  # a few rounds in (two launches a round: to the schedule's switch, on to the break)
     r = runner.invoke(app, args)
     assert r.exit_code == 130, r.output
     saved = json.loads((out / "calibration.json").read_text())

@@ -210,3 +210,28 @@ def test_the_shipped_scenarios_take_at_most_1000_steps(name):
     r = run(scn)
     assert r.steps <= 1000 and r.extra["quasi_static"] is True
     assert rel(r.elongation_mm, r.extra["theory_elongation_mm"]) < AGREE
+
+
+def test_a_long_strands_slow_stage_is_no_faster_than_a_pull_at_one_speed():
+    """400 mm (1177 balls, a transit of about 3 650 steps): break_resolution per step would make the
+    slow stage 3 transits to the break, the kinetic energy of its static motion 4.5 % of the work; it
+    is slowed to the pull at one speed (quasi_static_ratio transits), and the verdict holds."""
+    scn = scenario(fibre={"length": "400 mm"})
+    p = prepare_all([scn])[0]
+    transits = p.plan.wave_transit_time_s / p.plan.timestep_s
+    (fast, fast_steps), (slow, slow_steps) = p.plan.stages
+    assert fast_steps == pytest.approx(2 * transits, abs=1)
+    assert slow_steps == pytest.approx(SWITCH_MARGIN * scn.solver.quasi_static_ratio * transits, abs=1)
+    r = run(scn)
+    assert r.extra["quasi_static"] is True and r.extra["kinetic_energy_fraction_at_peak"] < 0.01
+    assert rel(r.elongation_mm, r.extra["theory_elongation_mm"]) < AGREE
+
+
+def test_a_time_step_too_long_shows_in_the_scheduled_verdict(monkeypatch):
+    """A critical step 20 times too long: the unstable oscillation breaks a bond long before the expected
+    travel, in the fast stage, before the forces turn non-finite: the result says not quasi-static
+    (a pull at one speed diverges: tests/test_reliability.py)."""
+    real = loading.critical_timestep
+    monkeypatch.setattr(loading, "critical_timestep", lambda spec: 20.0 * real(spec))
+    r = run(scenario())
+    assert r.extra["quasi_static"] is False and r.elongation_mm < 0.5 * r.extra["theory_elongation_mm"]

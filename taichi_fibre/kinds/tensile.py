@@ -106,20 +106,28 @@ class Schedule:
         transits so that the quasi-static indicators, which open one transit in (before it a wave
         from the grip has not reached the fixed end), watch the force balance over at least one
         transit before the slow stage: a start that is not static (a stiffness the profile does not
-        know) shows there. The slow stage moves ``break_resolution`` of the expected travel per step:
-        the resolution of the elongation and of the force at the break."""
+        know) shows there. And at least 98 steps: the watch sees the switch's travel at most one fast
+        step late, so a fast step must stay below half the margin. The slow stage moves ``break_resolution`` of the expected travel per step:
+        the resolution of the elongation and of the force at the break, or less on a strand so long
+        that this would be faster than the pull at one speed (``quasi_static_ratio`` transits to the
+        break): the kinetic energy of the static motion at the break, (t_transit / t_slow)^2 / 3 of
+        the grip's work, is then what it would be at one speed."""
         solver, test = scn.solver, scn.test
         if not (solver.grip_schedule and solver.speedup == "auto" and solver.affine_start and kind == "tensile"
                 and strands == 1 and scn.fibre.crimp is None and scn.fibre.twist is None
                 and test.stop in ("first_break", "target_stress") and travel > 0.0):
             return None
         switch = (1.0 - SWITCH_MARGIN) * travel
-        fast_steps = max(1, math.ceil(solver.schedule_transits * transit / dt))
+        # the switch comes at most one fast step late: at most half the margin, so it comes before the break
+        fast_steps = max(math.ceil(solver.schedule_transits * transit / dt),
+                         math.ceil(2.0 * (1.0 - SWITCH_MARGIN) / SWITCH_MARGIN))
         fast = switch / (fast_steps * dt)
-        slow = solver.break_resolution * travel / dt
+        # no faster than the pull at one speed (quasi_static_ratio transits to the break): the kinetic energy
+        # of the static motion at the break, (t_transit / t_slow)^2 / 3 of the work, stays within its limit
+        slow = min(solver.break_resolution * travel / dt, travel / (solver.quasi_static_ratio * transit))
         if not test.pull_velocity <= slow < fast:  # the real speed is as slow already: one speed
             return None
-        return Schedule(switch, fast, slow, fast_steps, math.ceil(SWITCH_MARGIN / solver.break_resolution))
+        return Schedule(switch, fast, slow, fast_steps, math.ceil(SWITCH_MARGIN * travel / (slow * dt)))
 
     @staticmethod
     def of_plan(scn, plan) -> "Schedule | None":

@@ -258,7 +258,8 @@ class Solver(_Strict):
     timestep: Union[Literal["auto"], Time] = Field("auto", description="'auto' or a step [s] below the critical one")
     speedup: Union[Literal["auto"], Number] = Field("auto", description="pull speed-up factor; 1 = the real speed")
     quasi_static_ratio: Number = Field(15.0, ge=1e-3, le=1e6, description="auto speed-up: test time in axial wave transit times")
-    min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the expected end (a scheduled pull: a resolution at the break of at most 1/min_steps)")
+    min_steps: Integer = Field(2000, ge=1, le=MAX_STEPS, description="auto speed-up: at least this many steps to the "
+                               "expected end (a scheduled pull: a resolution at the break of at most 1/min_steps)")
     affine_start: bool = Field(True, description="start on the steady quasi-static velocity field (tensile: affine; "
                                                  "cantilever/torsion: the rate of the static response to the ramp)")
     force_speedup: bool = Field(False, description="run an explicit speed-up that leaves fewer than min_steps steps")

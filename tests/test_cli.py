@@ -123,7 +123,7 @@ def test_plot_format_svg(tmp_path):
 def test_vtk_time_series(tmp_path):
     import xml.etree.ElementTree as ET
 
-    r = invoke("run", SCENARIOS / "retted.yaml", "--out", tmp_path / "o", "--vtk", "--vtk-every", "500", "--no-plot")
+    r = invoke("run", SCENARIOS / "retted.yaml", "--out", tmp_path / "o", "--vtk", "--vtk-every", "100", "--no-plot")
     assert r.exit_code == 0, r.output
     vtk = tmp_path / "o" / "vtk"
     for series in ("balls", "bonds"):

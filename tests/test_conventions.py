@@ -182,7 +182,9 @@ def parse_dump(path: Path) -> list[dict]:
 
 def test_run_dump_is_a_lammps_text_dump_in_si(tmp_path):
     out = tmp_path / "o"
-    r = invoke("run", RETTED, "--out", out, "--no-plot", "--dump", "--dump-every", "500", "--json")
+    # at one speed: a scheduled pull also gets a frame at its switch (a pause), off the multiples
+    r = invoke("run", RETTED, "--out", out, "--no-plot", "--dump", "--dump-every", "500", "--json",
+               "--set", "solver.grip_schedule=false")
     assert r.exit_code == 0, r.output
     res = json.loads(r.stdout)
     frames = parse_dump(out / "dump.lammpstrj")
@@ -208,7 +210,7 @@ def test_run_dump_is_a_lammps_text_dump_in_si(tmp_path):
 
 def test_dump_and_vtk_share_the_launches(tmp_path):
     r = invoke("run", RETTED, "--out", tmp_path / "a", "--no-plot", "--dump", "--vtk", "--vtk-every", "1000",
-               "--dump-every", "500", "--quiet")
+               "--dump-every", "500", "--quiet", "--set", "solver.grip_schedule=false")  # at one speed: no pause frame
     assert r.exit_code == 0, r.output
     n_vtk = (tmp_path / "a" / "vtk" / "balls.pvd").read_text().count("<DataSet")
     dump = parse_dump(tmp_path / "a" / "dump.lammpstrj")

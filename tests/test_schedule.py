@@ -102,7 +102,8 @@ def test_the_schedule_gives_the_answer_of_a_ten_times_slower_pull_in_at_most_100
 def test_the_series_profile_of_a_uniform_chain_is_the_affine_one():
     spec = prepare_all([scenario()])[0].specimen
     v = 7.5
-    np.testing.assert_allclose(series_profile(spec, v), affine_profile(spec.pos, spec.axis, v, 1), rtol=0, atol=1e-15 * v)
+    np.testing.assert_allclose(series_profile(spec, v), affine_profile(spec.pos, spec.axis, v, 1),
+                               rtol=0, atol=1e-15 * v)
     bundle = prepare_all([scenario(fibre={"length": "5 mm", "diameter": "0.1 mm", "strands": 3},
                                    interface="none")])[0].specimen
     np.testing.assert_allclose(series_profile(bundle, v), affine_profile(bundle.pos, bundle.axis, v, 3),
@@ -196,12 +197,16 @@ def test_a_resumed_run_carries_the_schedule_on_bitwise():
         assert resumed.max_force_N == whole.max_force_N and resumed.elongation_mm == whole.elongation_mm
 
 
-def test_check_convergence_halves_both_stages():
-    r = run(scenario(), check_convergence=True)
+@pytest.mark.parametrize("length", ["25 mm", "5 mm"])  # 457 fast steps (2 transits), 98 (the floor)
+def test_check_convergence_halves_both_stages(length):
+    scn = scenario(fibre={"length": length})
+    r = run(scn, check_convergence=True)
     assert r.extra["converged"] is True and r.extra["convergence_percent"] < 0.05
-    twin = Tensile().slower(scenario(), prepare_all([scenario()])[0].plan)
-    assert twin.solver.break_resolution == scenario().solver.break_resolution / 2
-    assert twin.solver.schedule_transits == 2 * scenario().solver.schedule_transits
+    plan = prepare_all([scn])[0].plan
+    twin = prepare_all([Tensile().slower(scn, plan)])[0].plan
+    for (fast, fast_steps), (slow, slow_steps) in zip(plan.stages, twin.stages):
+        assert slow == pytest.approx(fast / 2, rel=1e-12) and slow_steps == 2 * fast_steps
+    assert r.extra["convergence_speedup"] == pytest.approx(r.speedup / 2, rel=1e-12)
 
 
 @pytest.mark.parametrize("name", ["unretted", "retted"])

@@ -107,11 +107,12 @@ class Schedule:
         from the grip has not reached the fixed end), watch the force balance over at least one
         transit before the slow stage: a start that is not static (a stiffness the profile does not
         know) shows there. And at least 98 steps: the watch sees the switch's travel at most one fast
-        step late, so a fast step must stay below half the margin. The slow stage moves ``break_resolution`` of the expected travel per step:
-        the resolution of the elongation and of the force at the break, or less on a strand so long
-        that this would be faster than the pull at one speed (``quasi_static_ratio`` transits to the
-        break): the kinetic energy of the static motion at the break, (t_transit / t_slow)^2 / 3 of
-        the grip's work, is then what it would be at one speed."""
+        step late, so a fast step must stay below half the margin. The slow stage moves
+        ``break_resolution`` of the expected travel per step: the resolution of the elongation and of
+        the force at the break, or less on a strand so long that this would be faster than the pull at
+        one speed (``quasi_static_ratio`` transits to the break): the kinetic energy of the static
+        motion at the break, (t_transit / t_slow)^2 / 3 of the grip's work, is then what it would be
+        at one speed."""
         solver, test = scn.solver, scn.test
         if not (solver.grip_schedule and solver.speedup == "auto" and solver.affine_start and kind == "tensile"
                 and strands == 1 and scn.fibre.crimp is None and scn.fibre.twist is None
@@ -355,7 +356,7 @@ class Tensile(TestKind):
         them, the balls on their static start (``static_start``): (real velocity, simulated velocity,
         speed-up, expected steps) for a test whose monotone pull at one speed reaches ``expected_ext``
         and whose grip travels ``travel`` in all."""
-        scn, spec, dt = setup.scenario, setup.specimen, setup.timestep
+        scn, dt = setup.scenario, setup.timestep
         solver = scn.solver
         v_real = scn.test.pull_velocity
         if solver.speedup == "auto":
@@ -384,11 +385,14 @@ class Tensile(TestKind):
 
     def slower(self, scn, plan):
         """The same pull at half the pace: half the speed-up (at least the real speed), a scheduled
-        pull's both stages (its fast stage twice as long, its slow stage's travel per step halved);
-        None at the real speed already."""
-        if Schedule.of_plan(scn, plan) is not None:
-            return scn.with_overrides({"solver.schedule_transits": 2.0 * scn.solver.schedule_transits,
-                                       "solver.break_resolution": scn.solver.break_resolution / 2.0})
+        pull's both stages (its fast stage twice as many steps, its slow stage's travel per step
+        halved); None at the real speed already."""
+        schedule = Schedule.of_plan(scn, plan)
+        if schedule is not None:  # twice the fast steps (whatever set them: transits or the floor), in transits
+            transits = 2.0 * schedule.fast_steps * plan.timestep_s / plan.wave_transit_time_s * (1.0 - 1e-12)
+            return scn.with_overrides({"solver.schedule_transits": transits,
+                                       "solver.break_resolution": scn.solver.break_resolution / 2.0,
+                                       "solver.quasi_static_ratio": 2.0 * scn.solver.quasi_static_ratio})
         if plan.speedup <= 1.0:
             return None
         return scn.with_overrides({"solver.speedup": max(1.0, plan.speedup / 2.0)})
@@ -444,8 +448,9 @@ class Tensile(TestKind):
         if schedule is None or watch is None or watch.quantity != "extension":
             batch.finish(f)
             return
-        batch.set_watch(f, Watch("force", above=True, level=scn.test.target_stress * fibre_area(plan.diameter_m, plan.strands))
-                        if scn.test.stop == "target_stress" else None)
+        target = scn.test.target_stress * fibre_area(plan.diameter_m, plan.strands) \
+            if scn.test.stop == "target_stress" else None
+        batch.set_watch(f, None if target is None else Watch("force", above=True, level=target))
         batch.set_grip_velocity(f, schedule.slow * spec.axis)
         batch.set_velocities(f, static_start(scn, spec, schedule.slow))
         batch.resume(f)

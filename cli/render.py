@@ -60,6 +60,22 @@ def plan_table(p, title: str) -> Table:
         ("bond kn_bar [Pa/m]", p.bond_kn_bar_Pa_per_m),
         ("bond ks_bar [Pa/m]", p.bond_ks_bar_Pa_per_m),
         ("bond axial stiffness kn_bar A [N/m]", p.bond_axial_stiffness_N_per_m),
+    ]
+    if p.ball_diameter_min_m is not None:  # a diameter profile: its balls and bonds differ (loading.Plan)
+        rows = [
+            ("balls (touching, along the diameter profile)", p.n_balls),
+            ("gauge length, first to last centre [mm]", display(p.gauge_length_m, "length")),
+            ("nominal diameter of the stress and modulus [mm]", display(p.diameter_m, "length")),
+            ("ball diameters, thinnest to thickest [mm]",
+             f"{display(p.ball_diameter_min_m, 'length'):.4g} to {display(p.ball_diameter_max_m, 'length'):.4g}"),
+            ("ball mass, lightest to heaviest [kg]", f"{p.ball_mass_kg:.5g} to {p.ball_mass_max_kg:.5g}"),
+            ("softest bond's kn_bar [Pa/m]", p.bond_kn_bar_Pa_per_m),
+            ("softest bond's ks_bar [Pa/m]", p.bond_ks_bar_Pa_per_m),
+            ("bond axial stiffness kn_bar A, softest to stiffest [N/m]",
+             f"{p.bond_axial_stiffness_N_per_m:.5g} to {p.bond_axial_stiffness_max_N_per_m:.5g}"),
+            ("the strand's bonds in series 1/Σ(1/kn_bar A) [N/m]", p.chain_axial_stiffness_N_per_m),
+        ]
+    rows += [
         ("critical time step [s]", p.critical_timestep_s),
         ("time step used [s]", p.timestep_s),
         ("slowest transit time (quasi-static clock) [s]", p.wave_transit_time_s),

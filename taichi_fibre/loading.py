@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 from . import kinds, specimen
 from .errors import ScenarioError
 from .scenario import Scenario
@@ -46,6 +48,14 @@ class Plan:
     ball_steps: int                 # balls x expected steps: the work of the test
     estimated_wall_time_s: float    # at BALL_STEPS_PER_SECOND on one thread
     derived_from_section: bool = False  # time step from a short section (fibre show of a long fibre)
+    # A diameter profile (fibre.diameter_profile; None without one): the balls' and bonds' ranges. The
+    # rows above then are the lightest ball's mass and the softest bond's (smallest kn_bar A) kn_bar,
+    # ks_bar and kn_bar A; diameter_m stays the nominal diameter the stress is computed on.
+    ball_diameter_min_m: float | None = None
+    ball_diameter_max_m: float | None = None
+    ball_mass_max_kg: float | None = None
+    bond_axial_stiffness_max_N_per_m: float | None = None
+    chain_axial_stiffness_N_per_m: float | None = None  # the strand's bonds in series, 1 / sum(1 / (kn_bar A)_j)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -72,6 +82,9 @@ def check_size(scn: Scenario, source: str) -> int:
     """Refuse, before allocating anything, a specimen that cannot fit in memory; its balls (all of
     them: a kind may add some to the scenario's fibre, as the crossing's second fibre)."""
     n = ball_count(scn.fibre.length, scn.fibre.diameter) * scn.fibre.strands
+    field = "fibre.length"
+    if scn.fibre.diameter_profile is not None:  # its balls, estimated from the profile before laying them
+        n, field = specimen.profile_ball_estimate(scn), "fibre.diameter_profile"
     if scn.fibre.twist is not None:  # a yarn's strands are helices, longer than the yarn
         from .yarn import ball_total
 
@@ -80,7 +93,7 @@ def check_size(scn: Scenario, source: str) -> int:
     need = n * BYTES_PER_BALL
     limit = memory_limit_bytes()
     if n > 2**31 - 1 or need > limit:
-        raise ScenarioError(source, "fibre.length",
+        raise ScenarioError(source, field,
                             f"{n:.3g} balls would need about {need / 2**30:.3g} GiB, more than the "
                             f"{limit / 2**30:.3g} GiB allowed (half of this machine's memory)")
     return n
@@ -127,9 +140,16 @@ def slowest_transit(scn: Scenario, spec: Specimen, n: int, k_axial: float) -> fl
       shortens it).
 
     A single straight strand pulled along its axis has no sideways force at all:
-    its axial transit is its only time scale.
+    its axial transit is its only time scale. Along a diameter profile its balls and
+    bonds differ: the transit is then the sum over the bonds of sqrt(m_j / k_j), m_j
+    the mean of bond j's two balls' masses (a string's dx / c with the mass per
+    length m_j / L_j and the axial stiffness k_j L_j).
     """
     m = spec.mass[0]
+    if scn.fibre.diameter_profile is not None:  # one straight strand of its own balls and bonds
+        ends = spec.bonds[: len(spec.radius) - 1]
+        m_bond = 0.5 * (spec.mass[ends[:, 0]] + spec.mass[ends[:, 1]])
+        return float(np.sqrt(m_bond / spec.bond_prop["kn_area"][: len(ends)]).sum())
     times = [(n - 1) * math.sqrt(m / k_axial)]
     if spec.strands > 1:
         if scn.interface != "none":
@@ -182,14 +202,18 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
     a plan, then refuses. ``build=False`` derives the plan without laying out
     the fibre: the time step then comes from a short section of it (the same
     for a straight uniform strand, whose interior balls all look alike), and
-    the specimen returned is that section.
+    the specimen returned is that section. A diameter profile is always laid out
+    whole (its balls differ along it: no section stands for it); ``check_size``
+    has refused one too large for memory.
     """
     drawn = scn.distributions()
     if drawn:
         raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
     n_total = check_size(scn, source)
     d = scn.fibre.diameter
-    if build and n_total > SECTION_ABOVE_BALLS:
+    profiled = scn.fibre.diameter_profile is not None
+    build = build or profiled
+    if build and n_total > SECTION_ABOVE_BALLS and not profiled:
         prepare(scn, source, build=False)  # refuses before the full arrays exist
     spec = build_chain(scn if build else section(scn))
     k = spec.strands
@@ -209,7 +233,9 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
             raise ScenarioError(source, "solver.timestep",
                                 f"{dt:.4g} s is above the critical time step {dt_crit:.4g} s")
     spec.clamp(slice(0, k))  # the first balls (one per strand), in translation and rotation, for every kind
-    setup = kinds.Setup(scenario=scn, specimen=spec, balls_per_strand=n, strands=k, gauge_length=gauge, diameter=d,
+    # a profile's straight strand: its kind's arc (n-1) x diameter must be its gauge, so the mean centre spacing
+    spacing = gauge / (n - 1) if profiled else d
+    setup = kinds.Setup(scenario=scn, specimen=spec, balls_per_strand=n, strands=k, gauge_length=gauge, diameter=spacing,
                         area=specimen.fibre_area(d, k), timestep=dt, critical_timestep=dt_crit,
                         transit=slowest_transit(scn, spec, n, k_axial), tdir=perpendicular(spec.axis),
                         last=spec.n_balls - 1)
@@ -218,13 +244,23 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
     except ValueError as exc:  # a kind that finds its loads impossible says why, naming the field
         raise ScenarioError(source, None, str(exc)) from None
     kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
+    ball_mass, ranges = float(spec.mass[0]), {}
+    if profiled:  # the lightest ball, the softest bond (which the plan's rows name), and their ranges
+        bp = spec.bond_prop
+        soft = int(np.argmin(bp["kn_area"]))
+        kn_bar, k_axial = float(bp["kn_area"][soft] / bp["area"][soft]), float(bp["kn_area"][soft])
+        ks_bar, ball_mass = float(bp["ks_area"][soft] / bp["area"][soft]), float(spec.mass.min())
+        ranges = {"ball_diameter_min_m": float(2.0 * spec.radius.min()),
+                  "ball_diameter_max_m": float(2.0 * spec.radius.max()), "ball_mass_max_kg": float(spec.mass.max()),
+                  "bond_axial_stiffness_max_N_per_m": float(bp["kn_area"].max()),
+                  "chain_axial_stiffness_N_per_m": float(1.0 / np.sum(1.0 / bp["kn_area"]))}
     # every ball the engine will advance: the specimen after its kind's loads (which may add balls), or,
     # planned from a section, the whole fibre's balls as the kind's specimen holds them
     balls = spec.n_balls if build else kinds.get(scn.test.kind).specimen_balls(n * k)
     plan = Plan(
         kind=scn.test.kind, n_balls=balls, strands=k, length_m=scn.fibre.length,
         gauge_length_m=gauge, diameter_m=d,
-        ball_mass_kg=float(spec.mass[0]), bond_kn_bar_Pa_per_m=kn_bar, bond_ks_bar_Pa_per_m=ks_bar,
+        ball_mass_kg=ball_mass, bond_kn_bar_Pa_per_m=kn_bar, bond_ks_bar_Pa_per_m=ks_bar,
         bond_axial_stiffness_N_per_m=float(k_axial),
         critical_timestep_s=dt_crit, timestep_s=dt, wave_transit_time_s=setup.transit,
         pull_velocity_m_per_s=loading.pull_velocity, simulated_pull_velocity_m_per_s=loading.simulated_pull_velocity,
@@ -233,7 +269,7 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
         max_steps=int(loading.max_steps),
         ball_steps=int(balls) * int(loading.expected_steps),
         estimated_wall_time_s=int(balls) * int(loading.expected_steps) / BALL_STEPS_PER_SECOND,
-        derived_from_section=not build and spec.n_balls != balls,
+        derived_from_section=not build and spec.n_balls != balls, **ranges,
     )
     if refuse:
         refuse_unfinishable(plan, scn, source)
@@ -241,5 +277,13 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
 
 
 def theory(scn: Scenario, plan: Plan) -> dict[str, float]:
-    """Closed forms for the chain's own bond stiffnesses (SI units), by the test's kind."""
-    return kinds.get(plan.kind).theory(scn, plan)
+    """Closed forms for the chain's own bond stiffnesses (SI units), by the test's kind.
+
+    Along a diameter profile a tensile test's elongation at failure is that of its bonds in series
+    up to the force at which the thinnest (smallest section A_min = pi (lambda R_min)^2) breaks:
+    sigma_c A_min / k_chain, k_chain = 1 / sum_j (1 / (kn_bar A)_j), for one tensile strength."""
+    out = kinds.get(plan.kind).theory(scn, plan)
+    if scn.fibre.diameter_profile is not None and "elongation_m" in out:
+        area_min = math.pi * (scn.bond.radius_multiplier * plan.ball_diameter_min_m / 2.0) ** 2
+        out["elongation_m"] = scn.bond.tensile_strength * area_min / plan.chain_axial_stiffness_N_per_m
+    return out

@@ -107,6 +107,10 @@ class Fibre(_Strict):
                              "'compact' (each ring on the one inside; README, Twisted yarns)")
     twist: Annotated[Any, QuantityKind("twist")] = Field(
         None, description="a twisted yarn: turns per metre ('200 turns/m') or the outer strands' helix angle ('10 deg')")
+    diameter_profile: list[Length] | None = Field(
+        None, description="diameters measured at equally spaced points from the fixed grip to the pulled grip: each "
+                          "ball's diameter is interpolated linearly at its centre (fibre.diameter stays the nominal "
+                          "diameter of the stress and modulus; README, A diameter that varies along the fibre)")
 
     @field_validator("diameter")
     @classmethod
@@ -144,6 +148,52 @@ class Fibre(_Strict):
             return twist
         return yarn.check(k, typical(d), twist, bonded=False, crimped=info.data.get("crimp") is not None,
                           compact=info.data.get("packing") == "compact", length=info.data.get("length"))
+
+    @field_validator("diameter_profile")
+    @classmethod
+    def _profile(cls, profile, info: ValidationInfo):
+        """At least two positive points, each thinner than the fibre is long, at least the largest of them apart
+        (balls about a diameter long cannot follow a profile that changes within one ball)."""
+        if profile is None:
+            return None
+        if len(profile) < 2:
+            raise ValueError(f"needs at least 2 points (the fixed and the pulled grip), got {len(profile)}")
+        bad = next((i for i, d in enumerate(profile) if not (d > 0 and math.isfinite(d))), None)
+        if bad is not None:
+            raise ValueError(f"point {bad} must be a positive diameter, got {profile[bad]!r} m")
+        length = info.data.get("length")
+        if length is not None:
+            widest = max(profile)
+            if widest >= length:
+                raise ValueError(f"its largest diameter ({display(widest, 'length'):g} mm) must be smaller than the "
+                                 f"length ({display(length, 'length'):g} mm)")
+            spacing = length / (len(profile) - 1)
+            if spacing < widest:
+                raise ValueError(f"its {len(profile)} points are {display(spacing, 'length'):.4g} mm apart, closer than "
+                                 f"its largest diameter ({display(widest, 'length'):g} mm): balls a diameter long "
+                                 f"cannot follow it; give at most {int(length // widest) + 1} points")
+        return [float(d) for d in profile]
+
+    @model_validator(mode="after")
+    def _profile_alone(self):
+        """A diameter profile lays one straight strand; what it does not lay is refused, naming the field."""
+        if self.diameter_profile is None:
+            return self
+        clash = [(self.strands > 1, "strands", "a profile lays one strand; fibre.strands must be 1"),
+                 (self.twist is not None, "twist", "a profile lays one straight strand, not a twisted yarn"),
+                 (self.crimp is not None, "crimp", "a profile lays a straight strand; drop fibre.crimp or the profile"),
+                 (not isinstance(self.diameter, float), "diameter",
+                  "is a distribution: with fibre.diameter_profile the balls follow the profile; fibre.diameter is "
+                  "its nominal diameter, one value")]
+        for bad, field, why in clash:
+            if bad:
+                raise ValueError(f"fibre.{field} with fibre.diameter_profile: {why}")
+        lo, hi = min(self.diameter_profile), max(self.diameter_profile)
+        if not lo * (1 - 1e-12) <= self.diameter <= hi * (1 + 1e-12):
+            raise ValueError(f"fibre.diameter ({display(self.diameter, 'length'):g} mm), the nominal diameter of the "
+                             f"stress, must lie within fibre.diameter_profile ({display(lo, 'length'):g} to "
+                             f"{display(hi, 'length'):g} mm), as a mean of the measured diameters does")
+        return self
 
     @field_validator("direction")
     @classmethod
@@ -310,6 +360,10 @@ class PopulationMix(_Strict):
                                                                 "d / sqrt(k) for the drawn (measured) diameter d")
 
 
+# The test kinds that pull a fibre laid out along a diameter profile (kinds whose loads and readings
+# hold per bond: the tensile pull and the cyclic one built on it).
+PROFILE_KINDS = ("tensile", "cyclic")
+
 # The values a population draws per fibre (a distribution in the scenario) and their quantity kinds.
 DRAWN = {"fibre.diameter": "length", "bond.modulus": "pressure", "bond.tensile_strength": "pressure"}
 
@@ -368,6 +422,22 @@ class Scenario(_Strict):
             if self.fibre.strands > 1:
                 raise ValueError("population.bundle_fraction mixes single strands and bundles: fibre.strands "
                                  "must be 1 (population.bundle_strands sets the bundles')")
+        return self
+
+    @model_validator(mode="after")
+    def _profiled(self):
+        """What a diameter profile does not support, refused naming the field (README, A diameter that varies)."""
+        if self.fibre.diameter_profile is None:
+            return self
+        if self.test.kind not in PROFILE_KINDS:
+            raise ValueError(f"fibre.diameter_profile: {self.test.kind} tests assume equal balls (their closed forms "
+                             f"and loads); a profile supports {' and '.join(PROFILE_KINDS)} tests")
+        if self.bond.weibull_reference_diameter is not None:
+            raise ValueError("bond.weibull_reference_diameter with fibre.diameter_profile: the size effect is written "
+                             "for bonds of one diameter; drop it (weibull_modulus alone scatters the strengths)")
+        if self.population is not None and self.population.bundle_fraction > 0:
+            raise ValueError("population.bundle_fraction with fibre.diameter_profile: a profile lays one strand, "
+                             "not a bundle")
         return self
 
     def distributions(self) -> dict[str, Any]:

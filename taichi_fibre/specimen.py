@@ -281,6 +281,86 @@ def equal_balls(scn: Scenario, total: int) -> tuple[np.ndarray, np.ndarray, np.n
     return np.full(total, r), mass, 0.4 * mass * r**2
 
 
+# ---- a diameter that varies along the fibre (fibre.diameter_profile) -----
+def profile_points(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(positions along the axis, diameters) of the profile's points [m]: equally spaced from the fixed
+    grip (0) to the pulled grip (the fibre's length)."""
+    d = np.asarray(scn.fibre.diameter_profile, dtype=float)
+    return np.linspace(0.0, scn.fibre.length, len(d)), d
+
+
+def profile_line(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(centres along the axis, diameters) of the balls of a diameter profile [m].
+
+    Ball 0 is centred on the fixed grip with the profile's first diameter; each next ball touches
+    the one before (centres r_i + r_{i+1} apart) and has the profile's diameter, interpolated
+    linearly, at its own centre: x_{i+1} - x_i = r_i + D(x_{i+1}) / 2, solved exactly on the
+    profile's segment that holds x_{i+1} (a unique root: the validator keeps |dD/dx| < 1). Balls
+    are added while their centre is within the length (Eq. 2's tolerance, ``ball_count``); the last
+    centre is the gauge. A constant profile is Eq. 2's layout, centres i D (the running sum would
+    differ from it by rounding)."""
+    xs, ds = profile_points(scn)
+    length = scn.fibre.length
+    if np.all(ds == ds[0]):
+        n = ball_count(length, float(ds[0]))
+        return np.arange(n) * float(ds[0]), np.full(n, float(ds[0]))
+    limit = length + 1e-9 * length
+    xs_, ds_ = xs.tolist(), ds.tolist()
+    centres, diameters = [0.0], [ds_[0]]
+    j, last = 0, len(xs_) - 2
+    while True:
+        x0, r0 = centres[-1], 0.5 * diameters[-1]
+        while j < last and xs_[j + 1] - x0 - r0 - 0.5 * ds_[j + 1] < 0.0:  # the root lies past this segment
+            j += 1
+        half_slope = 0.5 * (ds_[j + 1] - ds_[j]) / (xs_[j + 1] - xs_[j])
+        x = (x0 + r0 + 0.5 * ds_[j] - half_slope * xs_[j]) / (1.0 - half_slope)
+        if x > limit:
+            break
+        centres.append(x)
+        diameters.append(ds_[j] + 2.0 * half_slope * (min(x, xs_[j + 1]) - xs_[j]))
+    return np.array(centres), np.array(diameters)
+
+
+def profile_ball_estimate(scn: Scenario) -> int:
+    """An upper estimate of a diameter profile's ball count without laying the balls: the integral of
+    dx / D(x) over the length (the balls are about their own diameter apart), plus 1 %, plus 2."""
+    xs, ds = profile_points(scn)
+    dx, d0, d1 = np.diff(xs), ds[:-1], ds[1:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        per = np.where(d1 == d0, dx / d0, dx * np.log(d1 / d0) / (d1 - d0))
+    return int(math.ceil(1.01 * float(per.sum()))) + 2
+
+
+def balls_of(scn: Scenario, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(radius [m], mass [kg], moment of inertia [kg m^2]) of solid balls of these radii and the
+    fibre's density, each its own (the formula of ``equal_balls``, ball by ball)."""
+    rho = scn.fibre.density
+    mass = np.array([rho * 4.0 / 3.0 * math.pi * r**3 for r in radius.tolist()])
+    return radius, mass, 0.4 * mass * radius**2
+
+
+def bond_rows(bond, radius_a: np.ndarray, radius_b: np.ndarray, length0: np.ndarray) -> dict[str, np.ndarray]:
+    """``bond_properties`` bond by bond, for bonds of their own radii and rest lengths."""
+    rows = [bond_properties(bond, a, b, L) for a, b, L in zip(radius_a.tolist(), radius_b.tolist(), length0.tolist())]
+    return {k: np.array([row[k] for row in rows], dtype=np.float64) for k in rows[0]}
+
+
+def build_profile(scn: Scenario) -> Specimen:
+    """One straight strand of balls along ``fibre.diameter_profile`` (``profile_line``): bond i joins
+    balls i and i + 1, its radius lambda min(r_i, r_{i+1}) (PFC), its rest length r_i + r_{i+1}
+    (kn_bar = E_bar / L_i), each ball its own mass, inertia and contact stiffness 4 R_i E_c."""
+    axis, _, _ = frame(scn)
+    x, d = profile_line(scn)
+    n = len(x)
+    radius, mass, inertia = balls_of(scn, d / 2.0)
+    pos = np.outer(x, axis)
+    axial = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    bond_prop = bond_rows(scn.bond, radius[:-1], radius[1:], radius[:-1] + radius[1:])
+    draw_strengths(scn, bond_prop)
+    return Specimen(pos=pos, radius=radius, mass=mass, inertia=inertia, bonds=axial.astype(np.int32),
+                    bond_prop=bond_prop, contact_prop=contact_properties(scn, radius), axis=axis, strands=1)
+
+
 def build_chain(scn: Scenario) -> Specimen:
     """The paper's virtual fibre, and beyond: strands of equal balls, bonded neighbours.
 
@@ -300,8 +380,11 @@ def build_chain(scn: Scenario) -> Specimen:
     Contacts: any two balls may touch (the engine's broad phase finds them);
     the specimen gives each ball's contact stiffness and friction.
 
-    ``fibre.twist`` lays the strands on helices instead (a twisted yarn: ``yarn.build_yarn``).
+    ``fibre.twist`` lays the strands on helices instead (a twisted yarn: ``yarn.build_yarn``);
+    ``fibre.diameter_profile`` one strand of balls of varying diameter (``build_profile``).
     """
+    if scn.fibre.diameter_profile is not None:
+        return build_profile(scn)
     if scn.fibre.twist is not None:
         from .yarn import build_yarn
 

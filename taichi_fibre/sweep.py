@@ -93,6 +93,10 @@ def expand(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool = F
     if listed is not None:
         raise ScenarioError(source, listed, "is a list: a sweep varies one value at a time "
                                             "(sweep a number or a section, or run each list on its own)")
+    if "fibre.diameter" in paths and base.fibre.diameter_profile is not None:
+        raise ScenarioError(source, "fibre.diameter", "with fibre.diameter_profile it is only the nominal diameter of "
+                                                      "the stress (the balls follow the profile): vary the profile's "
+                                                      "scenario files instead")
     lists = [vs for _, vs in vary]
     if zip_:
         if len({len(v) for v in lists}) != 1:

@@ -273,6 +273,9 @@ def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, fo
                          cache=cache, scheduler=scheduler)
     if not isinstance(get_path_safe(base, spec.parameter, source), float):
         raise ScenarioError(source, "calibrate.parameter", f"{spec.parameter!r} is not a numeric scenario parameter")
+    if spec.parameter == "fibre.diameter" and base.fibre.diameter_profile is not None:
+        raise ScenarioError(source, "calibrate.parameter", "fibre.diameter is only the nominal diameter of the stress "
+                                                           "with fibre.diameter_profile (the balls follow the profile)")
     kind = quantity_kind(spec.parameter)
 
     def si(v, field_name):

@@ -4,6 +4,8 @@ Geometry (Sadek et al. 2014, section 3.1.1): a straight string of n equal
 balls of diameter D along the fibre axis, first centre at the origin,
 neighbours touching, n = floor(l/D) + 1 (Eq. 2). Materials: ball stiffness
 kn = 4 R E_c (Eq. 3a), bond stiffness per area kn_bar = E_bar / L (Eq. 3b).
+Beyond the paper, ``fibre.diameter_profile`` lays one strand of touching balls
+whose diameters follow a measured profile (``build_profile``).
 """
 from __future__ import annotations
 

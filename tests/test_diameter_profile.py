@@ -246,3 +246,18 @@ def test_the_shipped_scenario_plans_from_its_balls():
     assert plan.ball_diameter_min_m == pytest.approx(0.30e-3, rel=1e-12) and plan.ball_diameter_max_m < 0.38e-3
     assert plan.ball_mass_kg == spec.mass.min() and plan.ball_mass_max_kg == spec.mass.max()
     assert plan.bond_axial_stiffness_N_per_m == spec.bond_prop["kn_area"].min()
+
+
+def test_a_population_keeps_the_profile_and_calibrating_the_nominal_diameter_is_refused():
+    from taichi_fibre.calibration import from_spec
+    from taichi_fibre.population import draw
+    from taichi_fibre.scenario import Calibrate
+
+    scn = profiled(bond={"tensile_strength": {"distribution": "normal", "mean": "358 MPa", "sd": "50 MPa"}})
+    fibres, drawn = draw(scn, 3, seed=1)
+    assert all(f.fibre.diameter_profile == scn.fibre.diameter_profile for f in fibres)
+    assert len({d["bond.tensile_strength"] for d in drawn}) == 3
+    spec = Calibrate(parameter="fibre.diameter", measured={"max_stress": 3e8, "elongation": 6e-4})
+    with pytest.raises(ScenarioError) as err:
+        from_spec(profiled(), spec)
+    assert err.value.field == "calibrate.parameter" and "nominal diameter" in str(err.value)

@@ -133,7 +133,20 @@ def test_a_thinner_taper_is_weaker_and_softer():
     """Scaling every diameter by s keeps the count near l / (s D) and scales the force s^2."""
     wide = run_batch([profiled(["0.36 mm", "0.30 mm", "0.38 mm"], solver=SLOW)])[0]
     thin = run_batch([profiled(["0.18 mm", "0.15 mm", "0.19 mm"], fibre={"diameter": "0.17 mm"}, solver=SLOW)])[0]
-    assert close(thin.max_force_N / wide.max_force_N, 0.25, rtol=4e-3)
+    assert abs(thin.n_balls - 2 * wide.n_balls) <= 2
+    assert close(thin.max_force_N / wide.max_force_N, 0.25, rtol=4e-3)  # where the balls land shifts R_min
+
+
+def test_a_cycled_taper_loads_and_unloads_at_its_series_stiffness():
+    scn = load_scenario(SCENARIOS / "cyclic_unretted.yaml", ["fibre.diameter_profile=[0.36 mm, 0.30 mm, 0.38 mm]"])
+    spec, _, _ = prepare(scn)
+    r = run_batch([scn])[0]
+    k = 1.0 / np.sum(1.0 / spec.bond_prop["kn_area"])  # [N/m]
+    assert r.status == "done" and r.extra["cycles_completed"] == 3
+    for c in r.extra["cycles"]:
+        assert close(c["loading_slope_N_per_mm"] * 1e3, k, rtol=1e-2)
+        assert close(c["unloading_slope_N_per_mm"] * 1e3, k, rtol=1e-2)
+    assert close(r.max_force_N, scn.bond.tensile_strength * spec.bond_prop["area"].min(), rtol=1e-2)
 
 
 # ---- refusals --------------------------------------------------------------

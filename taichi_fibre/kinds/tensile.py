@@ -333,8 +333,8 @@ class Tensile(TestKind):
         """The grip's travel to the test's expected end [m]: to the first break, the first strand's
         force at break times its compliance, min_s F_s C_s (``last``: the last strand's, max_s); to a
         target stress, the force sigma A over the strands' parallel stiffness, F / sum_s (1/C_s). A
-        crimped strand straightens first ((n-1) D less the gauge length); a twisted yarn at its
-        stiffest (``yarn.travel``)."""
+        crimped strand straightens first ((n-1) D less the gauge length); a straight one's balls span
+        the gauge already (a diameter profile's too); a twisted yarn at its stiffest (``yarn.travel``)."""
         scn = setup.scenario
         target = scn.test.stop == "target_stress" and not last
         if scn.fibre.twist is not None:  # a twisted yarn (no crimp)
@@ -348,6 +348,8 @@ class Tensile(TestKind):
         else:
             to_break = self.breaking_forces(setup) * compliance
             stretch = float(to_break.max() if last else to_break.min())
+        if scn.fibre.crimp is None:  # straight: the balls' rest lengths span the gauge (equal balls or not)
+            return stretch
         arc = (setup.balls_per_strand - 1) * setup.diameter
         return stretch + (arc - setup.gauge_length)
 

@@ -10,10 +10,11 @@ from taichi_fibre.runner import prepare_all
 
 
 def perturbed_batch(damping):
-    scns = [scenario(fibre={"length": "3 mm"}, solver={"damping": damping}),
-            scenario(fibre={"length": "3 mm", "direction": [1, 2, 3]}, solver={"damping": damping})]
+    # at one speed: the schedule's fast stage would break a bond within the 400 steps compared
+    scns = [scenario(fibre={"length": "3 mm"}, solver={"damping": damping, "grip_schedule": False}),
+            scenario(fibre={"length": "3 mm", "direction": [1, 2, 3]}, solver={"damping": damping, "grip_schedule": False})]
     prepared = prepare_all(scns)
-    controls = [dataclasses.replace(p.loading.control, max_steps=10**9, watch=None) for p in prepared]  # no pause
+    controls = [dataclasses.replace(p.loading.control, max_steps=10**9) for p in prepared]
     batch = Batch([p.specimen for p in prepared], controls, record_capacity=64)
     rng = np.random.default_rng(7)
     batch.vel += rng.normal(scale=0.3, size=batch.vel.shape)  # lateral motion: shear, bending, contacts

@@ -17,11 +17,12 @@ def contact_steps(path):
     return [int(lines[i + 1]) for i, line in enumerate(lines) if line == "ITEM: TIMESTEP"]
 
 
-@pytest.mark.parametrize("every", [None, (25, 25), (25, 50)], ids=["defaults", "equal", "multiple"])
+@pytest.mark.parametrize("every", [None, (50, 50), (50, 100)], ids=["defaults", "equal", "multiple"])
 def test_vtk_and_dump_together_get_all_their_frames(tmp_path, every):
     """Both series at the same interval (the defaults: about 40 frames each) get the same frames; at
-    intervals one a multiple of the other, the sparser one gets every other frame of the denser."""
-    scn = scenario(fibre={"length": "5 mm"})
+    intervals one a multiple of the other, the sparser one gets every other frame of the denser. (At one
+    speed: a scheduled pull's pause puts the launches after it off the multiples.)"""
+    scn = scenario(fibre={"length": "5 mm"}, solver={"grip_schedule": False})
     vtk_every, dump_every = every or (None, None)
     out = commands.run(scn, out=tmp_path / "o", vtk=True, dump=True, vtk_every=vtk_every, dump_every=dump_every,
                        plot=False)

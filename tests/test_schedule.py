@@ -67,6 +67,7 @@ CASES = {
     "uniform": scenario(),
     "weibull": scenario(seed=3, bond={"weibull_modulus": 5.0}),
     "varied": scenario(),
+    "profile": load_scenario(SCENARIOS / "profile_unretted.yaml"),  # balls whose diameters vary (fibre.diameter_profile)
 }
 
 

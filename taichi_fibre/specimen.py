@@ -343,42 +343,20 @@ def build_chain(scn: Scenario) -> Specimen:
     )
 
 
-def critical_timestep(spec: Specimen) -> float:
-    """PFC's critical step: min over balls and dofs of sqrt(m/k), sqrt(I/k).
+def critical_timestep(spec: Specimen, damping: float = 0.0, contacts: bool = True) -> float:
+    """The central-difference stability limit of the specimen, 2 / (omega_max sqrt(1 + alpha)) [s].
 
-    Each ball's stiffness per dof sums what acts on it: for translation the
-    bonds' kn_bar A and ks_bar A and the contacts' kn and ks; for rotation the
-    bonds' ks_bar J (twist) and kn_bar I (bending) plus the rotational
-    stiffness of every shear spring about the ball centre, ks d^2, d being the
-    distance from the centre to the contact point (PFC counts ks R^2 for
-    contacts too). Without that last term the step is too long for bending:
-    a cantilever with local damping 0.7 diverged at 0.8 of the shorter estimate.
-
-    The contacts counted are each bonded pair's and those of the unbonded pairs within twice
-    their contact distance in the specimen as laid out (``contact_neighbours``): the balls a
-    ball can touch without its fibre moving far (for a straight strand, the next but one).
+    omega_max^2 = lambda_max(M^-1/2 K M^-1/2), K the linearised stiffness of everything that
+    can act, on every ball's translation and rotation (``stiffness_bound``: a Gershgorin
+    bound, so the step is never above the true limit and is the exact limit of a uniform
+    chain's axial modes). ``contacts``: count the contacts (each bonded pair's and those of the
+    unbonded pairs within twice their contact distance, ``contact_neighbours``) or the bonds
+    only (``step_contacts`` says which a specimen needs). PFC's local damping F - alpha |F|
+    sign(v) raises the force by up to (1 + alpha) where it opposes the motion, as it does in
+    the mode at the limit (each ball reversing every step): hence sqrt(1 + alpha).
     """
-    from .engine.state import pair_contacts
-
-    n = spec.n_balls
-    k = np.zeros((n, 4))  # normal, shear, twist, bending
-    bp = spec.bond_prop
-    pairs = np.concatenate([spec.bonds.reshape(-1, 2), contact_neighbours(spec)]).astype(np.int64)
-    cp = pair_contacts(spec.contact_prop, spec.radius, pairs)
-    lever2 = spec.radius**2  # contact point at the ball surface for touching equal balls
-    for end in (0, 1):
-        ib, ic = spec.bonds[:, end], pairs[:, end]
-        np.add.at(k[:, 0], ib, bp["kn_area"])
-        np.add.at(k[:, 1], ib, bp["ks_area"])
-        np.add.at(k[:, 2], ib, bp["ks_polar"])
-        np.add.at(k[:, 3], ib, bp["kn_inertia"] + bp["ks_area"] * lever2[ib])
-        np.add.at(k[:, 0], ic, cp["kn"])
-        np.add.at(k[:, 1], ic, cp["ks"])
-        np.add.at(k[:, 3], ic, cp["ks"] * lever2[ic])
-    with np.errstate(divide="ignore"):
-        t_tran = np.sqrt(spec.mass[:, None] / k[:, :2])
-        t_rot = np.sqrt(spec.inertia[:, None] / k[:, 2:])
-    return float(min(t_tran.min(), t_rot.min()))
+    lam = stiffness_bound(spec, contact_neighbours(spec) if contacts else None, bonded_contacts=contacts)
+    return float("inf") if lam <= 0.0 else 2.0 / math.sqrt(lam * (1.0 + damping))
 
 
 def contact_neighbours(spec: Specimen) -> np.ndarray:
@@ -386,3 +364,158 @@ def contact_neighbours(spec: Specimen) -> np.ndarray:
     from .engine.state import near_pairs
 
     return near_pairs(spec.pos, spec.radius, spec.bonds, 2.0 * (1.0 + 1e-9))
+
+
+# ---- the time step: the stiffness that can act -----------------------------
+# A contact left out of the step is flagged by the engine once it overlaps by more than this
+# fraction of ra + rb (the laid-out neighbours of a strand touch to within rounding).
+UNCOUNTED_OVERLAP = 1e-9
+STIFFNESS_CHUNK = 65_536  # pairs per NumPy block in ``stiffness_bound`` (about 3 kB each while it runs)
+
+
+def step_contacts(spec: Specimen) -> bool:
+    """Whether the time step must count the contacts: some pair can touch before the engine's
+    next check. True when an unbonded pair lies within the broad phase's reach at the start
+    (ra + rb plus its skin: the pairs it lists; a yarn, a crossing) or a bonded pair overlaps
+    (beyond ``UNCOUNTED_OVERLAP``); else (a straight or crimped strand, a bundle of strands side
+    by side) the bonds only, and the engine watches every contact left out: one that touches
+    stops the fibre (``Control.uncounted_contacts``) for a rerun with every contact counted."""
+    from .engine.state import SKIN_RADII, near_pairs
+
+    # the skin is SKIN_RADII r_min, at least SKIN_RADII / 2 of any pair's ra + rb
+    listed = near_pairs(spec.pos, spec.radius, spec.bonds, 1.0 + 0.5 * SKIN_RADII)
+    if len(listed):
+        return True
+    if len(spec.bonds) == 0:
+        return False
+    a, b = spec.bonds[:, 0], spec.bonds[:, 1]
+    dist = np.linalg.norm(spec.pos[b] - spec.pos[a], axis=1)
+    return bool((dist < (1.0 - UNCOUNTED_OVERLAP) * (spec.radius[a] + spec.radius[b])).any())
+
+
+def _frame_of(spec: Specimen) -> np.ndarray:
+    """(3, 3) rows: the fibre's axis and two unit vectors across it, the frame of the bound."""
+    axis = unit(spec.axis)
+    t1 = perpendicular(axis)
+    return np.stack([axis, t1, np.cross(axis, t1)])
+
+
+def _cross_matrix(r: np.ndarray) -> np.ndarray:
+    """(p, 3, 3) [r]x, with [r]x w = r x w."""
+    z = np.zeros(len(r))
+    return np.stack([np.stack([z, -r[:, 2], r[:, 1]], 1), np.stack([r[:, 2], z, -r[:, 0]], 1),
+                     np.stack([-r[:, 1], r[:, 0], z], 1)], 1)
+
+
+def pair_stiffness_blocks(n: np.ndarray, ra: np.ndarray, rb: np.ndarray, kn, ks, k_twist, k_bend):
+    """The linearised stiffness of p ball pairs in 6 + 6 dofs (translation, rotation of A; of B):
+    (p, 6, 6) blocks K_aa, K_ab, K_bb.
+
+    A pair acts at its contact point, A's centre + ``ra``, B's + ``rb``: the relative
+    displacement there, u = u_b + theta_b x r_b - u_a - theta_a x r_a, loads a normal spring
+    ``kn`` along the unit normal ``n`` and a shear spring ``ks`` across it; the relative
+    rotation theta_b - theta_a loads a twisting spring ``k_twist`` about n and a bending spring
+    ``k_bend`` across it (a parallel bond; 0 for a contact). K = B^T S B + G^T S_r G.
+    """
+    p = len(n)
+    nn = n[:, :, None] * n[:, None, :]
+    eye = np.eye(3)[None]
+    kn, ks, k_twist, k_bend = (np.broadcast_to(np.asarray(x, dtype=float), (p,))[:, None, None]
+                               for x in (kn, ks, k_twist, k_bend))
+    s = ks * eye + (kn - ks) * nn
+    sr = k_bend * eye + (k_twist - k_bend) * nn
+    ba = np.concatenate([-np.broadcast_to(eye, (p, 3, 3)), _cross_matrix(ra)], axis=2)   # (p, 3, 6)
+    bb = np.concatenate([np.broadcast_to(eye, (p, 3, 3)), -_cross_matrix(rb)], axis=2)
+    sba, sbb = s @ ba, s @ bb
+    kaa = np.swapaxes(ba, 1, 2) @ sba
+    kab = np.swapaxes(ba, 1, 2) @ sbb
+    kbb = np.swapaxes(bb, 1, 2) @ sbb
+    kaa[:, 3:, 3:] += sr
+    kbb[:, 3:, 3:] += sr
+    kab[:, 3:, 3:] -= sr
+    return kaa, kab, kbb
+
+
+def _pair_terms(spec: Specimen, contacts: np.ndarray | None, bonded_contacts: bool):
+    """Every pair that can act: its balls, normal, lever arms and springs (bonds with their
+    contacts where counted, then the unbonded contacts), in the fibre's frame."""
+    from .engine.state import pair_contacts
+
+    rot = _frame_of(spec)
+    pos = spec.pos @ rot.T
+    rad = spec.radius
+    bp = spec.bond_prop
+    bonds = np.asarray(spec.bonds, dtype=np.int64).reshape(-1, 2)
+    a, b = bonds[:, 0], bonds[:, 1]
+    d = pos[b] - pos[a]
+    dist = np.linalg.norm(d, axis=1)
+    n = d / dist[:, None]
+    xc = pos[a] + n * (rad[a] + 0.5 * (dist - rad[a] - rad[b]))[:, None]  # laws.contact_point
+    kn, ks = bp["kn_area"].astype(float), bp["ks_area"].astype(float)
+    if bonded_contacts and len(bonds):
+        cp = pair_contacts(spec.contact_prop, rad, bonds)
+        kn, ks = kn + cp["kn"], ks + cp["ks"]
+    terms = [(a, b, n, xc - pos[a], xc - pos[b], kn, ks, bp["ks_polar"], bp["kn_inertia"])]
+    if contacts is not None and len(contacts):
+        c = np.asarray(contacts, dtype=np.int64)
+        a, b = c[:, 0], c[:, 1]
+        d = pos[b] - pos[a]
+        n = d / np.linalg.norm(d, axis=1)[:, None]
+        cp = pair_contacts(spec.contact_prop, rad, c)
+        zero = np.zeros(len(c))
+        # a contact acts touching: its point on A's surface, the largest lever arm it has
+        terms.append((a, b, n, n * rad[a][:, None], -n * rad[b][:, None], cp["kn"], cp["ks"], zero, zero))
+    return terms
+
+
+def stiffness_bound(spec: Specimen, contacts: np.ndarray | None = None, bonded_contacts: bool = True) -> float:
+    """A guaranteed upper bound on lambda_max(A), A = M^-1/2 K M^-1/2 [1/s^2], K the linearised
+    stiffness of the bonds (with each bonded pair's contact if ``bonded_contacts``) and of the
+    unbonded ``contacts`` (pairs), in every ball's 3 translations and 3 rotations.
+
+    A weighted Gershgorin (Collatz-Wielandt) bound: for any positive w, lambda_max(A) <=
+    rho(|A|) <= max_i (|A| w)_i / w_i. With w = 1 that is the plain row sum of |A_ij|, exact
+    for a uniform chain's axial modes (4 kn / m) but 1.32 times a strand's lambda_max, set by
+    its coupled shear-rotation modes. Here w gives each ball the same six weights, one per dof
+    in the fibre's frame: with S_i the 6 x 6 sums of |A|'s entries of ball i's rows by the
+    column's dof, (|A| w)_i = S_i w, and w is the Perron vector of S_max, the entrywise
+    largest S_i (then every ratio is at most rho(S_max)); the smaller of that bound and the
+    plain row sum is taken. For a strand the bound is 1.14 lambda_max (a step 0.94 of the true
+    limit). A's 6 x 6 diagonal blocks are assembled before their absolute values are taken (the
+    couplings of a ball's two bonds cancel there); the pairs between two balls are each counted,
+    a bound all the same. Taken in the fibre's frame (axis, across), so that the bound of a
+    straight strand does not depend on its direction. NumPy only, in blocks of
+    ``STIFFNESS_CHUNK`` pairs, one pass. No prescribed dof is removed: fixing some can only
+    lower lambda_max.
+    """
+    nb = spec.n_balls
+    scale = 1.0 / np.sqrt(np.concatenate([np.repeat(spec.mass[:, None], 3, 1),
+                                          np.repeat(spec.inertia[:, None], 3, 1)], axis=1))  # (n, 6)
+    diag = np.zeros(nb * 36)
+    sums = np.zeros(nb * 36)  # S_i of the pairs, row dof x column dof
+    at = np.arange(36)[None]
+    for a, b, n, ra, rb, kn, ks, kt, kb in _pair_terms(spec, contacts, bonded_contacts):
+        for lo in range(0, len(a), STIFFNESS_CHUNK):
+            sl = slice(lo, lo + STIFFNESS_CHUNK)
+            ia, ib = a[sl], b[sl]
+            kaa, kab, kbb = pair_stiffness_blocks(n[sl], ra[sl], rb[sl], kn[sl], ks[sl],
+                                                  np.asarray(kt)[sl], np.asarray(kb)[sl])
+            sa, sb = scale[ia], scale[ib]
+            off = np.abs(kab) * sa[:, :, None] * sb[:, None, :]
+            for i, into, block in ((ia, diag, kaa * sa[:, :, None] * sa[:, None, :]),
+                                   (ib, diag, kbb * sb[:, :, None] * sb[:, None, :]),
+                                   (ia, sums, off), (ib, sums, np.swapaxes(off, 1, 2))):
+                first, last = int(i.min()), int(i.max()) + 1  # only the balls of this block
+                into[36 * first:36 * last] += np.bincount(((i - first)[:, None] * 36 + at).ravel(), block.ravel(),
+                                                          minlength=36 * (last - first))
+    s = (np.abs(diag) + sums).reshape(nb, 6, 6)
+    if nb == 0 or not s.any():
+        return 0.0
+    plain = float(s.sum(axis=2).max())
+    top = s.max(axis=0)
+    w = np.ones(6)
+    for _ in range(200):  # the Perron vector of S_max, kept positive: any positive w gives a bound
+        w = top @ w
+        w = w / w.max() + 1e-12
+    weighted = float(((s @ w) / w).max())
+    return min(plain, weighted)

@@ -10,7 +10,7 @@ depends on the kind.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from . import kinds, specimen
 from .errors import ScenarioError
@@ -46,6 +46,9 @@ class Plan:
     ball_steps: int                 # balls x expected steps: the work of the test
     estimated_wall_time_s: float    # at BALL_STEPS_PER_SECOND on one thread
     derived_from_section: bool = False  # time step from a short section (fibre show of a long fibre)
+    # what the critical step counts: "bonds only" (the engine stops the fibre if a contact touches, and
+    # the runner runs it again) or "bonds and contacts" (specimen.step_contacts)
+    critical_timestep_from: str = "bonds and contacts"
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -173,7 +176,7 @@ def refuse_unfinishable(plan: "Plan", scn: Scenario, source: str) -> None:
 
 
 def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
-            refuse: bool = True) -> tuple[Specimen, "kinds.Loading", Plan]:
+            refuse: bool = True, count_contacts: bool | None = None) -> tuple[Specimen, "kinds.Loading", Plan]:
     """Build the specimen, its kind's loading and the plan for one scenario.
 
     Refuses (ScenarioError) a plan that cannot reach its stop rule within
@@ -183,6 +186,12 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
     the fibre: the time step then comes from a short section of it (the same
     for a straight uniform strand, whose interior balls all look alike), and
     the specimen returned is that section.
+
+    The critical step counts the bonds and, where ``specimen.step_contacts`` finds a contact
+    that can touch from the start (or ``count_contacts`` is True), the contacts; with the
+    bonds only, the engine stops the fibre if a contact touches (``Control.uncounted_contacts``)
+    and the runner runs it again with ``count_contacts=True``. A kind that adds balls (a
+    crossing) gets the step of the whole specimen.
     """
     drawn = scn.distributions()
     if drawn:
@@ -199,24 +208,43 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
     else:
         n, gauge = strand_extent(scn, d)
     k_axial = spec.bond_prop["kn_area"][0]
-    dt_crit = critical_timestep(spec)
     solver = scn.solver
-    if solver.timestep == "auto":
-        dt = solver.timestep_safety * dt_crit
-    else:
+    # the time step: the bonds', and the contacts' where one can touch from the start (step_contacts)
+    counted = specimen.step_contacts(spec) if count_contacts is None else bool(count_contacts)
+    dt_crit = critical_timestep(spec, solver.damping, counted)
+    laid = spec.n_balls
+
+    def timestep(dt_crit):
+        if solver.timestep == "auto":
+            return solver.timestep_safety * dt_crit
         dt = float(solver.timestep)
         if dt > dt_crit:
             raise ScenarioError(source, "solver.timestep",
                                 f"{dt:.4g} s is above the critical time step {dt_crit:.4g} s")
-    spec.clamp(slice(0, k))  # the first balls (one per strand), in translation and rotation, for every kind
-    setup = kinds.Setup(scenario=scn, specimen=spec, balls_per_strand=n, strands=k, gauge_length=gauge, diameter=d,
-                        area=specimen.fibre_area(d, k), timestep=dt, critical_timestep=dt_crit,
-                        transit=slowest_transit(scn, spec, n, k_axial), tdir=perpendicular(spec.axis),
-                        last=spec.n_balls - 1)
-    try:
-        loading = kinds.get(scn.test.kind).load(setup)
-    except ValueError as exc:  # a kind that finds its loads impossible says why, naming the field
-        raise ScenarioError(source, None, str(exc)) from None
+        return dt
+
+    def load(spec, dt, dt_crit):
+        spec.clamp(slice(0, k))  # the first balls (one per strand), in translation and rotation, for every kind
+        setup = kinds.Setup(scenario=scn, specimen=spec, balls_per_strand=n, strands=k, gauge_length=gauge,
+                            diameter=d, area=specimen.fibre_area(d, k), timestep=dt, critical_timestep=dt_crit,
+                            transit=slowest_transit(scn, spec, n, k_axial), tdir=perpendicular(spec.axis),
+                            last=spec.n_balls - 1)
+        try:
+            return setup, kinds.get(scn.test.kind).load(setup)
+        except ValueError as exc:  # a kind that finds its loads impossible says why, naming the field
+            raise ScenarioError(source, None, str(exc)) from None
+
+    dt = timestep(dt_crit)
+    setup, loading = load(spec, dt, dt_crit)
+    if spec.n_balls != laid:  # the kind added balls (a crossing's second fibre): the step of the whole
+        counted = counted or specimen.step_contacts(spec)
+        whole = critical_timestep(spec, solver.damping, counted)
+        if whole < dt_crit:  # shorter: lay the fibre out again and load it at the step of the whole
+            dt_crit = whole
+            dt = timestep(dt_crit)
+            spec = build_chain(scn if build else section(scn))
+            setup, loading = load(spec, dt, dt_crit)
+    loading = replace(loading, control=replace(loading.control, uncounted_contacts=not counted))
     kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
     # every ball the engine will advance: the specimen after its kind's loads (which may add balls), or,
     # planned from a section, the whole fibre's balls as the kind's specimen holds them
@@ -227,6 +255,7 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
         ball_mass_kg=float(spec.mass[0]), bond_kn_bar_Pa_per_m=kn_bar, bond_ks_bar_Pa_per_m=ks_bar,
         bond_axial_stiffness_N_per_m=float(k_axial),
         critical_timestep_s=dt_crit, timestep_s=dt, wave_transit_time_s=setup.transit,
+        critical_timestep_from="bonds and contacts" if counted else "bonds only",
         pull_velocity_m_per_s=loading.pull_velocity, simulated_pull_velocity_m_per_s=loading.simulated_pull_velocity,
         speedup=loading.speedup, expected_extension_m=loading.expected_extension,
         expected_steps=int(loading.expected_steps), record_every=int(loading.record_every),

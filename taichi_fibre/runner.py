@@ -28,11 +28,12 @@ class Prepared:
         return kinds.get(self.plan.kind)
 
 
-def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = None) -> list[Prepared]:
+def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = None,
+                count_contacts: bool | None = None) -> list[Prepared]:
     sources = sources or [s.name for s in scenarios]
     out = []
     for scn, src in zip(scenarios, sources):
-        spec, loading, plan = prepare(scn, src)
+        spec, loading, plan = prepare(scn, src, count_contacts=count_contacts)
         out.append(Prepared(scn, plan, spec, loading, theory(scn, plan)))
     return out
 
@@ -93,6 +94,35 @@ class ConvergenceWarning(UserWarning):
     """A result that changes by more than CONVERGENCE_LIMIT_PERCENT when its test runs at half the pace."""
 
 
+class TimestepRerunWarning(UserWarning):
+    """A test whose time step left its contacts out, in which a contact touched: run again from the
+    start with every contact counted (its result says ``timestep_rerun``)."""
+
+
+UNCOUNTED = "uncounted_contact"  # the engine's status of a fibre stopped by a contact its step left out
+
+
+def _run_again_counted(batch: Batch, prepared: list[Prepared], sources: list[str], chunk_steps: int,
+                       progress) -> dict[int, tuple[Batch, int, Prepared]]:
+    """The fibres of ``batch`` that a contact left out of their time step stopped, run again from the
+    start in a batch of their own with every contact counted: fibre -> (batch, its index there, prepared)."""
+    import warnings
+
+    again = [f for f in range(len(prepared)) if batch.reading(f).status == UNCOUNTED]
+    if not again:
+        return {}
+    redo = prepare_all([prepared[f].scenario for f in again], [sources[f] for f in again], count_contacts=True)
+    second = build_batch(redo)
+    for f, p in zip(again, redo):
+        warnings.warn(f"{p.scenario.name}: a contact the time step left out (bonds only, critical "
+                      f"{prepared[f].plan.critical_timestep_s:.4g} s) touched at step {int(batch.steps[f])}: run "
+                      f"again from the start with every contact counted (critical {p.plan.critical_timestep_s:.4g} s)",
+                      TimestepRerunWarning, stacklevel=3)
+    second.run(chunk_steps=chunk_steps, progress=progress,
+               on_pause=lambda b, j: redo[j].kind.on_pause(b, j, redo[j]))
+    return {f: (second, j, p) for j, (f, p) in enumerate(zip(again, redo))}
+
+
 def _checked(check_convergence, count: int) -> list[int]:
     """The indices of the scenarios whose convergence is checked: all (True), none (False), or those given."""
     if check_convergence is True:
@@ -140,6 +170,11 @@ def run_batch(
     ``restore`` continues from a checkpoint (``Batch.state()`` of the same scenarios,
     with the same ``check_convergence``).
 
+    A fibre whose time step counts its bonds only (``Plan.critical_timestep_from``) and in which
+    a contact touches is stopped by the engine before the step it would take with it; it is
+    run again from the start, with every contact counted, in a second batch of such fibres
+    after the first: its result says ``timestep_rerun`` and a ``TimestepRerunWarning`` says why.
+
     ``check_convergence``: True, or the indices of the scenarios to check (a sample of a
     population, say). Each checked test runs a second time at half its pace (its kind's
     ``slower``: half the speed-up for a pull) in the same batch, and its result gets
@@ -169,7 +204,8 @@ def run_batch(
         twins[i] = None if twin is None else n + len(slower)
         if twin is not None:
             slower.append(twin)
-    prepared += prepare_all(slower, [f"{sources[i]} (half pace)" for i, t in twins.items() if t is not None])
+    sources += [f"{sources[i]} (half pace)" for i, t in twins.items() if t is not None]
+    prepared += prepare_all(slower, sources[n:])
     batch = build_batch(prepared)
     if restore is not None:
         try:
@@ -179,27 +215,43 @@ def run_batch(
 
             raise FibreError(f"the checkpoint does not fit this scenario ({exc}); use --force to start again") from None
     t0 = time.perf_counter()
+    rerun: dict[int, tuple[Batch, int, Prepared]] = {}  # fibres run again with every contact counted
+
+    def one(f, p, wall):
+        if f in rerun:
+            b, j, q = rerun[f]
+            r = extract(b, j, q, wall)
+            r.extra["timestep_rerun"] = True
+            return r
+        return extract(batch, f, p, wall)
 
     def results_of(done):
         wall = time.perf_counter() - t0
-        return [extract(batch, f, p, wall) if done[f] else None for f, p in enumerate(prepared)]
+        return [one(f, p, wall) if done[f] else None for f, p in enumerate(prepared)]
 
     def on_pause(batch, f):  # the fibre's kind turns its test round, or ends it
         prepared[f].kind.on_pause(batch, f, prepared[f])
 
     try:
         batch.run(chunk_steps=chunk_steps, progress=progress, on_pause=on_pause)
+        rerun.update(_run_again_counted(batch, prepared, sources, chunk_steps, progress))
     except KeyboardInterrupt:
-        # kernels return between launches: every fibre that had stopped is complete
-        partial = [r if r is None or r.status != "diverged" else None
-                   for r in results_of(~(batch.running | batch.paused))[:n]]
+        # kernels return between launches: every fibre that had stopped is complete (not one a
+        # contact stopped, nor one run again and stopped by the interrupt)
+        done = ~(batch.running | batch.paused)
+        for f in range(len(prepared)):
+            if batch.reading(f).status == UNCOUNTED:
+                b, j, _ = rerun.get(f, (None, None, None))
+                done[f] = b is not None and not (b.running[j] or b.paused[j])
+        partial = [r if r is None or r.status != "diverged" else None for r in results_of(done)[:n]]
         raise Interrupted(partial) from None
     everything = results_of([True] * len(prepared))
     results = everything[:n]
     if raise_on_divergence:
         for f, (p, r) in enumerate(zip(prepared, everything)):
             if r.status == "diverged":
-                raise DivergedError(diagnose(batch, f, p))
+                b, j, q = rerun.get(f, (batch, f, p))
+                raise DivergedError(diagnose(b, j, q))
     for i, t in twins.items():
         r = results[i]
         r.extra.update(convergence(r, None if t is None else everything[t]))

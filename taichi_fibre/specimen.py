@@ -367,9 +367,6 @@ def contact_neighbours(spec: Specimen) -> np.ndarray:
 
 
 # ---- the time step: the stiffness that can act -----------------------------
-# A contact left out of the step is flagged by the engine once it overlaps by more than this
-# fraction of ra + rb (the laid-out neighbours of a strand touch to within rounding).
-UNCOUNTED_OVERLAP = 1e-9
 STIFFNESS_CHUNK = 65_536  # pairs per NumPy block in ``stiffness_bound`` (about 3 kB each while it runs)
 
 
@@ -380,7 +377,7 @@ def step_contacts(spec: Specimen) -> bool:
     (beyond ``UNCOUNTED_OVERLAP``); else (a straight or crimped strand, a bundle of strands side
     by side) the bonds only, and the engine watches every contact left out: one that touches
     stops the fibre (``Control.uncounted_contacts``) for a rerun with every contact counted."""
-    from .engine.state import SKIN_RADII, near_pairs
+    from .engine.state import SKIN_RADII, UNCOUNTED_OVERLAP, near_pairs
 
     # the skin is SKIN_RADII r_min, at least SKIN_RADII / 2 of any pair's ra + rb
     listed = near_pairs(spec.pos, spec.radius, spec.bonds, 1.0 + 0.5 * SKIN_RADII)

@@ -91,17 +91,22 @@ _columns("FI", "BALL0 NBALL BOND0 NBOND CON0 NCON CON_CAP CON_NEED CT0 NCT HASH0
 # which the launch stops the fibre (``Batch.advance``).
 # EXT_CROSS: the extension where the watched quantity crossed its level
 # (interpolated within the step).
+# UNCOUNTED: the fibre's time step leaves its contacts out: a pair whose centres are
+# closer than sqrt(UNCOUNTED) (ra + rb) stops it with status UNCOUNTED (-1: every contact
+# is counted, nothing is watched).
 _columns("FF", "DT DAMPING WATCH_LEVEL STATIC_TOL DIR_X DIR_Y DIR_Z TDIR_X TDIR_Y TDIR_Z X0_X X0_Y X0_Z "
                "PREV_MEASURE KE0 "
                "EXT FORCE FORCE_FIXED WORK TWIST TRAVEL CON_GAP CELL SKIN FAR_GAP "
-               "PEAK_FORCE EXT_PEAK WORK_PEAK FORCE_FIXED_PEAK EXT_BREAK EXT_CROSS")
+               "PEAK_FORCE EXT_PEAK WORK_PEAK FORCE_FIXED_PEAK EXT_BREAK EXT_CROSS UNCOUNTED")
 
 # quantities a stop rule watches (FI_WATCH, FI_STATIC); 0: none
 Q_NONE, Q_EXTENSION, Q_FORCE, Q_TIP, Q_TWIST = range(5)
 QUANTITIES = {"extension": Q_EXTENSION, "force": Q_FORCE, "tip": Q_TIP, "twist": Q_TWIST}
 # status (FI_STATUS); also FI_WATCH_THEN (DONE or PAUSED)
-RUNNING, DONE, MAX_STEPS, DIVERGED, PAUSED = range(5)
-STATUS_NAMES = {RUNNING: "running", DONE: "done", MAX_STEPS: "max_steps", DIVERGED: "diverged", PAUSED: "paused"}
+# UNCOUNTED: a contact the time step left out touched (the runner runs the fibre again, every contact counted)
+RUNNING, DONE, MAX_STEPS, DIVERGED, PAUSED, UNCOUNTED = range(6)
+STATUS_NAMES = {RUNNING: "running", DONE: "done", MAX_STEPS: "max_steps", DIVERGED: "diverged", PAUSED: "paused",
+                UNCOUNTED: "uncounted_contact"}
 MODE_NAMES = {MODE_NONE: "none", MODE_TENSION: "tension", MODE_SHEAR: "shear"}
 
 # --- records (F, R, N_RC) ----------------------------------------------

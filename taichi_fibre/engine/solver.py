@@ -67,8 +67,11 @@ def _bond_forces(f: ti.i32, step: ti.i32, ext: ti.f64, dt: ti.f64, pos: ti.templ
             xb = pos[ib]
             touching = 0
             if ct >= 0:
-                if (xb - xa).norm_sqr() < con_table[ct, CP_REACH2]:
+                d2 = (xb - xa).norm_sqr()
+                if d2 < con_table[ct, CP_REACH2]:
                     touching = 1
+                    if d2 < con_table[ct, CP_REACH2] * ff[f, FF_UNCOUNTED]:
+                        fi[f, FI_STATUS] = UNCOUNTED  # a contact the time step left out
                 elif bond_cshear[b].norm_sqr() > 0.0:
                     bond_cshear[b] = vec3(0.0)  # apart: the next touch starts without history
             if intact or touching == 1:
@@ -266,7 +269,8 @@ def _contact_forces(f: ti.i32, dt: ti.f64, pos: ti.template(), vel: ti.template(
                     con_vec: ti.template(), fi: ti.template(), ff: ti.template(), n_touching: ti.i32):
     """The unbonded pairs of fibre ``f``'s list (compression and friction only); a pair apart
     loses its shear history, so the next touch starts without one. N_CONTACTS: the pairs
-    touching, these and the ``n_touching`` bonded ones."""
+    touching, these and the ``n_touching`` bonded ones. A fibre whose step leaves its contacts
+    out (FF_UNCOUNTED > 0) gets status UNCOUNTED when one overlaps (here and in the bond loop)."""
     for c in range(fi[f, FI_CON0], fi[f, FI_CON0] + fi[f, FI_NCON]):
         ia = con_balls[c, 0]
         ib = con_balls[c, 1]
@@ -276,6 +280,8 @@ def _contact_forces(f: ti.i32, dt: ti.f64, pos: ti.template(), vel: ti.template(
         d2 = (xb - xa).norm_sqr()
         if d2 < con_table[ct, CP_REACH2]:  # touching: the law applies
             n_touching += 1
+            if d2 < con_table[ct, CP_REACH2] * ff[f, FF_UNCOUNTED]:
+                fi[f, FI_STATUS] = UNCOUNTED  # a contact the time step left out
             ra = ball_table[ball_type[ia], BP_RADIUS]
             rb = ball_table[ball_type[ib], BP_RADIUS]
             n, dist, xc = laws.contact_point(xa, xb, ra, rb)
@@ -523,6 +529,8 @@ def advance(
                          bond_cshear, con_table, fi, ff)
             _contact_forces(f, dt, pos, vel, spin, force, moment, ball_table, ball_type, con_balls, con_table,
                             con_type, con_vec, fi, ff, n_touching)
+            if fi[f, FI_STATUS] == UNCOUNTED:
+                break  # its step is too long for the contact now acting: no step is taken with it
             ext_prev = ff[f, FF_EXT]
             f_prev = ff[f, FF_FORCE]
             f_pull, f_fixed = _grip(f, step, ext, b0, last, axis, force, fi, ff)

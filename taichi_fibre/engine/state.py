@@ -27,6 +27,11 @@ CONTACT_INPUTS = ("kn", "ks", "friction")
 # CELL_RADII - 2 largest radii apart); each fibre's list starts with room for
 # CONTACTS_PER_BALL pairs per ball and grows when it must.
 SKIN_RADII = 0.5
+# A fibre whose time step leaves its contacts out (Control.uncounted_contacts) is stopped
+# (status "uncounted_contact") once a pair overlaps by more than this fraction of ra + rb: the
+# laid-out neighbours of a strand touch to within rounding, and a contact that grows
+# unstable grows past it.
+UNCOUNTED_OVERLAP = 1e-9
 CELL_RADII = 4.0
 CONTACTS_PER_BALL = 1
 _BOND_COLUMNS = {"kn_area": L.BD_KNA, "ks_area": L.BD_KSA, "ks_polar": L.BD_KSJ, "kn_inertia": L.BD_KNI,
@@ -67,6 +72,9 @@ class Control:
     # the loads hold from then on, and a static rule counts only from then on. None: they rise to the end.
     ramp_steps: int | None = None
     damping_from: int = 0       # local damping acts from this step on (before it, none)
+    # the time step counts the bonds only: stop the fibre (status "uncounted_contact") if any
+    # contact overlaps by more than UNCOUNTED_OVERLAP (ra + rb)
+    uncounted_contacts: bool = False
 
 
 def _watch_columns(fi: np.ndarray, ff: np.ndarray, watch: Watch | None) -> None:
@@ -294,6 +302,7 @@ class Batch:
             self.ff[f, L.FF_DT] = c.dt
             self.ff[f, L.FF_DAMPING] = c.damping
             self.ff[f, L.FF_STATIC_TOL] = c.static_tol
+            self.ff[f, L.FF_UNCOUNTED] = (1.0 - UNCOUNTED_OVERLAP) ** 2 if c.uncounted_contacts else -1.0
             self.ff[f, L.FF_DIR_X:L.FF_DIR_Z + 1] = s.axis
             self.ff[f, L.FF_TDIR_X:L.FF_TDIR_Z + 1] = c.tdir
             self.ff[f, L.FF_X0_X:L.FF_X0_Z + 1] = s.pos[-1]

@@ -136,8 +136,6 @@ class Crossing(TestKind):
 
     # ---- loads -------------------------------------------------------
     def load(self, setup: Setup) -> Loading:
-        from ..specimen import critical_timestep
-
         scn, spec, d, dt = setup.scenario, setup.specimen, setup.diameter, setup.timestep
         r = d / 2.0
         n = spec.n_balls
@@ -164,11 +162,7 @@ class Crossing(TestKind):
         ramp_steps = max(1, math.ceil(scn.solver.ramp_periods * period / dt))
         pull = max(PULL_OVER_FRICTION * mu, MIN_PULL) * load
         spec.force_rate[last] = pull / (ramp_steps * dt) * axis
-        if critical_timestep(spec) < dt:
-            raise ValueError(f"solver.timestep_safety: the time step {dt:.4g} s is above the critical step "
-                             f"{critical_timestep(spec):.4g} s of the two fibres in contact (ball.stiffness_ratio "
-                             f"{scn.ball.stiffness_ratio:g} makes their contact's shear stiffness kn / ratio); lower "
-                             "solver.timestep_safety or raise ball.stiffness_ratio")
+        # (the step: loading.prepare takes that of the two fibres in contact, B appended here)
         slide = self.slide(scn, d)
         # after the pull passes mu N (half the ramp when it rises to twice that): sliding under the
         # excess pull, at most pull - mu N, on B's mass

@@ -343,7 +343,7 @@ def build_chain(scn: Scenario) -> Specimen:
     )
 
 
-def critical_timestep(spec: Specimen, damping: float = 0.0, contacts: bool = True) -> float:
+def critical_timestep(spec: Specimen, damping: float = 1.0, contacts: bool = True) -> float:
     """The central-difference stability limit of the specimen, 2 / (omega_max sqrt(1 + alpha)) [s].
 
     omega_max^2 = lambda_max(M^-1/2 K M^-1/2), K the linearised stiffness of everything that
@@ -353,7 +353,8 @@ def critical_timestep(spec: Specimen, damping: float = 0.0, contacts: bool = Tru
     unbonded pairs within twice their contact distance, ``contact_neighbours``) or the bonds
     only (``step_contacts`` says which a specimen needs). PFC's local damping F - alpha |F|
     sign(v) raises the force by up to (1 + alpha) where it opposes the motion, as it does in
-    the mode at the limit (each ball reversing every step): hence sqrt(1 + alpha).
+    the mode at the limit (each ball reversing every step): hence sqrt(1 + alpha). The default
+    ``damping`` is the worst, alpha -> 1 (a step safe for any damping).
     """
     lam = stiffness_bound(spec, contact_neighbours(spec) if contacts else None, bonded_contacts=contacts)
     return float("inf") if lam <= 0.0 else 2.0 / math.sqrt(lam * (1.0 + damping))

@@ -133,16 +133,10 @@ def test_nothing_breaks_in_compression():
     assert b.reading(0).status == "max_steps"
 
 
-def test_critical_step_is_below_the_damped_stability_limit():
-    """safety * dt_crit < 2 / (omega_max sqrt(1 + alpha)) for the coupled bending-shear modes.
-
-    omega_max from the eigenvalues of the chain's transverse stiffness
-    (shear spring at the contact point plus bending spring); local damping
-    can raise the effective stiffness by (1 + alpha).
-    """
-    scn = scenario(fibre={"length": "5 mm"})
-    spec = build_chain(scn)
-    n, d = spec.n_balls, scn.fibre.diameter
+def transverse_stiffness(spec, d):
+    """The chain's stiffness in one plane, (deflection, rotation) per ball, assembled by hand: a
+    shear spring at the contact point (lever d / 2 on each ball) and a bending spring per bond."""
+    n = spec.n_balls
     bp = {k: v[0] for k, v in spec.bond_prop.items()}
     k = np.zeros((2 * n, 2 * n))
     for a in range(n - 1):
@@ -151,10 +145,40 @@ def test_critical_step_is_below_the_damped_stability_limit():
         h = np.zeros(2 * n)
         h[[2 * a + 1, 2 * a + 3]] = [-1, 1]
         k += bp["ks_area"] * np.outer(g, g) + bp["kn_inertia"] * np.outer(h, h)
-    m = np.tile([spec.mass[0], spec.inertia[0]], n)
-    omega_max = math.sqrt(np.linalg.eigvalsh(k / np.sqrt(np.outer(m, m))).max())
-    limit = 2.0 / (omega_max * math.sqrt(1.0 + scn.solver.damping))
-    assert scn.solver.timestep_safety * critical_timestep(spec) < limit
+    return k, np.tile([spec.mass[0], spec.inertia[0]], n)
+
+
+def axial_stiffness(spec):
+    n = spec.n_balls
+    k = np.zeros((n, n))
+    for a in range(n - 1):
+        g = np.zeros(n)
+        g[[a, a + 1]] = [-1, 1]
+        k += spec.bond_prop["kn_area"][0] * np.outer(g, g)
+    return k, spec.mass
+
+
+@pytest.mark.parametrize("ratio", [1.0, 2.5])
+def test_critical_step_is_below_the_damped_stability_limit_and_close_to_it(ratio):
+    """dt_crit <= 2 / (omega_max sqrt(1 + alpha)) for the coupled bending-shear modes and the axial
+    ones, and at least 0.9 of it.
+
+    omega_max from the eigenvalues of the chain's stiffness assembled by hand (shear spring at the
+    contact point plus bending spring; axial springs); local damping can raise the effective
+    stiffness by (1 + alpha). (The step of PFC's rule, min sqrt(m / k_sum), was 0.63-0.70 of it.)
+    """
+    scn = scenario(fibre={"length": "5 mm"}, bond={"stiffness_ratio": ratio})
+    spec = build_chain(scn)
+    omega = max(math.sqrt(np.linalg.eigvalsh(k / np.sqrt(np.outer(m, m))).max())
+                for k, m in (transverse_stiffness(spec, scn.fibre.diameter), axial_stiffness(spec)))
+    limit = 2.0 / (omega * math.sqrt(1.0 + scn.solver.damping))
+    dt = critical_timestep(spec, scn.solver.damping, contacts=False)
+    assert 0.9 * limit <= dt <= limit
+    assert scn.solver.timestep_safety * dt < limit
+    # counting the contacts (1.25e7 Pa balls, far softer than the bonds) changes little; the default
+    # damping is the worst
+    assert 0.99 * dt <= critical_timestep(spec, scn.solver.damping, contacts=True) <= dt
+    assert critical_timestep(spec, contacts=False) == pytest.approx(dt * math.sqrt(1.7 / 2.0), rel=1e-12)
 
 
 @ti.kernel

@@ -112,7 +112,7 @@ def test_contacts_that_touch_are_counted_and_bound_the_step():
     assert step_contacts(spec)
     k, _ = engine_stiffness(spec)
     limit = 2.0 / omega_max(spec, k)
-    assert critical_timestep(spec, contacts=True) <= limit < critical_timestep(spec, contacts=False)
+    assert critical_timestep(spec, 0.0, contacts=True) <= limit < critical_timestep(spec, 0.0, contacts=False)
     # counted are the pairs within twice their contact distance (diagonals, next but one) and the bonded
     # pairs' contacts, apart here;
     # the bound on the pairs that touch alone is close to the limit

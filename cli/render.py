@@ -61,6 +61,7 @@ def plan_table(p, title: str) -> Table:
         ("bond ks_bar [Pa/m]", p.bond_ks_bar_Pa_per_m),
         ("bond axial stiffness kn_bar A [N/m]", p.bond_axial_stiffness_N_per_m),
         ("critical time step [s]", p.critical_timestep_s),
+        ("critical time step counts", p.critical_timestep_from),
         ("time step used [s]", p.timestep_s),
         ("slowest transit time (quasi-static clock) [s]", p.wave_transit_time_s),
         *kinds.get(p.kind).plan_rows(p),

@@ -373,13 +373,18 @@ STIFFNESS_CHUNK = 65_536  # pairs per NumPy block in ``stiffness_bound`` (about 
 
 def step_contacts(spec: Specimen) -> bool:
     """Whether the time step must count the contacts: some pair can touch before the engine's
-    next check. True when an unbonded pair lies within the broad phase's reach at the start
-    (ra + rb plus its skin: the pairs it lists; a yarn, a crossing) or a bonded pair overlaps
-    (beyond ``UNCOUNTED_OVERLAP``); else (a straight or crimped strand, a bundle of strands side
-    by side) the bonds only, and the engine watches every contact left out: one that touches
-    stops the fibre (``Control.uncounted_contacts``) for a rerun with every contact counted."""
+    next check. True for strands side by side (a bundle, a yarn: pulled, a yarn's helices press
+    on each other, a bundle's strands hit each other after a break; without this both were run
+    again after a contact touched), when an unbonded pair lies within the broad phase's reach
+    at the start (ra + rb plus its skin: the pairs it lists; a crossing) or a bonded pair
+    overlaps (beyond ``UNCOUNTED_OVERLAP``: a crimped strand, spaced D along its curve); else (a
+    straight single strand) the bonds only, and the engine watches every contact left out: one
+    that touches stops the fibre (``Control.uncounted_contacts``) for a rerun with every contact
+    counted."""
     from .engine.state import SKIN_RADII, UNCOUNTED_OVERLAP, near_pairs
 
+    if spec.strands > 1:
+        return True
     # the skin is SKIN_RADII r_min, at least SKIN_RADII / 2 of any pair's ra + rb
     listed = near_pairs(spec.pos, spec.radius, spec.bonds, 1.0 + 0.5 * SKIN_RADII)
     if len(listed):

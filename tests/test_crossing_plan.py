@@ -49,12 +49,11 @@ def test_fibres_of_two_balls_are_refused():
 
 
 @pytest.mark.parametrize("over, field, words", [
-    ({"ball": {"friction": 0.5, "stiffness_ratio": 0.001}}, None, "solver.timestep_safety: the time step"),
     ({"test": {"slide_distance": "1e-9 m"}}, "test.slide_distance", "before it slides"),
     ({"test": {"normal_load": "1e-12 N"}}, "test.normal_load", "too little for the balls' positions"),
 ])
 def test_a_crossing_that_cannot_measure_friction_is_refused_in_one_line(over, field, words):
-    """A contact stiffer in shear than the time step allows, a slide shorter than B's elastic
+    """A slide shorter than B's elastic
     travel before it slides (it would report a friction coefficient below mu) and a load too
     small for the positions to resolve: refused before running, naming the field."""
     test = {"kind": "crossing", "crossing_angle_deg": 60.0, "normal_load": "2e-5 N", **over.get("test", {})}
@@ -62,3 +61,17 @@ def test_a_crossing_that_cannot_measure_friction_is_refused_in_one_line(over, fi
     with pytest.raises(ScenarioError) as err:
         loading.prepare(scn, "x.yaml")
     assert err.value.field == field and words in str(err.value) and str(err.value).startswith("x.yaml: ")
+
+
+def test_a_contact_stiff_in_shear_gets_the_step_of_the_two_fibres_in_contact():
+    """ks = 1000 kn (ball.stiffness_ratio 0.001): the step is the critical one of A and B in contact,
+    counting their contact (it used to be A's alone, refused above B's)."""
+    scn = scenario(fibre={"length": "3 mm"}, ball={"friction": 0.5, "stiffness_ratio": 0.001},
+                   test={"kind": "crossing", "crossing_angle_deg": 60.0, "normal_load": "2e-5 N"})
+    spec, _, plan = loading.prepare(scn, "x.yaml", refuse=False)
+    whole = specimen.critical_timestep(spec, scn.solver.damping, contacts=True)
+    assert plan.critical_timestep_from == "bonds and contacts"
+    assert plan.critical_timestep_s == whole
+    assert plan.timestep_s == scn.solver.timestep_safety * whole
+    alone = specimen.critical_timestep(specimen.build_chain(scn), scn.solver.damping, contacts=True)
+    assert whole < 0.9 * alone

@@ -344,7 +344,7 @@ def test_a_plan_that_cannot_finish_is_refused_before_it_runs(tmp_path):
     for cmd in ("run", "show"):
         extra = ["--out", tmp_path / cmd] if cmd == "run" else []
         r = invoke(cmd, UNRETTED, "--set", "solver.max_steps=100", *extra)
-        assert r.exit_code == 2 and "solver.max_steps" in r.stderr and "3,427 steps" in r.stderr, r.output
+        assert r.exit_code == 2 and "solver.max_steps" in r.stderr and "3,008 steps" in r.stderr, r.output
     assert not (tmp_path / "run").exists()
 
 
@@ -508,7 +508,7 @@ def test_a_diverged_point_does_not_discard_the_sweep(tmp_path, monkeypatch):
     from taichi_fibre import loading
 
     real = loading.critical_timestep
-    monkeypatch.setattr(loading, "critical_timestep", lambda spec: 3.0 * real(spec))
+    monkeypatch.setattr(loading, "critical_timestep", lambda spec, *a, **k: 3.0 * real(spec, *a, **k))
     out = tmp_path / "s"
     r = invoke("sweep", UNRETTED, "--set", "fibre.length=3 mm", "--vary", "solver.timestep_safety=0.3,1.0", "--out", out)
     assert r.exit_code == 3 and "diverged" in r.stderr, r.output

@@ -23,7 +23,7 @@ def unstable_timestep(monkeypatch):
     import taichi_fibre.loading as loading
 
     real = loading.critical_timestep
-    monkeypatch.setattr(loading, "critical_timestep", lambda spec: 20.0 * real(spec))
+    monkeypatch.setattr(loading, "critical_timestep", lambda spec, *a, **k: 20.0 * real(spec, *a, **k))
 
 
 def test_divergence_is_detected_and_diagnosed(unstable_timestep):

@@ -84,8 +84,9 @@ def test_the_bonds_step_is_below_the_engines_stability_limit_and_close_to_it(nam
     """dt_crit (no damping) <= 2 / omega_max of the engine's stiffness, and >= 0.9 of it
     for uniform strands (0.85 for the others: the bound is Gershgorin's, with weights)."""
     spec = CASES[name]()
-    # a crimped strand's bonded neighbours overlap (spaced D along the curve, their chord is shorter)
-    assert step_contacts(spec) == ("crimp" in name)
+    # a crimped strand's bonded neighbours overlap (spaced D along the curve, their chord is shorter);
+    # strands side by side count their contacts
+    assert step_contacts(spec) == ("crimp" in name or "bundle" in name)
     k, asym = engine_stiffness(spec)
     assert asym < 1e-4  # the linearised laws are symmetric (a check of the finite differences)
     limit = 2.0 / omega_max(spec, k)

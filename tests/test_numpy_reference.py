@@ -13,7 +13,8 @@ def perturbed_batch(damping):
     scns = [scenario(fibre={"length": "3 mm"}, solver={"damping": damping}),
             scenario(fibre={"length": "3 mm", "direction": [1, 2, 3]}, solver={"damping": damping})]
     prepared = prepare_all(scns)
-    controls = [dataclasses.replace(p.loading.control, max_steps=10**9) for p in prepared]
+    # the contacts act in both models: the kernel is not to stop at the first (a step of the bonds only)
+    controls = [dataclasses.replace(p.loading.control, max_steps=10**9, uncounted_contacts=False) for p in prepared]
     batch = Batch([p.specimen for p in prepared], controls, record_capacity=64)
     rng = np.random.default_rng(7)
     batch.vel += rng.normal(scale=0.3, size=batch.vel.shape)  # lateral motion: shear, bending, contacts

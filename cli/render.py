@@ -77,6 +77,7 @@ def plan_table(p, title: str) -> Table:
         ]
     rows += [
         ("critical time step [s]", p.critical_timestep_s),
+        ("critical time step counts", p.critical_timestep_from),
         ("time step used [s]", p.timestep_s),
         ("slowest transit time (quasi-static clock) [s]", p.wave_transit_time_s),
         *kinds.get(p.kind).plan_rows(p),

@@ -341,10 +341,14 @@ def test_results_follow_the_umask(tmp_path):
 
 # ---------------------------------------------------------------- an unfinished test is not a result
 def test_a_plan_that_cannot_finish_is_refused_before_it_runs(tmp_path):
+    from taichi_fibre.runner import prepare_all
+    from taichi_fibre.scenario import load_scenario
+
+    steps = prepare_all([load_scenario(UNRETTED)])[0].plan.expected_steps  # the plan's own count, in the message
     for cmd in ("run", "show"):
         extra = ["--out", tmp_path / cmd] if cmd == "run" else []
         r = invoke(cmd, UNRETTED, "--set", "solver.max_steps=100", *extra)
-        assert r.exit_code == 2 and "solver.max_steps" in r.stderr and "657 steps" in r.stderr, r.output
+        assert r.exit_code == 2 and "solver.max_steps" in r.stderr and f"{steps:,} steps" in r.stderr, r.output
     assert not (tmp_path / "run").exists()
 
 
@@ -508,7 +512,7 @@ def test_a_diverged_point_does_not_discard_the_sweep(tmp_path, monkeypatch):
     from taichi_fibre import loading
 
     real = loading.critical_timestep
-    monkeypatch.setattr(loading, "critical_timestep", lambda spec: 3.0 * real(spec))
+    monkeypatch.setattr(loading, "critical_timestep", lambda spec, *a, **k: 3.0 * real(spec, *a, **k))
     out = tmp_path / "s"
     # (at one speed: under the grip schedule the unstable point breaks a bond before its forces turn non-finite,
     # and says not quasi-static: tests/test_schedule.py)

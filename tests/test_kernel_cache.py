@@ -222,3 +222,89 @@ def test_two_processes_building_at_once_both_end_with_a_valid_module(tmp_path, s
     notices = [ln for _, e in outs for ln in e.splitlines() if ln.startswith("taichi-fibre:")]
     assert len(notices) == (1 if start == "corrupt" else 0)  # one repairs it, the other finds it whole
     assert not [p for p in folder.parent.iterdir() if p.name.startswith(aot.BUILD_PREFIX)]
+
+
+# ------------------------------------------------------------------ a fresh install: built in the background
+BUILDING = "taichi-fibre: the engine's kernel module is being built in the background"
+# One short test, its numbers as JSON (the wall time and the provenance aside), and the backend that ran it.
+RUN = ("import json, taichi_fibre as tf; from taichi_fibre.engine import runtime; "
+       "r = tf.run(tf.load_scenario('scenarios/unretted.yaml', ['fibre.length=5 mm'])).as_dict(); "
+       "r.pop('wall_time_s'); print(runtime.current().backend); print(json.dumps(r, sort_keys=True))")
+
+
+def wait_built(folder: Path, timeout: float = 600.0) -> None:
+    """Until no process holds the key's build lock and the module verifies (a background build ends)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if not aot._busy(folder.parent, folder.name) and aot.verify(folder, folder.name)[0] is None:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"no module in {folder} after {timeout} s")
+
+
+def child(env, code, timeout=600):
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=timeout,
+                          cwd=ROOT)
+
+
+def test_a_fresh_install_runs_on_the_front_end_while_the_module_builds_in_the_background(tmp_path):
+    """The first run says so once and runs on Taichi's front end; the next one on the module, with bitwise its numbers."""
+    env = {**os.environ, "TAICHI_FIBRE_CACHE": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    folder = tmp_path / "kernels" / aot.module_key()
+    first = child(env, RUN)
+    assert first.returncode == 0, first.stderr
+    notices = [ln for ln in first.stderr.splitlines() if ln.startswith("taichi-fibre:")]
+    assert len(notices) == 1 and notices[0].startswith(BUILDING), first.stderr
+    backend, numbers = first.stdout.splitlines()
+    assert backend == "jit"
+    wait_built(folder)
+    assert not [p.name for p in folder.parent.iterdir() if p.name.startswith((aot.BUILD_PREFIX, aot.FAILED_PREFIX))]
+    second = child(env, RUN)
+    assert second.returncode == 0 and "taichi-fibre:" not in second.stderr, second.stderr
+    assert second.stdout.splitlines() == ["aot", numbers]  # the module built meanwhile gives the same numbers
+
+
+def test_two_first_runs_at_once_both_run_and_leave_one_whole_module(tmp_path):
+    env = {**os.environ, "TAICHI_FIBRE_CACHE": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    folder = tmp_path / "kernels" / aot.module_key()
+    code = "from taichi_fibre.engine import runtime; print(runtime.init().backend)"
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (stdout, stderr) in zip(procs, outs):
+        assert p.returncode == 0, stderr
+        assert stdout.split() == ["jit"] and BUILDING in stderr
+    wait_built(folder)
+    assert not [p.name for p in folder.parent.iterdir() if p.name.startswith((aot.BUILD_PREFIX, aot.FAILED_PREFIX))]
+    assert child(env, code).stdout.split() == ["aot"]
+
+
+def test_a_background_build_killed_halfway_leaves_no_module_and_the_next_build_cleans_up(tmp_path, monkeypatch):
+    monkeypatch.setenv("TAICHI_FIBRE_CACHE", str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(ROOT))
+    parent, key = aot.cache_dir(), aot.module_key()
+    proc = aot.build_in_background(key)
+    assert proc is not None
+    end = time.monotonic() + 300
+    while not list(parent.glob(f"{aot.BUILD_PREFIX}{key}-*")):  # its folder made, the compiler started
+        assert proc.poll() is None and time.monotonic() < end, "the build ended before it could be killed"
+        time.sleep(0.02)
+    os.killpg(proc.pid, 9)  # the builder and the compiler it started, halfway
+    proc.wait()
+    assert list(parent.glob(f"{aot.BUILD_PREFIX}{key}-*"))  # what it left is only its build folder
+    assert aot.verify(parent / key)[0] == "missing"  # nothing half-written where a module is looked for
+    assert aot.build_in_background(key) is not None  # the lock is free again: a new build starts
+    wait_built(parent / key)
+    assert not [p.name for p in parent.iterdir() if p.name.startswith((aot.BUILD_PREFIX, aot.FAILED_PREFIX))]
+
+
+def test_after_a_failed_background_build_the_next_run_builds_in_the_foreground(cache):
+    """A build that failed in the background (its reason kept) is not retried out of sight: built here, said here."""
+    folder, env = cache
+    shutil.rmtree(folder)
+    failed = folder.parent / f"{aot.FAILED_PREFIX}{folder.name}"
+    failed.write_text("building the engine's AOT module failed: no compiler\n")
+    out = child(env, "from taichi_fibre.engine import runtime; print(runtime.init().backend)")
+    assert out.returncode == 0 and out.stdout.split() == ["aot"], out.stderr
+    assert BUILDING not in out.stderr
+    assert aot.verify(folder)[0] is None and not failed.exists()

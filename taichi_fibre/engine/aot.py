@@ -18,7 +18,6 @@ import contextlib
 import ctypes
 import fcntl
 import hashlib
-import importlib.metadata
 import importlib.util
 import json
 import os
@@ -31,10 +30,8 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
-from . import launch
-from .launch import KERNELS
+# NumPy and the kernels' argument tables (``launch``) are imported where used: loading the
+# module in the background (``preload``) starts its C work without waiting for them.
 _ARCH_X64 = 4
 _ARG_I32, _ARG_F32, _ARG_NDARRAY = 0, 1, 2
 _DATA_TYPES = {"f64": 2, "i32": 5}  # TiDataType of the ndarrays' elements
@@ -43,6 +40,10 @@ BUILD_TIMEOUT_S = 900.0
 
 class AotError(RuntimeError):
     """The AOT module could not be built or loaded."""
+
+
+class Building(AotError):
+    """This key has no module yet and it is being built in the background: use the front end meanwhile."""
 
 
 # --- C structures of taichi_core.h (1.7) ------------------------------------
@@ -81,6 +82,8 @@ def sources() -> list[Path]:
 
 def module_key() -> str:
     """Hash of every engine source (``sources()``), the Taichi version and the machine."""
+    import importlib.metadata
+
     h = hashlib.sha256()
     for path in sources():
         h.update(path.name.encode() + b"\0" + path.read_bytes())
@@ -120,6 +123,9 @@ def _manifest_digest(files: dict) -> str:
 
 def _check_signature(sig) -> None:
     """Raise ValueError unless ``sig`` is what ``build`` writes: each kernel's argument table (``launch``)."""
+    from . import launch
+    from .launch import KERNELS
+
     if not isinstance(sig, dict) or not all(isinstance(sig.get(k), list) for k in KERNELS):
         raise ValueError("no argument list for every kernel")
     for name in KERNELS:
@@ -256,11 +262,19 @@ def ensure_built() -> Path:
     return _ensure()[0]
 
 
-def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None) -> tuple[Path, dict, bool]:
+FAILED_PREFIX = ".failed-"  # beside the modules: why this key's last background build failed
+
+
+def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None,
+            background: bool = False) -> tuple[Path, dict, bool]:
     """(folder, signature, whether it was built now) of a verified module of this key.
 
     ``broken``: the identity of a folder that verified but would not load, and why; it
-    is rebuilt unless another process replaced it meanwhile.
+    is rebuilt unless another process replaced it meanwhile. ``background``: a key that
+    has no module yet (a fresh install, an upgrade) is built by a detached process
+    (``build_in_background``) and ``Building`` raised, unless its last background build
+    failed (then it is built here, so that the failure is said); a corrupt one is
+    rebuilt here, as without.
     """
     key = module_key()
     parent = cache_dir()
@@ -270,6 +284,10 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None) -> tuple[P
         if why is None:
             _sweep(parent, key, own_are_dead=False)
             return final, sig, False
+        if background and why == _MISSING and not (parent / f"{FAILED_PREFIX}{key}").exists():
+            build_in_background(key)
+            raise Building("the engine's kernel module is being built in the background (the first run of this "
+                           "version); this run compiles its kernels with Taichi's Python front end")
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -293,9 +311,67 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None) -> tuple[P
             sig = _install(tmp, final, key)
         finally:
             _remove(tmp)
+        with contextlib.suppress(OSError):
+            (parent / f"{FAILED_PREFIX}{key}").unlink()  # built after all: background builds again
     if why != _MISSING:
         _notice(f"kernel cache {final} was corrupt ({why}); rebuilt")
     return final, sig, True
+
+
+def _busy(parent: Path, key: str) -> bool:
+    """Whether a process holds this key's build lock now (a build is running)."""
+    try:
+        fd = os.open(parent / f".lock-{key}", os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+
+
+def build_in_background(key: str | None = None) -> "subprocess.Popen | None":
+    """Start a detached process that builds this key's module (``ensure_built``), unless one is building it.
+
+    It runs at the lowest priority, in its own session (a Ctrl-C of the command does not
+    reach it), with this process's import path; the build itself is the usual one (the
+    lock, a temporary folder renamed into place whole, never half-written). A failure is
+    kept in ``.failed-<key>`` beside the modules, so the next run builds in the foreground and says
+    why. The process started, or None (one is building it, or none could start).
+    """
+    key = key or module_key()
+    parent = cache_dir()
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    if _busy(parent, key):
+        return None
+    code = (f"import os, sys; os.nice(19); sys.path[:] = {list(sys.path)!r}; "
+            f"from taichi_fibre.engine import aot; aot._background_build({key!r})")
+    try:
+        return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True, close_fds=True)
+    except OSError:
+        return None
+
+
+def _background_build(key: str) -> None:
+    """The detached builder's work: this key's module, or why not in ``.failed-<key>``."""
+    failed = cache_dir() / f"{FAILED_PREFIX}{key}"
+    try:
+        if module_key() != key:  # the sources changed since the parent looked: theirs is not this module
+            return
+        ensure_built()
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            failed.write_text(f"{exc}\n")
+        raise
+    with contextlib.suppress(OSError):
+        failed.unlink()
 
 
 def _build_in(tmp: Path, key: str) -> None:
@@ -349,7 +425,8 @@ def build(out: Path) -> None:
     """Compile the kernels into an AOT module in ``out`` (run in a child process); the manifest last."""
     import taichi as ti
 
-    from . import runtime, solver
+    from . import launch, runtime, solver
+    from .launch import KERNELS
 
     runtime.init(arch="cpu", backend="jit")
     mod = ti.aot.Module(arch=ti.x64)
@@ -408,7 +485,8 @@ class Module:
 
     def __init__(self, path: Path, signature: dict):
         lib = self._lib = _c_api()
-        self._rt = self._checked(lib.ti_create_runtime(_ARCH_X64, 0), "creating the CPU runtime")
+        self._rt = _SPARE.pop() if _SPARE else self._checked(lib.ti_create_runtime(_ARCH_X64, 0),
+                                                              "creating the CPU runtime")
         try:
             self._mod = self._checked(lib.ti_load_aot_module(self._rt, str(path).encode()), f"loading {path}",
                                       _LoadError)
@@ -437,6 +515,10 @@ class Module:
 
     def bind(self, name: str, arrays: dict[str, np.ndarray]) -> "Launch":
         """Arguments for kernel ``name``, built once by its table: ndarrays by name, scalars set per launch."""
+        import numpy as np
+
+        from . import launch
+
         spec = self.signature[name]
         args = (_Arg * len(spec))()
         keep = []
@@ -466,6 +548,8 @@ class Launch:
         self._spec, self._name = spec, name
 
     def __call__(self, **values) -> None:
+        from . import launch
+
         for k, a, v in launch.scalars(self._spec, values, self._name):
             arg = self._args[k]
             if a["dtype"] == "i32":
@@ -480,12 +564,32 @@ class Launch:
 
 _LOADED: dict[str, Module] = {}
 _PRELOAD: dict[str, object] = {}
+_SPARE: list = []  # a C runtime created ahead by ``preload``, taken by the next Module
 
 
-def _load_now() -> Module:
+def _spare_runtime() -> None:
+    """Create the C runtime now (a quarter of a second, needing no module), for the next Module.
+
+    One that cannot be created is left for Module to create again and report."""
+    lib = _c_api()
+    rt = lib.ti_create_runtime(_ARCH_X64, 0)
+    size = ctypes.c_uint64(4096)
+    code = lib.ti_get_last_error(ctypes.byref(size), ctypes.create_string_buffer(4096))
+    if code != 0 or not rt:
+        lib.ti_set_last_error(0, None)
+        return
+    _SPARE.append(rt)
+
+
+def _drop_spare() -> None:
+    while _SPARE:
+        _c_api().ti_destroy_runtime(_SPARE.pop())
+
+
+def _load_now(background: bool = False) -> Module:
     key = module_key()
     if key not in _LOADED:
-        path, signature, fresh = _ensure()
+        path, signature, fresh = _ensure(background=background)
         try:
             module = Module(path, signature)
         except _LoadError as exc:
@@ -506,8 +610,8 @@ def _load_now() -> Module:
     return _LOADED[key]
 
 
-def preload() -> None:
-    """Start ``load`` in a background thread, to overlap it with reading input.
+def preload(background: bool = False) -> None:
+    """Start ``load(background)`` in a background thread, to overlap it with reading input.
 
     The C calls release the GIL. The thread is not a daemon, so a process
     that exits early still waits for it rather than unloading the library
@@ -518,23 +622,31 @@ def preload() -> None:
 
     def work():
         try:
-            _load_now()
+            if not _SPARE:
+                with contextlib.suppress(AotError):
+                    _spare_runtime()  # first: the C runtime starts while the module is found and verified
+            _load_now(background)
         except BaseException as exc:  # handed to the caller of load()
             _PRELOAD["error"] = exc
+            _drop_spare()  # a module that will not load (or is being built) needs no runtime
 
     _PRELOAD["thread"] = thread = threading.Thread(target=work, name="taichi-fibre-aot")
     thread.start()
 
 
-def load() -> Module:
-    """The process's one loaded module (built first if this key has none)."""
+def load(background: bool = False) -> Module:
+    """The process's one loaded module (built first if this key has none).
+
+    ``background``: a key without a module is built by a detached process and
+    ``Building`` is raised (``_ensure``), for the caller to use the front end meanwhile.
+    """
     thread = _PRELOAD.pop("thread", None)
     if thread is not None:
         thread.join()
         error = _PRELOAD.pop("error", None)
-        if error is not None:
+        if error is not None and not (isinstance(error, Building) and not background):
             raise error
-    return _load_now()
+    return _load_now(background)
 
 
 if __name__ == "__main__":

@@ -71,8 +71,10 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         from . import aot
 
         try:
-            aot.load()
+            aot.load(background=backend == "auto")
             return _remember(wanted, Runtime(arch="x64", precision=precision, threads=None, backend="aot"))
+        except aot.Building as exc:  # a fresh install's first run: the module is built meanwhile
+            print(f"taichi-fibre: {exc}", file=sys.stderr)
         except aot.AotError as exc:
             if backend == "aot":
                 raise BackendError(str(exc)) from None
@@ -180,7 +182,7 @@ def preload(arch: str = "cpu", threads: int | None = None, backend: str = "auto"
     if _STATE.get("runtime") is None and _uses_aot(arch, threads, backend):
         from . import aot
 
-        aot.preload()
+        aot.preload(background=backend == "auto")
 
 
 def _remember(wanted: tuple, runtime: Runtime) -> Runtime:

@@ -38,12 +38,10 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
 
     The colour scale runs from 0 to the largest bond stress reached; broken bonds are not drawn.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib import animation
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
 
     from .specimen import perpendicular
 
@@ -61,7 +59,9 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
         v = frames.pos0 @ t1 + magnify * ((p - frames.pos0) @ t1)
         return display(np.column_stack([u, v]), "length")
 
-    fig, ax = plt.subplots(figsize=(7.0, 2.8))
+    fig = Figure(figsize=(7.0, 2.8))  # no pyplot: no global figure manager, no backend switch
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     first = plane(frames.positions[0])
     lines = LineCollection(first[frames.pairs], cmap="viridis", linewidths=4)
     top = np.nanmax([np.nanmax(s) if np.isfinite(s).any() else 0.0 for s in frames.stress])
@@ -103,7 +103,6 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
-        plt.close(fig)
 
 
 MARK = "written by fibre animate"

@@ -225,7 +225,8 @@ def test_two_processes_building_at_once_both_end_with_a_valid_module(tmp_path, s
 
 
 # ------------------------------------------------------------------ a fresh install: built in the background
-BUILDING = "taichi-fibre: the engine's kernel module is being built in the background"
+BUILDING = "taichi-fibre: no kernel module for this version yet: this run compiles its kernels with Taichi's Python " \
+           "front end, and the module is built in the background when it ends"
 # One short test, its numbers as JSON (the wall time and the provenance aside), and the backend that ran it.
 RUN = ("import json, taichi_fibre as tf; from taichi_fibre.engine import runtime; "
        "r = tf.run(tf.load_scenario('scenarios/unretted.yaml', ['fibre.length=5 mm'])).as_dict(); "
@@ -283,7 +284,7 @@ def test_a_background_build_killed_halfway_leaves_no_module_and_the_next_build_c
     monkeypatch.setenv("TAICHI_FIBRE_CACHE", str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", str(ROOT))
     parent, key = aot.cache_dir(), aot.module_key()
-    proc = aot.build_in_background(key)
+    proc = aot.build_in_background(key, after=None)  # at once (not after this process ends)
     assert proc is not None
     end = time.monotonic() + 300
     while not list(parent.glob(f"{aot.BUILD_PREFIX}{key}-*")):  # its folder made, the compiler started
@@ -293,7 +294,7 @@ def test_a_background_build_killed_halfway_leaves_no_module_and_the_next_build_c
     proc.wait()
     assert list(parent.glob(f"{aot.BUILD_PREFIX}{key}-*"))  # what it left is only its build folder
     assert aot.verify(parent / key)[0] == "missing"  # nothing half-written where a module is looked for
-    assert aot.build_in_background(key) is not None  # the lock is free again: a new build starts
+    assert aot.build_in_background(key, after=None) is not None  # the lock is free again: a new build starts
     wait_built(parent / key)
     assert not [p.name for p in parent.iterdir() if p.name.startswith((aot.BUILD_PREFIX, aot.FAILED_PREFIX))]
 

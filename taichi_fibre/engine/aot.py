@@ -286,8 +286,8 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None,
             return final, sig, False
         if background and why == _MISSING and not (parent / f"{FAILED_PREFIX}{key}").exists():
             build_in_background(key)
-            raise Building("the engine's kernel module is being built in the background (the first run of this "
-                           "version); this run compiles its kernels with Taichi's Python front end")
+            raise Building("no kernel module for this version yet: this run compiles its kernels with Taichi's "
+                           "Python front end, and the module is built in the background when it ends")
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -333,16 +333,24 @@ def _busy(parent: Path, key: str) -> bool:
         os.close(fd)
 
 
-def build_in_background(key: str | None = None) -> "subprocess.Popen | None":
+AFTER_PARENT_S = 30.0  # a background build waits this long at most for the run that started it to end
+
+
+def build_in_background(key: str | None = None, after: int | None = -1) -> "subprocess.Popen | None":
     """Start a detached process that builds this key's module (``ensure_built``), unless one is building it.
 
     It runs at the lowest priority, in its own session (a Ctrl-C of the command does not
     reach it), with this process's import path; the build itself is the usual one (the
-    lock, a temporary folder renamed into place whole, never half-written). A failure is
-    kept in ``.failed-<key>`` beside the modules, so the next run builds in the foreground and says
-    why. The process started, or None (one is building it, or none could start).
+    lock, a temporary folder renamed into place whole, never half-written). It first waits
+    for process ``after`` (-1: this one) to end, AFTER_PARENT_S at most: the run then has
+    the cores to itself, and the build finds the kernels that run compiled in Taichi's
+    offline cache (written at its exit), which takes about 40 % off the build; None: at
+    once. A failure is kept in ``.failed-<key>`` beside the modules, so the next run builds
+    in the foreground and says why. The process started, or None (one is building it, or
+    none could start).
     """
     key = key or module_key()
+    after = os.getpid() if after == -1 else after
     parent = cache_dir()
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -351,7 +359,7 @@ def build_in_background(key: str | None = None) -> "subprocess.Popen | None":
     if _busy(parent, key):
         return None
     code = (f"import os, sys; os.nice(19); sys.path[:] = {list(sys.path)!r}; "
-            f"from taichi_fibre.engine import aot; aot._background_build({key!r})")
+            f"from taichi_fibre.engine import aot; aot._background_build({key!r}, {after!r})")
     try:
         return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, start_new_session=True, close_fds=True)
@@ -359,8 +367,12 @@ def build_in_background(key: str | None = None) -> "subprocess.Popen | None":
         return None
 
 
-def _background_build(key: str) -> None:
-    """The detached builder's work: this key's module, or why not in ``.failed-<key>``."""
+def _background_build(key: str, after: int | None = None) -> None:
+    """The detached builder's work: this key's module, or why not in ``.failed-<key>``; first, the end of
+    its parent ``after`` (it is then no longer this process's parent), AFTER_PARENT_S at most."""
+    end = time.monotonic() + AFTER_PARENT_S
+    while after is not None and os.getppid() == after and time.monotonic() < end:
+        time.sleep(0.05)
     failed = cache_dir() / f"{FAILED_PREFIX}{key}"
     try:
         if module_key() != key:  # the sources changed since the parent looked: theirs is not this module

@@ -57,6 +57,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     CPU with all cores, since it starts in a fraction of the time, and
     Taichi's Python front end otherwise (GPU archs, a thread cap, which the C
     API cannot set). Both run the same kernel source, compiled alike (``COMPILE_OPTIONS``).
+    Where "auto" finds no module for this version yet, it uses the front end and has
+    the module built in the background (``aot.build_in_background``); "aot" builds it here.
     """
     wanted = (arch, precision, threads, backend)
     if _STATE.get("wanted") == wanted:
@@ -73,7 +75,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         try:
             aot.load(background=backend == "auto")
             return _remember(wanted, Runtime(arch="x64", precision=precision, threads=None, backend="aot"))
-        except aot.Building as exc:  # a fresh install's first run: the module is built meanwhile
+        except aot.Building as exc:  # a fresh install's first run: the front end, the module built after it
             print(f"taichi-fibre: {exc}", file=sys.stderr)
         except aot.AotError as exc:
             if backend == "aot":

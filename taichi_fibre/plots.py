@@ -80,29 +80,18 @@ def save(fig, path: Path, dpi: float | None = None) -> Path:
 _WORKER: dict[str, Any] = {}
 
 
-def start_worker(force: bool = False) -> None:
+def start_worker() -> None:
     """Start a child process that imports matplotlib now and draws what ``draw`` hands it later.
 
     For a command line that will draw one figure after a short computation (``fibre run``):
-    the import then runs on another core meanwhile (``plot_worker``). Only where a core is
-    free (the load average of the last minute below the cores less one; ``force``: always):
-    on a busy machine a second process only adds its own start-up. Once per process; one
+    the import then runs on another core meanwhile (``plot_worker``). Once per process; one
     that cannot start leaves ``draw`` to draw in this process. An unused worker is killed at exit.
     """
     if _WORKER:
         return
     import atexit
-    import os
     import subprocess
     import sys
-
-    if not force:
-        try:
-            busy = os.getloadavg()[0] > (os.cpu_count() or 1) - 1
-        except OSError:  # no load average on this system
-            busy = (os.cpu_count() or 1) < 2
-        if busy:
-            return
 
     boot = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); import sys; "
             f"sys.path[:] = {list(sys.path)!r}; from taichi_fibre import plot_worker; plot_worker.main()")

@@ -169,7 +169,7 @@ def test_curve_stress_force_maximum_and_table1(unretted_run, tmp_path):
 @pytest.fixture
 def worker():
     """The figure worker of ``fibre run`` (a child process), stopped after the test."""
-    plots.start_worker(force=True)  # whatever the machine's load
+    plots.start_worker()
     assert plots._WORKER.get("proc") is not None
     yield plots._WORKER["proc"]
     plots.stop_worker()

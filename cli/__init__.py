@@ -37,7 +37,6 @@ def _run(args: list[str]) -> int:
     import errno
 
     _preload(args)
-    _figure_worker(args)
     import typer
 
     from .app import app
@@ -114,22 +113,6 @@ def _wait_for_preload() -> None:
         commands.wait_for_preload()
 
 
-def _words(args: list[str]) -> list[str]:
-    """The words of a command line, less the value of ``fibre --plot-format FORMAT`` (the one option before the command)."""
-    return [a for i, a in enumerate(args) if not a.startswith("-") and (i == 0 or args[i - 1] != "--plot-format")]
-
-
-def _figure_worker(args: list[str]) -> None:
-    """``fibre run`` that draws its curve: start the figure worker, which imports matplotlib on another
-    core while the test runs, then draws curve.png (``plots.start_worker``)."""
-    names = {a.split("=")[0] for a in args}
-    words = _words(args)
-    if words and words[0] == "run" and not {"--help", "-h", "--no-plot"} & names:
-        from taichi_fibre import plots
-
-        plots.start_worker()
-
-
 def _preload(args: list[str]) -> None:
     """Load the AOT kernels in the background while Typer, rich and the input are read.
 
@@ -140,7 +123,8 @@ def _preload(args: list[str]) -> None:
     start is left to the command's own ``runtime.init`` to report.
     """
     names = [a.split("=")[0] for a in args]
-    words = _words(args)
+    # the words, less the value of ``fibre --plot-format FORMAT`` (the one option before the command)
+    words = [a for i, a in enumerate(args) if not a.startswith("-") and (i == 0 or args[i - 1] != "--plot-format")]
     if not words or words[0] not in ENGINE_COMMANDS or {"--help", "-h", "--threads"} & set(names):
         return
     if "--arch" in names:

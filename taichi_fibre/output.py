@@ -232,26 +232,15 @@ def write_resolved(out: Path, scn: Scenario, name: str = "scenario.resolved.yaml
 
 def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measured: dict | None = None) -> None:
     """result.json, curve.csv, curve.png (``measured`` curves overlaid) and scenario.resolved.yaml in ``out``."""
-    from . import kinds
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    figure = None
-    if plot and kinds.get(result.kind).plots_curve:  # drawn first: by the figure worker, while the rest is written
+    doc = {"result": result.as_dict(), "plan": plan.as_dict(), "provenance": provenance(scn.seed)}
+    atomic_write(out / "result.json", to_json(doc))
+    atomic_write(out / "curve.csv", curve_csv(result.curve))
+    write_resolved(out, scn)
+    from . import kinds
+
+    if plot and kinds.get(result.kind).plots_curve:
         from . import plots
 
-        figure = plots.draw("curve_figure", (result,), {"measured": measured, "reference": plots.table1_reference(
-            result.name)}, out / "curve.png")
-    try:
-        doc = {"result": result.as_dict(), "plan": plan.as_dict(), "provenance": provenance(scn.seed)}
-        atomic_write(out / "result.json", to_json(doc))
-        atomic_write(out / "curve.csv", curve_csv(result.curve))
-        write_resolved(out, scn)
-    except BaseException:
-        if figure is not None:  # its answer will not be read: the worker goes
-            from . import plots
-
-            plots.stop_worker()
-        raise
-    if figure is not None:
-        figure()
+        plots.save(plots.curve_figure(result, measured=measured), out / "curve.png")

@@ -76,90 +76,6 @@ def save(fig, path: Path, dpi: float | None = None) -> Path:
     return path
 
 
-# ------------------------------------------------------------------ the figure worker (a child process)
-_WORKER: dict[str, Any] = {}
-
-
-def start_worker() -> None:
-    """Start a child process that imports matplotlib now and draws what ``draw`` hands it later.
-
-    For a command line that will draw one figure after a short computation (``fibre run``):
-    the import then runs on another core meanwhile (``plot_worker``). Once per process; one
-    that cannot start leaves ``draw`` to draw in this process. An unused worker is killed at exit.
-    """
-    if _WORKER:
-        return
-    import atexit
-    import subprocess
-    import sys
-
-    boot = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); import sys; "
-            f"sys.path[:] = {list(sys.path)!r}; from taichi_fibre import plot_worker; plot_worker.main()")
-    try:
-        proc = subprocess.Popen([sys.executable, "-c", boot], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                close_fds=True)
-    except OSError:
-        return
-    _WORKER["proc"] = proc
-    atexit.register(stop_worker)
-
-
-def stop_worker() -> None:
-    """Kill the figure worker (its job's answer, if any, no longer wanted) and reap it."""
-    proc = _WORKER.pop("proc", None)
-    _WORKER.clear()
-    if proc is None:
-        return
-    for stream in (proc.stdin, proc.stdout):
-        try:
-            stream.close()
-        except OSError:
-            pass
-    if proc.poll() is None:
-        proc.kill()
-    proc.wait()
-
-
-def draw(fn: str, args: tuple, kwargs: dict, path: Path):
-    """``save(<fn>(*args, **kwargs), path)``, by the figure worker when one runs, else here.
-
-    Returns a callable that waits for the figure and gives the path written (raising what
-    drawing raised): the caller may do other work meanwhile. In this process when figures
-    are being captured (``capture``: the Figure itself is wanted) or no worker is running.
-    """
-    import pickle
-
-    proc = _WORKER.get("proc")
-    if proc is not None and proc.poll() is not None:  # it died: reaped, and drawn here
-        stop_worker()
-        proc = None
-    if proc is None or _CAPTURED:
-        written = save(globals()[fn](*args, **kwargs), path)
-        return lambda: written
-    try:
-        pickle.dump((fn, args, kwargs, Path(path), FORMAT), proc.stdin)
-        proc.stdin.flush()
-    except (OSError, pickle.PicklingError):  # the worker died, or the job cannot travel: here after all
-        stop_worker()
-        written = save(globals()[fn](*args, **kwargs), path)
-        return lambda: written
-
-    def wait() -> Path:
-        try:
-            status, value = pickle.load(proc.stdout)
-        except (EOFError, OSError, pickle.UnpicklingError):  # the worker died: drawn here after all
-            stop_worker()
-            return save(globals()[fn](*args, **kwargs), path)
-        except BaseException:  # Ctrl-C while it draws: it draws nothing more
-            stop_worker()
-            raise
-        if status == "error":
-            raise value
-        return Path(value)
-
-    return wait
-
-
 def _legend_below(fig, ax_or_axes, ncols: int = 2) -> None:
     """One legend under the axes, outside them: it never covers data."""
     axes = ax_or_axes if isinstance(ax_or_axes, (list, tuple)) else [ax_or_axes]
@@ -260,7 +176,7 @@ def _mark_maximum(ax, x: float, y: float, text: str, color: str = "k") -> None:
 
 @_styled
 def curve_figure(result, band: tuple[float, float] | None = None, measured: dict | None = None,
-                 primary: str | None = None, reference: bool | dict | None = True):
+                 primary: str | None = None, reference: bool = True):
     """Load-extension curve of one test, as the paper's Figures 4 and 7.
 
     ``primary``: "stress" [MPa] (default) or "force" [N] on the left axis, the other on the
@@ -270,8 +186,6 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
     test is unfinished (status other than done: no maximum is claimed). Where the scenario is
     named after a paper fibre, Table 1's mean +- SD of elongation and of maximum stress (or
     load) is drawn as a cross; ``band`` shades an elongation range [mm] instead.
-    ``reference``: False for no cross; a dict (``table1_reference``'s) or None to give the
-    values already looked up (the figure worker draws without the scenario modules).
     """
     import numpy as np
 
@@ -283,10 +197,7 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
     if primary == "stress" and k is None:
         primary = "force"  # an empty curve has no area to convert with
     stress = primary == "stress"
-    if isinstance(reference, dict) or reference is None:  # looked up already (by ``table1_reference``), or none
-        ref = reference if band is None else None
-    else:
-        ref = table1_reference(result.name) if (reference and band is None) else None
+    ref = table1_reference(result.name) if (reference and band is None) else None
 
     fig = _new("tall")
     ax = fig.subplots()

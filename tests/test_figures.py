@@ -166,54 +166,6 @@ def test_curve_stress_force_maximum_and_table1(unretted_run, tmp_path):
     assert_readable_labels(fig)
 
 
-@pytest.fixture
-def worker():
-    """The figure worker of ``fibre run`` (a child process), stopped after the test."""
-    plots.start_worker()
-    assert plots._WORKER.get("proc") is not None
-    yield plots._WORKER["proc"]
-    plots.stop_worker()
-
-
-def pixels(path):
-    from PIL import Image
-
-    return np.asarray(Image.open(path))
-
-
-def test_the_figure_worker_draws_the_same_pixels_and_raises_what_drawing_raised(unretted_run, tmp_path, worker):
-    scn, r, plan = unretted_run
-    here = plots.save(plots.curve_figure(r), tmp_path / "here.png")  # in this process, the paper's cross looked up
-    ref = plots.table1_reference(r.name)
-    assert ref is not None and ref["fibre"] == "unretted"
-    wait = plots.draw("curve_figure", (r,), {"reference": ref}, tmp_path / "there.png")
-    assert wait() == tmp_path / "there.png" and worker.poll() is None  # drawn by the worker, which stays
-    assert np.array_equal(pixels(here), pixels(tmp_path / "there.png"))
-    with pytest.raises(ValueError, match="primary must be 'stress' or 'force'"):  # raised there, raised here
-        plots.draw("curve_figure", (r,), {"primary": "bogus"}, tmp_path / "bad.png")()
-    assert not (tmp_path / "bad.png").exists()
-    output.write_run(tmp_path / "run", r, scn, plan)  # the run's folder, its curve by the worker
-    assert worker.poll() is None
-    assert np.array_equal(pixels(here), pixels(tmp_path / "run" / "curve.png"))
-    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["curve.csv", "curve.png", "result.json",
-                                                                    "scenario.resolved.yaml"]
-
-
-def test_a_dead_figure_worker_leaves_the_figure_to_this_process(unretted_run, tmp_path, worker):
-    _, r, _ = unretted_run
-    worker.kill()
-    worker.wait()
-    assert plots.draw("curve_figure", (r,), {}, tmp_path / "c.png")() == tmp_path / "c.png"
-    assert (tmp_path / "c.png").stat().st_size > 10_000 and not plots._WORKER
-
-
-def test_while_figures_are_captured_they_are_drawn_here(unretted_run, tmp_path, worker):
-    _, r, _ = unretted_run
-    with plots.capture() as figs:
-        plots.draw("curve_figure", (r,), {}, tmp_path / "c.png")()
-    assert figs["c.png"].axes and worker.poll() is None
-
-
 def test_curve_of_an_unfinished_test_claims_no_maximum(unretted_run):
     _, r, _ = unretted_run
     cut = unfinished(copy.deepcopy(r))

@@ -134,7 +134,8 @@ def test_the_series_profile_is_exactly_static_where_the_affine_one_is_not(varied
         assert pull > 1.0
         worst = np.abs(balls.force[1:-1]).max() / pull
         assert (worst < 1e-9) if balanced else (worst > 1e-3), (f, worst)
-    np.testing.assert_allclose(batch.balls(0).vel, vel, rtol=0, atol=1e-9 * v)
+    # the velocities kept to round-off: the residual forces (below 1e-9 of the pull) integrated over the steps
+    np.testing.assert_allclose(batch.balls(0).vel, vel, rtol=0, atol=1e-8 * v)
 
 
 def test_a_wrong_prediction_is_reported_coarse_and_not_quasi_static(monkeypatch):

@@ -67,21 +67,29 @@ def fibre_env(cache: str | None) -> dict:
     return env
 
 
-def wall_of(cmd: list[str], env: dict, cwd: str | Path = ROOT) -> float:
-    """Wall time of a whole process (it must succeed; its output is not timed apart)."""
+def wall_of(cmd: list[str], env: dict, cwd: str | Path = ROOT, cpu: list | None = None) -> float:
+    """Wall time of a whole process (it must succeed; exit 4, a result outside validity, counts as a
+    run to its end). ``cpu``: gets the process's CPU seconds (user + system, its children included
+    where they were waited for), which a shared machine's waits for a core do not inflate."""
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if proc.returncode not in (0, 4):  # 4: a result outside validity, still a run to its end
-        tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-6:])
-        raise RuntimeError(f"{' '.join(cmd[-6:])} failed (exit {proc.returncode}):\n{tail}")
+    with tempfile.TemporaryFile("w+") as log:
+        proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=log, stderr=subprocess.STDOUT, text=True)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode not in (0, 4):
+            log.seek(0)
+            tail = "\n".join(log.read().splitlines()[-6:])
+            raise RuntimeError(f"{' '.join(cmd[-6:])} failed (exit {proc.returncode}):\n{tail}")
+    if cpu is not None:
+        cpu.append(usage.ru_utime + usage.ru_stime)
     return wall
 
 
-def fibre_run(fibre: list[str], env: dict, tmp: str) -> float:
+def fibre_run(fibre: list[str], env: dict, tmp: str, cpu: list | None = None) -> float:
     """`fibre run scenarios/unretted.yaml --json` (figure and files written, as a user runs it)."""
     out = tempfile.mkdtemp(dir=tmp)
-    return wall_of(fibre + ["run", str(UNRETTED), "--json", "--out", f"{out}/o"], env)
+    return wall_of(fibre + ["run", str(UNRETTED), "--json", "--out", f"{out}/o"], env, cpu=cpu)
 
 
 def median(xs):
@@ -171,8 +179,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true",
                     help="a smoke run: a tenth of the throughput steps, a smaller population scaled up (about 2 min)")
     ap.add_argument("--count", type=int, default=None,
-                    help=f"fibres of the population target (default {POPULATION_COUNT:,}; --quick 2 000, its time "
-                         f"scaled to {POPULATION_COUNT:,})")
+                    help=f"fibres of the population target (default {POPULATION_COUNT:,}; --quick 2 048; below "
+                         f"{POPULATION_COUNT:,} a quarter as many too, its time at {POPULATION_COUNT:,} from the "
+                         f"line through the two)")
     ap.add_argument("--pairs", type=int, default=7, help="paired runs of the whole-process comparisons (at least 5)")
     ap.add_argument("--readme", action="store_true", help="write the targets' table into README.md between its markers")
     ap.add_argument("--readme-only", action="store_true",
@@ -188,7 +197,7 @@ def main() -> None:
     if args.pairs < 5:
         ap.error("--pairs must be at least 5")
     scale = 0.1 if args.quick else 1.0
-    count = args.count or (2_000 if args.quick else POPULATION_COUNT)
+    count = args.count or (2_048 if args.quick else POPULATION_COUNT)
     cores = os.cpu_count() or 1
     if args.yarn:
         from rich.console import Console
@@ -277,7 +286,7 @@ def main() -> None:
     report["load"].append(load())
 
     # ---- a population, whole process ----
-    report["population"] = part("population", population, count)
+    report["population"] = part("population", population, count, count // 4 if count != POPULATION_COUNT else None)
     report["load"].append(load())
     report["duration_s"] = time.perf_counter() - t_run
 
@@ -318,15 +327,19 @@ def one_answer(scn, prepared, lmp, pairs: int) -> dict:
     run_batch([scn])  # warm
     out: dict = {"stages": [{"steps": s["steps"], "grip_velocity_m_per_s": float(s["grip_velocity"] @ prepared.specimen.axis),
                              "velocities_set": s["velocities"] is not None} for s in stages]}
-    ours, peer = [], []
+    ours, peer, bare = [], [], []
     cap = 3 * staged.steps + 1000
     for _ in range(pairs):
         t0 = time.perf_counter()
         r = run_batch([scn])[0]
         ours.append(time.perf_counter() - t0)
         if lmp is not None:
-            peer.append(lammps.run_staged(prepared.specimen, scn, prepared.plan.timestep_s, stages, lmp=lmp,
-                                          cap_steps=cap)["loop_time_s"])
+            lr = lammps.run_staged(prepared.specimen, scn, prepared.plan.timestep_s, stages, lmp=lmp, cap_steps=cap)
+            peer.append(lr["loop_time_s"])
+            # the same steps with no check for a broken bond: what that check costs LAMMPS (for the record)
+            last = stages[:-1] + [{**stages[-1], "steps": lr["steps"] - sum(s["steps"] for s in stages[:-1])}]
+            bare.append(lammps.run_staged(prepared.specimen, scn, prepared.plan.timestep_s, last, lmp=lmp,
+                                          cap_steps=last[-1]["steps"], halt=False)["loop_time_s"])
     out["ours"] = {**answers_of(r), "wall_s": ours, "median_wall_s": median(ours),
                    "closed_form_elongation_m": (r.extra.get("theory_elongation_mm") or float("nan")) * 1e-3}
     if answers_of(staged) != answers_of(r):
@@ -338,6 +351,7 @@ def one_answer(scn, prepared, lmp, pairs: int) -> dict:
                    "extension_at_break_m": rec["extension_at_break_m"] if rec["bonds_broken"] else None,
                    "steps": rec["steps"]}
         out["lammps"] = {**answers, "loop_time_s": peer, "median_loop_time_s": median(peer),
+                         "median_loop_time_no_halt_s": median(bare),
                          "stage_steps": rec["stage_steps"], "bonds_broken": rec["bonds_broken"]}
         out["difference_percent"] = differences(answers, answers_of(r))
         out["ratio_median"] = median([p / o for p, o in zip(peer, ours)])
@@ -407,20 +421,23 @@ def whole_processes(scn, answer: dict | None, lmp: str | None, pairs: int) -> di
         out["cold_third_s"] = fibre_run(fibre, env, tmp)
         for name, argv in (("help", ["--help"]), ("show", ["show", str(UNRETTED)])):
             wall_of(fibre + argv, env)  # byte-code written
-            out[f"{name}_s"] = [wall_of(fibre + argv, env) for _ in range(pairs)]
+            cpu: list = []
+            out[f"{name}_s"] = [wall_of(fibre + argv, env, cpu=cpu) for _ in range(pairs)]
             out[f"{name}_median_s"] = median(out[f"{name}_s"])
+            out[f"{name}_median_cpu_s"] = median(cpu)
         stages = None
         if lmp is not None:
             p = prepare_all([scn])[0]
             stages, _ = staged_run(scn)
-        ours, peer = [], []
+        ours, peer, cpu = [], [], []
         for _ in range(pairs):
-            ours.append(fibre_run(fibre, env, tmp))
+            ours.append(fibre_run(fibre, env, tmp, cpu))
             if stages is not None:
                 peer.append(lammps.run_staged(p.specimen, scn, p.plan.timestep_s, stages, lmp=lmp,
                                               cap_steps=10**7)["whole_process_wall_s"])
         out["fibre_run_s"] = ours
         out["fibre_run_median_s"] = median(ours)
+        out["fibre_run_median_cpu_s"] = median(cpu)
         if peer:
             out["lammps_whole_s"] = peer
             out["lammps_whole_median_s"] = median(peer)
@@ -468,15 +485,30 @@ def memory_of(prepared) -> dict:
             "estimate_100000_fibres_GiB": per_fibre * 1e5 / 2**30}
 
 
-def population(count: int) -> dict:
-    """`fibre population scenarios/population_unretted.yaml --count COUNT --json` as a whole process;
-    below 100 000 its wall time scaled to 100 000 (linearly: start-up counted each time, an upper bound)."""
+def population(count: int, smaller: int | None = None) -> dict:
+    """`fibre population scenarios/population_unretted.yaml --count COUNT --json` as a whole process.
+    Below 100 000, its time at 100 000 from a line through this count and a ``smaller`` one (the
+    start-up and the description, once per run, out of the slope), or without one linearly (an
+    upper bound)."""
     fibre, _ = fibre_command()
-    with tempfile.TemporaryDirectory() as tmp:
-        wall = wall_of(fibre + ["population", str(POPULATION), "--count", str(count), "--json", "--quiet",
-                                "--out", f"{tmp}/o"], fibre_env(None))
-    return {"count": count, "wall_s": wall, "scaled_to": POPULATION_COUNT,
-            "wall_s_scaled": wall * POPULATION_COUNT / count, "scaled": count != POPULATION_COUNT}
+
+    def once(n):
+        with tempfile.TemporaryDirectory() as tmp:
+            return wall_of(fibre + ["population", str(POPULATION), "--count", str(n), "--json", "--quiet",
+                                    "--out", f"{tmp}/o"], fibre_env(None))
+
+    wall = once(count)
+    out = {"count": count, "wall_s": wall, "scaled_to": POPULATION_COUNT, "scaled": count != POPULATION_COUNT,
+           "wall_s_scaled": wall}
+    if count != POPULATION_COUNT:
+        if smaller:
+            small = once(smaller)
+            per_fibre = max(wall - small, 0.0) / (count - smaller)
+            out.update(smaller_count=smaller, smaller_wall_s=small, per_fibre_s=per_fibre,
+                       wall_s_scaled=wall + per_fibre * (POPULATION_COUNT - count))
+        else:
+            out["wall_s_scaled"] = wall * POPULATION_COUNT / count
+    return out
 
 
 YARN = ROOT / "benchmarks" / "yarn_7_friction.yaml"
@@ -583,15 +615,19 @@ def targets(report: dict) -> list[dict]:
                   get(a, "ours", "median_wall_s"), "s", ">= 2", peer=get(a, "lammps", "median_loop_time_s"),
                   ratio_value=get(a, "ratio_median"), on="ratio",
                   note=f"{len(get(a, 'ours', 'wall_s') or [])} pairs; ours {get(a, 'ours', 'steps')} steps, LAMMPS "
-                       f"{get(a, 'lammps', 'steps')} in {len(a.get('stages', []))} stage(s)"))
+                       f"{get(a, 'lammps', 'steps')} in {len(a.get('stages', []))} stage(s), its loop checking every "
+                       f"step for a broken bond (fix halt), as ours does; without that check "
+                       f"{table.fmt(get(a, 'lammps', 'median_loop_time_no_halt_s'), 's')}"))
     rows.append(T("agree", "the two codes' answers differ by (largest of peak force, elongation, extension at break)",
                   diff, "%", "<= 0.05"))
     # 6. population
     pop = report.get("population") or {}
     rows.append(T("population", "100 000-fibre population, `fibre population ... --count 100000` whole process",
                   get(pop, "wall_s_scaled"), "s", "<= 300",
-                  note=(f"measured {pop['count']} fibres in {pop['wall_s']:.3g} s, scaled linearly" if pop.get("scaled")
-                        else None)))
+                  note=None if not pop.get("scaled") else
+                  (f"measured {pop['count']} fibres in {pop['wall_s']:.3g} s"
+                   + (f" and {pop['smaller_count']} in {pop['smaller_wall_s']:.3g} s, extrapolated along the line "
+                      f"through them" if "smaller_count" in pop else ", scaled linearly"))))
     # 7. not built
     rows.append(T("yarn_threads", "one 100 000-ball yarn on all cores (split by ball ranges) / one thread", None, "",
                   ">= 1.5", on="ratio", note="not built in this phase: one fibre runs on one thread"))
@@ -686,17 +722,8 @@ def print_tables(report: dict) -> None:
         for g in report["growth"]:
             t3.add_row(g["length"], str(g["n_balls"]), str(g["steps"]), str(g["ball_steps"]), f"{g['wall_s']:.3f}")
         c.print(t3)
-    t4 = Table(title="targets of issue 18 (this run)")
-    for col in ("target", "ours", "peer", "ratio", "bound", "met"):
-        t4.add_column(col, justify="right")
-    for row in report["targets"]:
-        unit = row["unit"] if row["on"] == "value" else ""
-        t4.add_row(row["target"], table.fmt(row["value"], row["unit"]), table.fmt(row["peer"], row["unit"]),
-                   table.fmt(row["ratio"]), f"{row['bound']} {unit}".strip(), table.MET[row["met"]].strip("*"))
-    c.print(t4)
-    for r in report["targets"]:
-        if r.get("note"):
-            c.print(f"[{r['key']}] {r['note']}")
+    print("\ntargets of issue 18 (this run)\n")
+    print(table.markdown(report["targets"]))
     for n in report["notes"]:
         c.print(f"note: {n}")
     c.print("load average: " + "; ".join(f"{x['at']} {' '.join(x['loadavg'] or [])}" for x in report.get("load", [])))

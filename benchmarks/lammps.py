@@ -150,6 +150,12 @@ def run_yarn(spec, scn, dt: float, steps: int, ranks: int = 1, lmp: str | None =
 
 
 STAGES_DECK = Path(__file__).with_name("tensile_stages.lmp")
+# The neighbour skin of the staged test, in ball diameters: one diameter, so that the list is rebuilt a
+# few times over a test (the grip travels 2.6 D to the unretted fibre's break) rather than every
+# 10 to 20 steps at 0.1 D (measured: LAMMPS's loop 1.28x faster, median of 5 pairs, with the schedule
+# of branch sched). No pair of balls that are not bonded touches in an axial pull, so the list's size
+# does not matter; its rebuilds do.
+SKIN_DIAMETERS = 1.0
 
 
 def write_stages(stages: list[dict], path: Path, n_balls: int, grip_k: int, record: Path | None = None,
@@ -204,7 +210,7 @@ def run_staged(spec, scn, dt: float, stages: list[dict], ranks: int = 1, lmp: st
         x0 = spec.pos[-1]
         variables = {"DATA": str(data), "COEFFS": str(coeffs), "STAGES": str(tmp / "stages.lmp"), "K": str(k),
                      "N": str(n), "LO": str(n - k + 1), "KC": repr(float(pc["kn"][0])), "DT": repr(dt),
-                     "DAMP": repr(scn.solver.damping), "SKIN": repr(0.1 * 2 * float(spec.radius.max())),
+                     "DAMP": repr(scn.solver.damping), "SKIN": repr(SKIN_DIAMETERS * 2 * float(spec.radius.max())),
                      "CUT": repr(3.0 * 2 * float(spec.radius.max())), "NB": str(len(spec.bonds)), "HALT": "1" if halt else "0",
                      **{f"{c}0": repr(float(x)) for c, x in zip("XYZ", x0)},
                      **{f"A{c}": repr(float(a)) for c, a in zip("XYZ", spec.axis)}}

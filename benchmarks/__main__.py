@@ -245,8 +245,7 @@ def main() -> None:
     scn = load_scenario(UNRETTED)
     prepared = prepare_all([scn])[0]
     plan = prepared.plan
-    report["plan"] = {k: plan.as_dict()[k] for k in ("n_balls", "timestep_s", "critical_timestep_s", "expected_steps",
-                                                     "speedup", "simulated_pull_velocity_m_per_s")}
+    report["plan"] = plan.as_dict()  # whatever the plan holds (its fields change with the pacing)
 
     # ---- 1. one test to its answer: ours in process against LAMMPS's loop, same start and speeds ----
     report["answer"] = part("one test to its answer", one_answer, scn, prepared, lmp, args.pairs)

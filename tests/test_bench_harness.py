@@ -171,3 +171,29 @@ def test_the_stages_file(tmp_path):
     assert lines[2].startswith('if "$(v_bonds) < ${intact}" then "jump SELF stages_end"')
     assert lines[3:5] == ["set atom 2 vx 3 vy 4 vz 5", "set atom 3 vx 6 vy 7 vz 8"]  # the free balls only
     assert lines[5:] == ["velocity last set 0.10000000000000001 0 0 units box", "run 99", "label stages_end"]
+
+
+def test_the_data_file_carries_each_bonds_strength(tmp_path):
+    """Weibull strengths: the staged deck's bond types carry each bond's tensile force at failure
+    sigma_j A_j (the stiffnesses beside it), and the free balls start on our velocities."""
+    import numpy as np
+
+    from conftest import scenario
+    from taichi_fibre.runner import prepare_all
+
+    scn = scenario(seed=3, bond={"weibull_modulus": 3.0})
+    spec = prepare_all([scn])[0].specimen
+    data, coeffs = lammps.write_data(spec, tmp_path, strengths=True)
+    rows = [line.split() for line in coeffs.read_text().splitlines()]
+    fcr = {int(r[1]): float(r[6]) for r in rows}
+    lines = data.read_text().splitlines()
+    start = lines.index("Bonds") + 2
+    bond_type = np.array([int(line.split()[1]) for line in lines[start:start + len(spec.bonds)]])
+    expected = spec.bond_prop["tensile_strength"] * spec.bond_prop["area"]
+    assert len(set(expected)) > 1  # the strengths differ
+    assert np.allclose([fcr[t] for t in bond_type], expected, rtol=1e-15)
+    vstart = lines.index("Velocities") + 2
+    vel = np.array([[float(x) for x in line.split()[1:4]] for line in lines[vstart:vstart + spec.n_balls]])
+    assert np.allclose(vel[1:-1], spec.vel0[1:-1], rtol=1e-15) and np.allclose(vel[-1], spec.velocity[-1])
+    unbreakable = [line.split() for line in lammps.write_data(spec, tmp_path, strengths=False)[1].read_text().splitlines()]
+    assert all(float(r[6]) == 1e30 for r in unbreakable)

@@ -20,7 +20,8 @@ YARN = ROOT / "benchmarks" / "yarn_7_friction.yaml"
 
 def full_model_batch(n_fibres: int, scenario: Path = UNRETTED):
     """The unretted fibre (or ``scenario``'s specimen, e.g. the 7-strand yarn), n_fibres copies,
-    bonds made unbreakable so every fibre runs all steps."""
+    bonds made unbreakable so every fibre runs all steps, pulled at one speed (a scheduled pull
+    pauses at its switch: the kernel would stop advancing it)."""
     import dataclasses
 
     from taichi_fibre.engine.state import Batch
@@ -28,6 +29,8 @@ def full_model_batch(n_fibres: int, scenario: Path = UNRETTED):
     from taichi_fibre.scenario import load_scenario
 
     scn = load_scenario(scenario)
+    if "grip_schedule" in type(scn.solver).model_fields:
+        scn = scn.with_overrides({"solver.grip_schedule": False})
     p = prepare_all([scn])[0]
     for name in ("tensile_strength", "shear_strength"):
         p.specimen.bond_prop[name][:] = np.inf
@@ -98,6 +101,8 @@ def main() -> None:
         b.advance(steps)
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
+        if not (b.steps == 10 + steps).all():  # a fibre that stopped early did not do the work counted
+            raise SystemExit(f"a fibre stopped before {10 + steps} steps (at {int(b.steps.min())}): no throughput")
     out = {"fibres": args.fibres, "threads": args.threads, "steps": steps, "balls": n_balls,
            "wall_s": wall, "ball_steps_per_s": args.fibres * n_balls * steps / wall,
            "model": "minimal" if args.minimal else "full", "backend": rt.backend}

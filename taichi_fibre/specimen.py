@@ -470,6 +470,8 @@ def step_contacts(spec: Specimen) -> bool:
 
     if spec.strands > 1:
         return True
+    if touching_line(spec, UNCOUNTED_OVERLAP):  # no unbonded pair within reach, no bonded pair overlapping
+        return False
     # the skin is SKIN_RADII r_min, at least SKIN_RADII / 2 of any pair's ra + rb
     listed = near_pairs(spec.pos, spec.radius, spec.bonds, 1.0 + 0.5 * SKIN_RADII)
     if len(listed):
@@ -479,6 +481,25 @@ def step_contacts(spec: Specimen) -> bool:
     a, b = spec.bonds[:, 0], spec.bonds[:, 1]
     dist = np.linalg.norm(spec.pos[b] - spec.pos[a], axis=1)
     return bool((dist < (1.0 - UNCOUNTED_OVERLAP) * (spec.radius[a] + spec.radius[b])).any())
+
+
+def touching_line(spec: Specimen, overlap: float) -> bool:
+    """Whether ``spec`` is one straight line of balls, each bonded to the next only and none
+    overlapping it by more than ``overlap`` (ra + rb): then an unbonded pair (i, i + k), k >= 2, is
+    at least ra + rb + 2 r_min (1 - overlap) apart, beyond the broad phase's reach ra + rb + its skin
+    (SKIN_RADII r_min), so ``step_contacts`` needs no neighbour search (the cost of a population's
+    set-up)."""
+    n = spec.n_balls
+    chain = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    if n < 2 or spec.bonds.shape != chain.shape or not (spec.bonds == chain).all():
+        return False
+    axis = unit(spec.axis)
+    rel = spec.pos - spec.pos[0]
+    s = rel @ axis
+    size = float(spec.radius.max())
+    across = np.abs(rel - np.outer(s, axis)).max()
+    gap = np.diff(s) - (1.0 - overlap) * (spec.radius[:-1] + spec.radius[1:])
+    return bool(across <= 1e-12 * size * n and (gap >= 0.0).all())
 
 
 def _frame_of(spec: Specimen) -> np.ndarray:

@@ -201,3 +201,29 @@ def test_the_step_does_not_depend_on_the_fibres_direction():
     a = build_chain(scenario(fibre={"length": "3 mm", "direction": [1, 0, 0]}))
     b = build_chain(scenario(fibre={"length": "3 mm", "direction": [1, 2, 3]}))
     assert critical_timestep(b, 0.7, False) == pytest.approx(critical_timestep(a, 0.7, False), rel=1e-9)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: build_chain(scenario()),
+    lambda: build_chain(scenario(fibre={"direction": [1, 2, 3]})),
+    lambda: build_chain(scenario(fibre={"diameter_profile": ["0.30 mm", "0.38 mm", "0.32 mm"]})),
+    lambda: build_chain(crimped()),
+    lambda: stretched(build_chain(scenario()), 1.0 - 1e-6),
+])
+def test_a_touching_line_needs_no_neighbour_search(make):
+    """``step_contacts``'s short cut (``touching_line``) says exactly what the neighbour search and the
+    overlap check say: a straight line of touching balls has no unbonded pair within the broad phase's
+    reach and no overlapping bond (so its step counts the bonds only); a crimped strand or a compressed
+    one is no such line."""
+    from taichi_fibre.engine.state import SKIN_RADII, UNCOUNTED_OVERLAP, near_pairs
+    from taichi_fibre.specimen import touching_line
+
+    spec = make()
+    a, b = spec.bonds[:, 0], spec.bonds[:, 1]
+    overlapping = (np.linalg.norm(spec.pos[b] - spec.pos[a], axis=1)
+                   < (1.0 - UNCOUNTED_OVERLAP) * (spec.radius[a] + spec.radius[b])).any()
+    searched = len(near_pairs(spec.pos, spec.radius, spec.bonds, 1.0 + 0.5 * SKIN_RADII)) > 0 or overlapping
+    line = touching_line(spec, UNCOUNTED_OVERLAP)
+    assert not (line and searched)
+    assert step_contacts(spec) == searched
+    assert line == (not searched)

@@ -122,15 +122,15 @@ def test_a_bundle_fails_gradually_in_steps():
     """Three strands of Weibull bonds joined by weak interface bonds: after the first break the
     others still carry the load, which falls in steps (a small cousin of bundle_retted)."""
     b = {**BUNDLE, "fibre": {**BUNDLE["fibre"], "length": "5 mm"}}
-    r = run(scenario(**b))
+    # paced at twice the default clock: at the default (15 transits) its kinetic energy at peak is
+    # 0.0097 to 0.0120 of the grip's work with the time step alone (about KINETIC_LIMIT: the verdict
+    # says not quasi-static at today's step); the kinetic fraction goes as (t_transit / t_test)^2
+    r = run(scenario(**b, solver={"quasi_static_ratio": 30.0}))
     assert r.extra["curve_type"] == "gradual" and r.broken_bonds > 3
     after = r.curve.force_N[np.argmax(r.curve.force_N):]
     assert after[-1] < 0.1 * r.max_force_N and np.sum(after > 0.3 * r.max_force_N) > 3
-    # its peak comes after breaks, and the kinetic energy is read at the record before it: at the same
-    # peak force (to 1e-6) that reading moves with the time step alone (0.0097 of the grip's work at
-    # 0.8 of PFC's step, 0.0116 at 0.912 of it, 0.0120 at 0.8 of today's), about KINETIC_LIMIT
-    assert r.extra["quasi_static_max_imbalance"] < 1e-6
-    assert r.extra["kinetic_energy_fraction_at_peak"] < 2.0 * KINETIC_LIMIT
+    assert r.extra["quasi_static"] is True, (r.extra["quasi_static_max_imbalance"],
+                                             r.extra["kinetic_energy_fraction_at_peak"])
 
 
 @pytest.mark.slow

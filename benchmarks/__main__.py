@@ -160,13 +160,8 @@ def differences(a: dict, b: dict) -> dict:
 
 def slower_pull(scn, plan, factor: float = 10.0):
     """The same test at a constant grip speed ``factor`` times slower than its (first) speed: an
-    explicit speed-up, any grip schedule off (where the solver has one), min_steps no bar."""
-    from taichi_fibre.scenario import Solver
-
-    over = {"solver.speedup": max(1.0, plan.speedup / factor)}
-    if "grip_schedule" in Solver.model_fields:
-        over["solver.grip_schedule"] = False
-    return scn.with_overrides(over)
+    explicit speed-up (which runs at one speed: the grip schedule is for speed-up auto only)."""
+    return scn.with_overrides({"solver.speedup": max(1.0, plan.speedup / factor)})
 
 
 def load() -> dict:

@@ -28,9 +28,7 @@ def full_model_batch(n_fibres: int, scenario: Path = UNRETTED):
     from taichi_fibre.runner import prepare_all
     from taichi_fibre.scenario import load_scenario
 
-    scn = load_scenario(scenario)
-    if "grip_schedule" in type(scn.solver).model_fields:
-        scn = scn.with_overrides({"solver.grip_schedule": False})
+    scn = load_scenario(scenario).with_overrides({"solver.grip_schedule": False})
     p = prepare_all([scn])[0]
     for name in ("tensile_strength", "shear_strength"):
         p.specimen.bond_prop[name][:] = np.inf

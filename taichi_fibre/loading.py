@@ -306,13 +306,5 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
 
 
 def theory(scn: Scenario, plan: Plan) -> dict[str, float]:
-    """Closed forms for the chain's own bond stiffnesses (SI units), by the test's kind.
-
-    Along a diameter profile a tensile test's elongation at failure is that of its bonds in series
-    up to the force at which the thinnest (smallest section A_min = pi (lambda R_min)^2) breaks:
-    sigma_c A_min / k_chain, k_chain = 1 / sum_j (1 / (kn_bar A)_j), for one tensile strength."""
-    out = kinds.get(plan.kind).theory(scn, plan)
-    if scn.fibre.diameter_profile is not None and "elongation_m" in out:
-        area_min = math.pi * (scn.bond.radius_multiplier * plan.ball_diameter_min_m / 2.0) ** 2
-        out["elongation_m"] = scn.bond.tensile_strength * area_min / plan.chain_axial_stiffness_N_per_m
-    return out
+    """Closed forms for the chain's own bond stiffnesses (SI units), by the test's kind."""
+    return kinds.get(plan.kind).theory(scn, plan)

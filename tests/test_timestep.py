@@ -224,6 +224,5 @@ def test_a_touching_line_needs_no_neighbour_search(make):
                    < (1.0 - UNCOUNTED_OVERLAP) * (spec.radius[a] + spec.radius[b])).any()
     searched = len(near_pairs(spec.pos, spec.radius, spec.bonds, 1.0 + 0.5 * SKIN_RADII)) > 0 or overlapping
     line = touching_line(spec, UNCOUNTED_OVERLAP)
-    assert not (line and searched)
     assert step_contacts(spec) == searched
     assert line == (not searched)

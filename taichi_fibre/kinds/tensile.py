@@ -468,8 +468,13 @@ class Tensile(TestKind):
                                 f"quasi-static; lower it, or pass --force-speedup to run it anyway")
 
     def theory(self, scn, plan) -> dict[str, float]:
-        """Elongation at failure of a straight uniform chain: (n-1) D sigma_c / E_bar (for any straight
-        single strand the result gives F_break sum_j 1/k_j of its own bonds: ``closed_form_elongation``)."""
+        """Elongation at failure of a straight uniform chain: (n-1) D sigma_c / E_bar; along a diameter
+        profile, its bonds in series up to the force at which the thinnest breaks, sigma_c A_min / k_chain
+        (one tensile strength; for any straight single strand the result gives F_break sum_j 1/k_j of its
+        own bonds: ``closed_form_elongation``)."""
+        if plan.chain_axial_stiffness_N_per_m is not None:  # a diameter profile
+            area_min = math.pi * (scn.bond.radius_multiplier * plan.ball_diameter_min_m / 2.0) ** 2
+            return {"elongation_m": scn.bond.tensile_strength * area_min / plan.chain_axial_stiffness_N_per_m}
         return {"elongation_m": plan.gauge_length_m * scn.bond.tensile_strength / scn.bond.modulus}
 
     @staticmethod

@@ -624,7 +624,10 @@ def stiffness_bound(spec: Specimen, contacts: np.ndarray | None = None, bonded_c
     top = s.max(axis=0)
     w = np.ones(6)
     for _ in range(200):  # the Perron vector of S_max, kept positive: any positive w gives a bound
-        w = top @ w
-        w = w / w.max() + 1e-12
+        nxt = top @ w
+        nxt = nxt / nxt.max() + 1e-12
+        if (nxt == w).all():  # a fixed point: every further iteration gives it again
+            break
+        w = nxt
     weighted = float(((s @ w) / w).max())
     return min(plain, weighted)

@@ -599,6 +599,8 @@ def _drop_spare() -> None:
 
 
 def _load_now(background: bool = False) -> Module:
+    if _LOADED:  # the process's one module, keyed when it loaded (hashing the sources again costs 2 ms a run)
+        return next(iter(_LOADED.values()))
     key = module_key()
     if key not in _LOADED:
         path, signature, fresh = _ensure(background=background)

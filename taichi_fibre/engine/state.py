@@ -106,8 +106,12 @@ def _table(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The distinct rows of ``rows`` and, for each row, its index among them (int32)."""
     if len(rows) == 0:
         return np.zeros((1, rows.shape[1])), np.zeros(0, dtype=np.int32)
-    table, index = np.unique(rows, axis=0, return_inverse=True)
-    return np.ascontiguousarray(table), index.reshape(-1).astype(np.int32)
+    # runs of bitwise-equal rows first (a strand's balls and bonds mostly repeat the last one):
+    # np.unique then sorts one row per run, not every row
+    bits = np.ascontiguousarray(rows, dtype=np.float64).view(np.uint64)
+    new = np.concatenate([[True], (bits[1:] != bits[:-1]).any(axis=1)])
+    table, index = np.unique(rows[new], axis=0, return_inverse=True)
+    return np.ascontiguousarray(table), index.reshape(-1)[np.cumsum(new) - 1].astype(np.int32)
 
 
 def _require(prop: dict, names: tuple[str, ...], what: str) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -107,15 +107,14 @@ class Result:
         return result_summary(self)
 
     def as_dict(self) -> dict[str, Any]:
-        out = {k: v for k, v in asdict(self).items() if k not in ("curve", "extra")}
+        # its own fields are scalars: read them, not dataclasses.asdict (which deep-copies the curve's arrays)
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("curve", "extra")}
         out.update(self.extra)
         return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Result":
         """Back from ``as_dict`` (a saved result; no curve)."""
-        from dataclasses import fields
-
         names = {f.name for f in fields(cls)} - {"curve", "extra"}
         return cls(**{k: v for k, v in d.items() if k in names},
                    extra={k: v for k, v in d.items() if k not in names})
@@ -206,8 +205,6 @@ def calibration_summary(cal) -> str:
 
 def result_keys() -> list[str]:
     """Every key of ``Result.as_dict()`` any test kind can give."""
-    from dataclasses import fields
-
     from . import kinds
 
     extra = dict.fromkeys(k for kind in kinds.KINDS.values() for k in kind.extra_keys)

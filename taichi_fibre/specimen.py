@@ -9,6 +9,7 @@ whose diameters follow a measured profile (``build_profile``).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -120,10 +121,18 @@ def unit(v) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors: ``np.cross``'s arithmetic (each component a product minus a product),
+    without its cost on one pair (tens of microseconds, paid per fibre of a population)."""
+    a0, a1, a2 = (float(x) for x in a)
+    b0, b1, b2 = (float(x) for x in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def perpendicular(axis: np.ndarray) -> np.ndarray:
     """A unit vector perpendicular to ``axis`` (deterministic choice)."""
-    helper = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t = np.cross(helper, axis)
+    helper = (0.0, 0.0, 1.0) if abs(axis[2]) < 0.9 else (0.0, 1.0, 0.0)
+    t = cross(helper, axis)
     return t / np.linalg.norm(t)
 
 
@@ -149,12 +158,17 @@ def contact_properties(scn: Scenario, radius: np.ndarray) -> dict[str, np.ndarra
             "friction": np.full(len(radius), float(scn.ball.friction))}
 
 
+@functools.cache
+def _hexagonal_lattice() -> tuple[tuple[float, float], ...]:
+    """The unit hexagonal lattice's points around the origin, nearest first, then by angle."""
+    pts = [(a + b / 2.0, b * math.sqrt(3) / 2.0) for a in range(-4, 5) for b in range(-4, 5)]
+    return tuple(sorted(pts, key=lambda p: (round(p[0] ** 2 + p[1] ** 2, 9), math.atan2(p[1], p[0]))))
+
+
 def strand_offsets(k: int, spacing: float) -> np.ndarray:
     """Cross-section positions (u, v) of k touching strands: the k hexagonal-lattice points
     nearest the origin, centred."""
-    pts = [(a + b / 2.0, b * math.sqrt(3) / 2.0) for a in range(-4, 5) for b in range(-4, 5)]
-    pts.sort(key=lambda p: (round(p[0] ** 2 + p[1] ** 2, 9), math.atan2(p[1], p[0])))
-    uv = np.array(pts[:k]) * spacing
+    uv = np.array(_hexagonal_lattice()[:k]) * spacing
     return uv - uv.mean(axis=0)
 
 
@@ -272,7 +286,7 @@ def frame(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The fibre's axis and two unit vectors across it (right-handed)."""
     axis = unit(scn.fibre.direction)
     t1 = perpendicular(axis)
-    return axis, t1, np.cross(axis, t1)
+    return axis, t1, cross(axis, t1)
 
 
 def equal_balls(scn: Scenario, total: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -506,7 +520,7 @@ def _frame_of(spec: Specimen) -> np.ndarray:
     """(3, 3) rows: the fibre's axis and two unit vectors across it, the frame of the bound."""
     axis = unit(spec.axis)
     t1 = perpendicular(axis)
-    return np.stack([axis, t1, np.cross(axis, t1)])
+    return np.stack([axis, t1, cross(axis, t1)])
 
 
 def _cross_matrix(r: np.ndarray) -> np.ndarray:
@@ -625,8 +639,8 @@ def stiffness_bound(spec: Specimen, contacts: np.ndarray | None = None, bonded_c
     w = np.ones(6)
     for _ in range(200):  # the Perron vector of S_max, kept positive: any positive w gives a bound
         nxt = top @ w
-        nxt = nxt / nxt.max() + 1e-12
-        if (nxt == w).all():  # a fixed point: every further iteration gives it again
+        nxt = nxt / max(nxt.tolist()) + 1e-12  # (Python's max of six floats: a tenth of ndarray.max's cost)
+        if nxt.tobytes() == w.tobytes():  # a fixed point: every further iteration gives it again
             break
         w = nxt
     weighted = float(((s @ w) / w).max())

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
+from typing import Sequence
 
 import numpy as np
 
 from . import kinds, specimen
 from .errors import ScenarioError
 from .scenario import Scenario
-from .specimen import (Specimen, ball_count, bond_properties, build_chain, critical_timestep, perpendicular,
+from .specimen import (Specimen, ball_count, bond_properties, build_chain, critical_timesteps, perpendicular,
                        strand_extent, weakest_links)
 
 
@@ -216,11 +217,40 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
     and the runner runs it again with ``count_contacts=True``. A kind that adds balls (a
     crossing) gets the step of the whole specimen.
     """
+    laid = lay_out(scn, source, build, count_contacts)
+    return plan_laid(laid, critical_timesteps([laid.spec], [scn.solver.damping], [laid.counted])[0], refuse)
+
+
+def prepare_many(scenarios: Sequence[Scenario], sources: Sequence[str],
+                 count_contacts: bool | None = None) -> list[tuple[Specimen, "kinds.Loading", Plan]]:
+    """``prepare`` of each scenario (each laid out whole), the critical steps in one pass over all of
+    them (``specimen.critical_timesteps``: bitwise each one's alone)."""
+    laid = [lay_out(scn, src, True, count_contacts) for scn, src in zip(scenarios, sources)]
+    steps = critical_timesteps([x.spec for x in laid], [x.scenario.solver.damping for x in laid],
+                               [x.counted for x in laid])
+    return [plan_laid(x, dt, True) for x, dt in zip(laid, steps)]
+
+
+@dataclass
+class Laid:
+    """A scenario's specimen laid out, before its time step and loads (``lay_out``)."""
+
+    scenario: Scenario
+    source: str
+    spec: Specimen
+    build: bool       # the whole fibre (else a section of it)
+    n: int            # balls per strand
+    gauge: float      # clamp to clamp along the axis [m]
+    counted: bool     # whether the time step counts the contacts
+
+
+def lay_out(scn: Scenario, source: str, build: bool, count_contacts: bool | None) -> Laid:
+    """``prepare``'s first half: refusals of the input, the specimen (or a section), and whether its time
+    step must count the contacts (``specimen.step_contacts``, unless ``count_contacts`` says)."""
     drawn = scn.distributions()
     if drawn:
         raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
     n_total = check_size(scn, source)
-    d = scn.fibre.diameter
     profiled = scn.fibre.diameter_profile is not None
     build = build or profiled
     if build and n_total > SECTION_ABOVE_BALLS and not profiled:
@@ -231,13 +261,22 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
         n = spec.n_balls // k  # balls per strand
         gauge = float((spec.pos[-1] - spec.pos[k - 1]) @ spec.axis)  # clamp to clamp, along the axis
     else:
-        n, gauge = strand_extent(scn, d)
-    k_axial = spec.bond_prop["kn_area"][0]
-    solver = scn.solver
+        n, gauge = strand_extent(scn, scn.fibre.diameter)
     # the time step: the bonds', and the contacts' where one can touch from the start (step_contacts)
     counted = specimen.step_contacts(spec) if count_contacts is None else bool(count_contacts)
-    dt_crit = critical_timestep(spec, solver.damping, counted)
-    laid = spec.n_balls
+    return Laid(scn, source, spec, build, n, gauge, counted)
+
+
+def plan_laid(laid: Laid, dt_crit: float, refuse: bool) -> tuple[Specimen, "kinds.Loading", Plan]:
+    """``prepare``'s second half: the time step from ``dt_crit``, the kind's loads and the plan."""
+    scn, source, spec, build, n, gauge, counted = (laid.scenario, laid.source, laid.spec, laid.build, laid.n,
+                                                   laid.gauge, laid.counted)
+    d = scn.fibre.diameter
+    profiled = scn.fibre.diameter_profile is not None
+    k = spec.strands
+    k_axial = spec.bond_prop["kn_area"][0]
+    solver = scn.solver
+    laid_balls = spec.n_balls
 
     def timestep(dt_crit):
         if solver.timestep == "auto":
@@ -261,9 +300,9 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
 
     dt = timestep(dt_crit)
     setup, loading = load(spec, dt, dt_crit)
-    if spec.n_balls != laid:  # the kind added balls (a crossing's second fibre): the step of the whole
+    if spec.n_balls != laid_balls:  # the kind added balls (a crossing's second fibre): the step of the whole
         counted = counted or specimen.step_contacts(spec)
-        whole = critical_timestep(spec, solver.damping, counted)
+        whole = critical_timesteps([spec], [solver.damping], [counted])[0]
         if whole < dt_crit:  # shorter: lay the fibre out again and load it at the step of the whole
             dt_crit = whole
             dt = timestep(dt_crit)

@@ -8,7 +8,7 @@ from typing import Callable, Sequence
 from . import kinds
 from .engine.state import Batch
 from .errors import DivergedError, Interrupted
-from .loading import SECTION_ABOVE_BALLS, Plan, check_size, prepare, theory
+from .loading import SECTION_ABOVE_BALLS, Plan, check_size, prepare, prepare_many, theory
 from .results import Result, extract
 from .scenario import Scenario
 
@@ -31,11 +31,8 @@ class Prepared:
 def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = None,
                 count_contacts: bool | None = None) -> list[Prepared]:
     sources = sources or [s.name for s in scenarios]
-    out = []
-    for scn, src in zip(scenarios, sources):
-        spec, loading, plan = prepare(scn, src, count_contacts=count_contacts)
-        out.append(Prepared(scn, plan, spec, loading, theory(scn, plan)))
-    return out
+    return [Prepared(scn, plan, spec, loading, theory(scn, plan))
+            for scn, (spec, loading, plan) in zip(scenarios, prepare_many(scenarios, sources, count_contacts))]
 
 
 def plan_of(scn: Scenario, source: str, refuse: bool = True) -> Plan:

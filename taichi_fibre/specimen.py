@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -455,8 +455,14 @@ def critical_timestep(spec: Specimen, damping: float = 1.0, contacts: bool = Tru
     the mode at the limit (each ball reversing every step): hence sqrt(1 + alpha). The default
     ``damping`` is the worst, alpha -> 1 (a step safe for any damping).
     """
-    lam = stiffness_bound(spec, contact_neighbours(spec) if contacts else None, bonded_contacts=contacts)
-    return float("inf") if lam <= 0.0 else 2.0 / math.sqrt(lam * (1.0 + damping))
+    return critical_timesteps([spec], [damping], [contacts])[0]
+
+
+def critical_timesteps(specs: Sequence[Specimen], dampings: Sequence[float], contacts: Sequence[bool]) -> list[float]:
+    """``critical_timestep`` of each specimen (with its damping and whether to count its contacts), the
+    bounds in passes over many specimens at once (``stiffness_bounds``), each bitwise its own alone."""
+    lams = stiffness_bounds([(spec, contact_neighbours(spec) if c else None, bool(c)) for spec, c in zip(specs, contacts)])
+    return [float("inf") if lam <= 0.0 else 2.0 / math.sqrt(lam * (1.0 + damping)) for lam, damping in zip(lams, dampings)]
 
 
 def contact_neighbours(spec: Specimen) -> np.ndarray:
@@ -560,8 +566,8 @@ def pair_stiffness_blocks(n: np.ndarray, ra: np.ndarray, rb: np.ndarray, kn, ks,
 
 
 def _pair_terms(spec: Specimen, contacts: np.ndarray | None, bonded_contacts: bool):
-    """Every pair that can act: its balls, normal, lever arms and springs (bonds with their
-    contacts where counted, then the unbonded contacts), in the fibre's frame."""
+    """Every pair that can act: its balls, normal, lever arms and springs, in the fibre's frame: two
+    terms, the bonds (with their contacts where counted), then the unbonded ``contacts`` (maybe none)."""
     from .engine.state import pair_contacts
 
     rot = _frame_of(spec)
@@ -579,15 +585,14 @@ def _pair_terms(spec: Specimen, contacts: np.ndarray | None, bonded_contacts: bo
         cp = pair_contacts(spec.contact_prop, rad, bonds)
         kn, ks = kn + cp["kn"], ks + cp["ks"]
     terms = [(a, b, n, xc - pos[a], xc - pos[b], kn, ks, bp["ks_polar"], bp["kn_inertia"])]
-    if contacts is not None and len(contacts):
-        c = np.asarray(contacts, dtype=np.int64)
-        a, b = c[:, 0], c[:, 1]
-        d = pos[b] - pos[a]
-        n = d / np.linalg.norm(d, axis=1)[:, None]
-        cp = pair_contacts(spec.contact_prop, rad, c)
-        zero = np.zeros(len(c))
-        # a contact acts touching: its point on A's surface, the largest lever arm it has
-        terms.append((a, b, n, n * rad[a][:, None], -n * rad[b][:, None], cp["kn"], cp["ks"], zero, zero))
+    c = np.zeros((0, 2), dtype=np.int64) if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1, 2)
+    a, b = c[:, 0], c[:, 1]
+    d = pos[b] - pos[a]
+    n = d / np.linalg.norm(d, axis=1)[:, None]
+    cp = pair_contacts(spec.contact_prop, rad, c)
+    zero = np.zeros(len(c))
+    # a contact acts touching: its point on A's surface, the largest lever arm it has
+    terms.append((a, b, n, n * rad[a][:, None], -n * rad[b][:, None], cp["kn"], cp["ks"], zero, zero))
     return terms
 
 
@@ -608,40 +613,88 @@ def stiffness_bound(spec: Specimen, contacts: np.ndarray | None = None, bonded_c
     couplings of a ball's two bonds cancel there); the pairs between two balls are each counted,
     a bound all the same. Taken in the fibre's frame (axis, across), so that the bound of a
     straight strand does not depend on its direction. NumPy only, in blocks of
-    ``STIFFNESS_CHUNK`` pairs, one pass. No prescribed dof is removed: fixing some can only
+    ``STIFFNESS_CHUNK`` pairs, one pass (``stiffness_bounds``: many specimens at once). No prescribed dof is removed: fixing some can only
     lower lambda_max.
     """
-    nb = spec.n_balls
-    scale = 1.0 / np.sqrt(np.concatenate([np.repeat(spec.mass[:, None], 3, 1),
-                                          np.repeat(spec.inertia[:, None], 3, 1)], axis=1))  # (n, 6)
+    return float(stiffness_bounds([(spec, contacts, bonded_contacts)])[0])
+
+
+def stiffness_bounds(items: Sequence[tuple[Specimen, np.ndarray | None, bool]]) -> np.ndarray:
+    """``stiffness_bound`` of each (specimen, contacts, bonded_contacts), in NumPy passes over groups of
+    whole specimens (a batch's set-up, where one pass per fibre cost about a millisecond). Each bound is
+    bitwise the specimen's alone: every sum over a ball's pairs runs in the same order (a specimen is
+    never split across blocks but as it is alone), and the 6 x 6 products are written out as sums in a
+    fixed order (no BLAS, whose order may depend on the batch)."""
+    out = np.zeros(len(items))
+    terms = [_pair_terms(spec, contacts, bonded) for spec, contacts, bonded in items]
+    group: list[int] = []
+    size = np.zeros(2, dtype=np.int64)  # the group's bond pairs and contact pairs
+    for i, t in enumerate(terms):
+        pairs = np.array([len(t[0][0]), len(t[1][0])])
+        if group and (size + pairs > STIFFNESS_CHUNK).any():
+            out[group] = _group_bounds([items[j][0] for j in group], [terms[j] for j in group])
+            group, size = [], np.zeros(2, dtype=np.int64)
+        group.append(i)
+        size += pairs
+    if group:
+        out[group] = _group_bounds([items[j][0] for j in group], [terms[j] for j in group])
+    return out
+
+
+def _product(m: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(..., 6, 6) m times (..., 6) w, each row's sum in the order of its columns."""
+    acc = m[..., 0] * w[..., None, 0]
+    for j in range(1, 6):
+        acc = acc + m[..., j] * w[..., None, j]
+    return acc
+
+
+def _group_bounds(specs: list[Specimen], terms: list) -> np.ndarray:
+    """The bounds of specimens whose pairs (of each kind) fit one block together, or of one specimen."""
+    counts = np.array([s.n_balls for s in specs])
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    nb = int(counts.sum())
+    mass = np.concatenate([s.mass for s in specs])
+    inertia = np.concatenate([s.inertia for s in specs])
+    scale = 1.0 / np.sqrt(np.concatenate([np.repeat(mass[:, None], 3, 1), np.repeat(inertia[:, None], 3, 1)], axis=1))
     diag = np.zeros(nb * 36)
     sums = np.zeros(nb * 36)  # S_i of the pairs, row dof x column dof
     at = np.arange(36)[None]
-    for a, b, n, ra, rb, kn, ks, kt, kb in _pair_terms(spec, contacts, bonded_contacts):
+    for kind in (0, 1):  # every specimen's bonds (with their contacts), then its unbonded contacts, as alone
+        parts = [t[kind] for t in terms]
+        a, b = (np.concatenate([p[c] + f for p, f in zip(parts, first)]) for c in (0, 1))
+        n, ra, rb, kn, ks, kt, kb = (np.concatenate([np.broadcast_to(np.asarray(p[c], dtype=float), (len(p[0]),) + np.shape(p[c])[1:])
+                                                     for p in parts]) for c in range(2, 9))
         for lo in range(0, len(a), STIFFNESS_CHUNK):
             sl = slice(lo, lo + STIFFNESS_CHUNK)
             ia, ib = a[sl], b[sl]
-            kaa, kab, kbb = pair_stiffness_blocks(n[sl], ra[sl], rb[sl], kn[sl], ks[sl],
-                                                  np.asarray(kt)[sl], np.asarray(kb)[sl])
+            kaa, kab, kbb = pair_stiffness_blocks(n[sl], ra[sl], rb[sl], kn[sl], ks[sl], kt[sl], kb[sl])
             sa, sb = scale[ia], scale[ib]
             off = np.abs(kab) * sa[:, :, None] * sb[:, None, :]
             for i, into, block in ((ia, diag, kaa * sa[:, :, None] * sa[:, None, :]),
                                    (ib, diag, kbb * sb[:, :, None] * sb[:, None, :]),
                                    (ia, sums, off), (ib, sums, np.swapaxes(off, 1, 2))):
-                first, last = int(i.min()), int(i.max()) + 1  # only the balls of this block
-                into[36 * first:36 * last] += np.bincount(((i - first)[:, None] * 36 + at).ravel(), block.ravel(),
-                                                          minlength=36 * (last - first))
+                lo_ball, hi_ball = int(i.min()), int(i.max()) + 1  # only the balls of this block
+                into[36 * lo_ball:36 * hi_ball] += np.bincount(((i - lo_ball)[:, None] * 36 + at).ravel(), block.ravel(),
+                                                               minlength=36 * (hi_ball - lo_ball))
     s = (np.abs(diag) + sums).reshape(nb, 6, 6)
-    if nb == 0 or not s.any():
-        return 0.0
-    plain = float(s.sum(axis=2).max())
-    top = s.max(axis=0)
-    w = np.ones(6)
-    for _ in range(200):  # the Perron vector of S_max, kept positive: any positive w gives a bound
-        nxt = top @ w
-        nxt = nxt / max(nxt.tolist()) + 1e-12  # (Python's max of six floats: a tenth of ndarray.max's cost)
-        if nxt.tobytes() == w.tobytes():  # a fixed point: every further iteration gives it again
+    out = np.zeros(len(specs))  # 0: a specimen without balls or without stiffness
+    live = np.array([c > 0 and s[f:f + c].any() for f, c in zip(first, counts)], dtype=bool)
+    if not live.any():
+        return out
+    if not live.all():
+        s = s[np.concatenate([np.arange(f, f + c) for f, c in zip(first[live], counts[live])])]
+    starts = np.concatenate([[0], np.cumsum(counts[live])[:-1]])
+    plain = np.maximum.reduceat(s.sum(axis=2).max(axis=1), starts)
+    top = np.maximum.reduceat(s, starts, axis=0)  # S_max of each specimen
+    w = np.ones((len(top), 6))
+    for _ in range(200):  # the Perron vector of each S_max, kept positive: any positive w gives a bound
+        nxt = _product(top, w)
+        nxt = nxt / nxt.max(axis=1, keepdims=True) + 1e-12
+        if nxt.tobytes() == w.tobytes():  # fixed points: every further iteration gives them again
             break
         w = nxt
-    weighted = float(((s @ w) / w).max())
-    return min(plain, weighted)
+    per_ball = np.repeat(w, counts[live], axis=0)
+    weighted = np.maximum.reduceat((_product(s, per_ball) / per_ball).max(axis=1), starts)
+    out[live] = np.where(weighted < plain, weighted, plain)
+    return out

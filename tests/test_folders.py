@@ -511,8 +511,8 @@ def test_a_diverged_point_does_not_discard_the_sweep(tmp_path, monkeypatch):
     # hundred lengths along the axis, which now ends the test as broken, in whatever direction it flies.)
     from taichi_fibre import loading
 
-    real = loading.critical_timestep
-    monkeypatch.setattr(loading, "critical_timestep", lambda spec, *a, **k: 3.0 * real(spec, *a, **k))
+    real = loading.critical_timesteps
+    monkeypatch.setattr(loading, "critical_timesteps", lambda *a, **k: [3.0 * dt for dt in real(*a, **k)])
     out = tmp_path / "s"
     # (at one speed: under the grip schedule the unstable point breaks a bond before its forces turn non-finite,
     # and says not quasi-static: tests/test_schedule.py)

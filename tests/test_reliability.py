@@ -22,8 +22,8 @@ def unstable_timestep(monkeypatch):
     """Make the 'critical' step 20 times too long, as a wrong override would."""
     import taichi_fibre.loading as loading
 
-    real = loading.critical_timestep
-    monkeypatch.setattr(loading, "critical_timestep", lambda spec, *a, **k: 20.0 * real(spec, *a, **k))
+    real = loading.critical_timesteps
+    monkeypatch.setattr(loading, "critical_timesteps", lambda *a, **k: [20.0 * dt for dt in real(*a, **k)])
 
 
 # At one speed: under the grip schedule the oscillation of a step 20 times too long breaks a bond before the

@@ -238,7 +238,7 @@ def test_a_time_step_too_long_shows_in_the_scheduled_verdict(monkeypatch):
     """A critical step 20 times too long: the unstable oscillation breaks a bond long before the expected
     travel, in the fast stage, before the forces turn non-finite: the result says not quasi-static
     (a pull at one speed diverges: tests/test_reliability.py)."""
-    real = loading.critical_timestep
-    monkeypatch.setattr(loading, "critical_timestep", lambda spec, *a, **k: 20.0 * real(spec, *a, **k))
+    real = loading.critical_timesteps
+    monkeypatch.setattr(loading, "critical_timesteps", lambda *a, **k: [20.0 * dt for dt in real(*a, **k)])
     r = run(scenario())
     assert r.extra["quasi_static"] is False and r.elongation_mm < 0.5 * r.extra["theory_elongation_mm"]

@@ -226,3 +226,25 @@ def test_a_touching_line_needs_no_neighbour_search(make):
     line = touching_line(spec, UNCOUNTED_OVERLAP)
     assert step_contacts(spec) == searched
     assert line == (not searched)
+
+
+@pytest.mark.parametrize("chunk", [None, 40])
+def test_a_batch_of_steps_is_bitwise_each_alone(monkeypatch, chunk):
+    """``critical_timesteps`` (a batch's set-up: groups of specimens in one pass) gives each specimen
+    exactly the step it gets alone, whatever its neighbours, their order and the block size (40 pairs:
+    groups split, and a specimen longer than a block is cut into blocks as it is alone)."""
+    from taichi_fibre import specimen
+
+    if chunk is not None:
+        monkeypatch.setattr(specimen, "STIFFNESS_CHUNK", chunk)
+    specs = [build_chain(scenario(fibre={"length": f"{length} mm", "diameter": f"{d} mm"}))
+             for length, d in ((25, 0.34), (3, 0.2), (8, 0.5))]
+    specs += [build_chain(scenario(fibre={"length": "3 mm", "strands": 3}, interface=INTERFACE)),
+              build_chain(scenario(fibre={"diameter_profile": ["0.30 mm", "0.38 mm", "0.32 mm"]})),
+              build_chain(crimped()), build_chain(scenario(fibre={"length": "2 mm", "direction": [1, 2, 3]}))]
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        order = rng.permutation(len(specs))
+        counted = [bool(c) for c in rng.integers(0, 2, len(order))]
+        together = specimen.critical_timesteps([specs[i] for i in order], [0.7] * len(order), counted)
+        assert together == [critical_timestep(specs[i], 0.7, c) for i, c in zip(order, counted)]

@@ -663,8 +663,7 @@ def _group_bounds(specs: list[Specimen], terms: list) -> np.ndarray:
     for kind in (0, 1):  # every specimen's bonds (with their contacts), then its unbonded contacts, as alone
         parts = [t[kind] for t in terms]
         a, b = (np.concatenate([p[c] + f for p, f in zip(parts, first)]) for c in (0, 1))
-        n, ra, rb, kn, ks, kt, kb = (np.concatenate([np.broadcast_to(np.asarray(p[c], dtype=float), (len(p[0]),) + np.shape(p[c])[1:])
-                                                     for p in parts]) for c in range(2, 9))
+        n, ra, rb, kn, ks, kt, kb = (np.concatenate([p[c] for p in parts]).astype(float, copy=False) for c in range(2, 9))
         for lo in range(0, len(a), STIFFNESS_CHUNK):
             sl = slice(lo, lo + STIFFNESS_CHUNK)
             ia, ib = a[sl], b[sl]

@@ -110,6 +110,8 @@ def _table(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # np.unique then sorts one row per run, not every row
     bits = np.ascontiguousarray(rows, dtype=np.float64).view(np.uint64)
     new = np.concatenate([[True], (bits[1:] != bits[:-1]).any(axis=1)])
+    if new.sum() == 1:  # one run: one row (np.unique's cost on a specimen of equal balls)
+        return np.array(rows[:1], dtype=np.float64), np.zeros(len(rows), dtype=np.int32)
     table, index = np.unique(rows[new], axis=0, return_inverse=True)
     return np.ascontiguousarray(table), index.reshape(-1)[np.cumsum(new) - 1].astype(np.int32)
 

@@ -613,8 +613,8 @@ def stiffness_bound(spec: Specimen, contacts: np.ndarray | None = None, bonded_c
     couplings of a ball's two bonds cancel there); the pairs between two balls are each counted,
     a bound all the same. Taken in the fibre's frame (axis, across), so that the bound of a
     straight strand does not depend on its direction. NumPy only, in blocks of
-    ``STIFFNESS_CHUNK`` pairs, one pass (``stiffness_bounds``: many specimens at once). No prescribed dof is removed: fixing some can only
-    lower lambda_max.
+    ``STIFFNESS_CHUNK`` pairs, one pass (``stiffness_bounds``: many specimens at once). No
+    prescribed dof is removed: fixing some can only lower lambda_max.
     """
     return float(stiffness_bounds([(spec, contacts, bonded_contacts)])[0])
 

@@ -1,4 +1,5 @@
 """The ``fibre`` command line (Typer), a thin layer over taichi_fibre."""
+import os
 import sys
 
 # The commands that run the engine (the ones taking --arch and --threads).
@@ -11,6 +12,9 @@ def main() -> None:
     Every refusal is one line on stderr, ``error: ...``: click's usage errors
     (exit 2) as well as the commands' own; Ctrl-C anywhere exits 130, SIGTERM 143.
     """
+    # This process uses no pydantic plugins: without this, building the first scenario model scans
+    # every installed package's entry points for them (a user's own setting is kept).
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "1")
     from taichi_fibre import signals
 
     signals.install()  # SIGTERM interrupts like Ctrl-C: finished work is kept, exit 143

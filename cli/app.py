@@ -2,9 +2,12 @@
 
 Each command parses options, calls one taichi_fibre function and renders
 the answer; nothing here computes physics.
-"""
-from __future__ import annotations
 
+No ``from __future__ import annotations`` here: Typer reads every command's
+parameters when it builds the command line, and string annotations would be
+compiled and evaluated again in each process (about 10 ms of ``fibre show``).
+"""
+import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -50,9 +53,10 @@ def _options(
     """Virtual tensile tests of natural fibres with the discrete element method."""
     if plot_format not in ("png", "svg", "pdf"):
         _fail(f"--plot-format: choose png, svg or pdf, not {plot_format!r}", 2)
-    from taichi_fibre import plots
+    if plot_format != "png" or "taichi_fibre.plots" in sys.modules:  # png: plots' own default, once imported
+        from taichi_fibre import plots
 
-    plots.FORMAT = plot_format
+        plots.FORMAT = plot_format
 
 
 def _fail(message: str, code: int) -> None:
@@ -69,13 +73,17 @@ def guarded(fn):
         from taichi_fibre import signals
 
         signals.reset()
-        from taichi_fibre.errors import BackendError, DivergedError, FibreError, Interrupted
+        from taichi_fibre.errors import DivergedError, FibreError, Interrupted
 
         try:
             return fn(*args, **kwargs)
         except FibreError as exc:
             _fail(str(exc), exc.exit_code)
-        except BackendError as exc:  # names the option at fault, e.g. "--arch: ..."
+        except RuntimeError as exc:  # the engine's BackendError (not imported before the engine is)
+            runtime = sys.modules.get("taichi_fibre.engine.runtime")
+            if runtime is None or not isinstance(exc, runtime.BackendError):
+                raise
+            # names the option at fault, e.g. "--arch: ..."
             _fail(f"{exc.option}: {exc}" if getattr(exc, "option", None) else str(exc), 2)
         except DivergedError as exc:
             _fail(str(exc), 3)

@@ -79,9 +79,10 @@ def guarded(fn):
             return fn(*args, **kwargs)
         except FibreError as exc:
             _fail(str(exc), exc.exit_code)
-        except RuntimeError as exc:  # the engine's BackendError (not imported before the engine is)
-            runtime = sys.modules.get("taichi_fibre.engine.runtime")
-            if runtime is None or not isinstance(exc, runtime.BackendError):
+        except RuntimeError as exc:  # a BackendError? (imported here: it loads the engine's runtime module)
+            from taichi_fibre.errors import BackendError
+
+            if not isinstance(exc, BackendError):
                 raise
             # names the option at fault, e.g. "--arch: ..."
             _fail(f"{exc.option}: {exc}" if getattr(exc, "option", None) else str(exc), 2)

@@ -68,6 +68,10 @@ _NAME = re.compile(r"[A-Za-z0-9_+-]([A-Za-z0-9_.+-]*[A-Za-z0-9_+-])?")
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True, allow_inf_nan=False)
+    # defer_build: a section's own validator is built when it is first used on its own; validating a
+    # Scenario needs only the Scenario's (which holds every section's schema), so importing the
+    # scenario builds a few validators rather than one per section (the checks are the same)
+    model_config = ConfigDict(extra="forbid", validate_default=True, frozen=True, allow_inf_nan=False,
+                              defer_build=True)
 
 

@@ -10,8 +10,11 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-console = Console()
-err_console = Console(stderr=True)
+# No emoji codes: text is printed as it is (a ':smile:' in a description or a path stays those
+# characters, and the YAML 'fibre show' prints still parses as printed); it also saves loading
+# rich's table of emoji names in every command.
+console = Console(emoji=False)
+err_console = Console(stderr=True, emoji=False)
 
 
 def fmt(value, digits: int = 4) -> str:

@@ -3,7 +3,7 @@
 Shared by the scenario schema and the test kinds (each kind declares its
 own ``test:`` fields with these types).
 """
-from __future__ import annotations
+# No ``from __future__ import annotations`` (see scenario.py): the sections' fields are read as objects.
 
 import re
 from dataclasses import dataclass

@@ -8,7 +8,8 @@ line naming the file and the field. The YAML reader refuses duplicate keys,
 aliases that expand a document by more than ``MAX_ALIAS_NODES`` nodes and
 files over ``MAX_FILE_BYTES``.
 """
-from __future__ import annotations
+# No ``from __future__ import annotations``: pydantic would compile and evaluate every field's
+# annotation from its text when the models are built, at each import (Python >= 3.10 reads ``X | None``).
 
 import difflib
 import math

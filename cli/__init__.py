@@ -15,6 +15,11 @@ def main() -> None:
     # This process uses no pydantic plugins: without this, building the first scenario model scans
     # every installed package's entry points for them (a user's own setting is kept).
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "1")
+    # NumPy's OpenBLAS starts its worker threads at import, and each spins for 2^28 cycles (about 0.1 s)
+    # before it sleeps: on a machine with a core taken, that spin competes with the command itself.
+    # 2^20 cycles (well under a millisecond) is enough between calls; the threads and the split of
+    # every BLAS operation are as before, so no number changes (a user's own setting is kept).
+    os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "20")
     from taichi_fibre import signals
 
     signals.install()  # SIGTERM interrupts like Ctrl-C: finished work is kept, exit 143

@@ -48,7 +48,7 @@ def _run(args: list[str]) -> int:
     _preload(args)
     import typer
 
-    from .app import app
+    app = _app_for(args)
 
     # click's exceptions, or those of the copy of click that Typer >= 0.22 ships
     errors = sys.modules[typer.BadParameter.__module__]
@@ -91,6 +91,28 @@ def _run(args: list[str]) -> int:
         sys.stdout = utils.PacifyFlushWrapper(sys.stdout)
         sys.stderr = utils.PacifyFlushWrapper(sys.stderr)
         return 1
+
+
+def _app_for(args: list[str]):
+    """The Typer app that parses ``args``: for ``fibre COMMAND ...`` a copy of the app holding only that
+    command (Typer reads the parameters of every command it builds, a millisecond or more each, and
+    the others are never used); the whole app for anything else (no command first, an option before
+    it, a word that is no command, shell completion)."""
+    import copy
+
+    import typer
+
+    from .app import app
+
+    if not args or "_FIBRE_COMPLETE" in os.environ:
+        return app
+    chosen = [c for c in app.registered_commands
+              if (c.name or typer.main.get_command_name(c.callback.__name__)) == args[0]]
+    if len(chosen) != 1:
+        return app
+    one = copy.copy(app)
+    one.registered_commands = chosen
+    return one
 
 
 def _sentence(message: str) -> str:

@@ -1,4 +1,5 @@
 """The ``fibre`` command line (Typer), a thin layer over taichi_fibre."""
+import os
 import sys
 
 # The commands that run the engine (the ones taking --arch and --threads).
@@ -11,6 +12,14 @@ def main() -> None:
     Every refusal is one line on stderr, ``error: ...``: click's usage errors
     (exit 2) as well as the commands' own; Ctrl-C anywhere exits 130, SIGTERM 143.
     """
+    # This process uses no pydantic plugins: without this, building the first scenario model scans
+    # every installed package's entry points for them (a user's own setting is kept).
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "1")
+    # NumPy's OpenBLAS starts its worker threads at import, and each spins for 2^28 cycles (about 0.1 s)
+    # before it sleeps: on a machine with a core taken, that spin competes with the command itself.
+    # 2^20 cycles (well under a millisecond) is enough between calls; the threads and the split of
+    # every BLAS operation are as before, so no number changes (a user's own setting is kept).
+    os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "20")
     from taichi_fibre import signals
 
     signals.install()  # SIGTERM interrupts like Ctrl-C: finished work is kept, exit 143
@@ -39,7 +48,7 @@ def _run(args: list[str]) -> int:
     _preload(args)
     import typer
 
-    from .app import app
+    app = _app_for(args)
 
     # click's exceptions, or those of the copy of click that Typer >= 0.22 ships
     errors = sys.modules[typer.BadParameter.__module__]
@@ -82,6 +91,28 @@ def _run(args: list[str]) -> int:
         sys.stdout = utils.PacifyFlushWrapper(sys.stdout)
         sys.stderr = utils.PacifyFlushWrapper(sys.stderr)
         return 1
+
+
+def _app_for(args: list[str]):
+    """The Typer app that parses ``args``: for ``fibre COMMAND ...`` a copy of the app holding only that
+    command (Typer reads the parameters of every command it builds, a millisecond or more each, and
+    the others are never used); the whole app for anything else (no command first, an option before
+    it, a word that is no command, shell completion)."""
+    import copy
+
+    import typer
+
+    from .app import app
+
+    if not args or "_FIBRE_COMPLETE" in os.environ:
+        return app
+    chosen = [c for c in app.registered_commands
+              if (c.name or typer.main.get_command_name(c.callback.__name__)) == args[0]]
+    if len(chosen) != 1:
+        return app
+    one = copy.copy(app)
+    one.registered_commands = chosen
+    return one
 
 
 def _sentence(message: str) -> str:

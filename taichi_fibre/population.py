@@ -82,7 +82,7 @@ def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dic
     out, drawn = [], []
     for i in range(count):
         fibre_seed = int(rng.integers(0, 2**31 - 1))
-        concrete = scn.draw(rng).with_overrides({"seed": fibre_seed, "name": f"{scn.name}-{i:06d}"})
+        concrete = scn.draw(rng, {"seed": fibre_seed, "name": f"{scn.name}-{i:06d}"})
         values = {p: float(get_path(concrete, p)) for p in ("fibre.diameter", "bond.modulus", "bond.tensile_strength")}
         if mix is not None:
             k = mix.bundle_strands if rng.random() < mix.bundle_fraction else 1

@@ -457,13 +457,14 @@ class Scenario(_Strict):
                 out[path] = v
         return out
 
-    def draw(self, rng) -> "Scenario":
-        """One concrete fibre: every distribution replaced by a draw."""
+    def draw(self, rng, also: dict[str, Any] | None = None) -> "Scenario":
+        """One concrete fibre: every distribution replaced by a draw, and the dotted-path values ``also``
+        set in the same validation (a population's seed and name of each fibre)."""
         values = {p: d.draw(rng) for p, d in self.distributions().items()}
         if not values:
-            return self
+            return self.with_overrides(also) if also else self
         drawn = ", ".join(f"{p} = {display(v, DRAWN[p]):.6g} {units.SHOWN[DRAWN[p]][0]}" for p, v in values.items())
-        return self.with_overrides(values, f"scenario {self.name!r}, a fibre drawn with {drawn}")
+        return self.with_overrides({**values, **(also or {})}, f"scenario {self.name!r}, a fibre drawn with {drawn}")
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<override>") -> "Scenario":
         """A copy with dotted-path values replaced (and validated)."""

@@ -224,11 +224,21 @@ def prepare(scn: Scenario, source: str = "<scenario>", build: bool = True,
 def prepare_many(scenarios: Sequence[Scenario], sources: Sequence[str],
                  count_contacts: bool | None = None) -> list[tuple[Specimen, "kinds.Loading", Plan]]:
     """``prepare`` of each scenario (each laid out whole), the critical steps in one pass over all of
-    them (``specimen.critical_timesteps``: bitwise each one's alone)."""
-    laid = [lay_out(scn, src, True, count_contacts) for scn, src in zip(scenarios, sources)]
+    them (``specimen.critical_timesteps``: bitwise each one's alone). A scenario refused is refused as
+    ``prepare`` one by one would: the refusals of those before it first."""
+    laid, refused = [], None
+    for scn, src in zip(scenarios, sources):
+        try:
+            laid.append(lay_out(scn, src, True, count_contacts))
+        except Exception as exc:  # noqa: BLE001 (raised below, after the plans before it)
+            refused = exc
+            break
     steps = critical_timesteps([x.spec for x in laid], [x.scenario.solver.damping for x in laid],
                                [x.counted for x in laid])
-    return [plan_laid(x, dt, True) for x, dt in zip(laid, steps)]
+    planned = [plan_laid(x, dt, True) for x, dt in zip(laid, steps)]
+    if refused is not None:
+        raise refused
+    return planned
 
 
 @dataclass

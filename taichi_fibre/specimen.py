@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
@@ -461,7 +461,7 @@ def critical_timestep(spec: Specimen, damping: float = 1.0, contacts: bool = Tru
 def critical_timesteps(specs: Sequence[Specimen], dampings: Sequence[float], contacts: Sequence[bool]) -> list[float]:
     """``critical_timestep`` of each specimen (with its damping and whether to count its contacts), the
     bounds in passes over many specimens at once (``stiffness_bounds``), each bitwise its own alone."""
-    lams = stiffness_bounds([(spec, contact_neighbours(spec) if c else None, bool(c)) for spec, c in zip(specs, contacts)])
+    lams = stiffness_bounds((spec, contact_neighbours(spec) if c else None, bool(c)) for spec, c in zip(specs, contacts))
     return [float("inf") if lam <= 0.0 else 2.0 / math.sqrt(lam * (1.0 + damping)) for lam, damping in zip(lams, dampings)]
 
 
@@ -474,6 +474,7 @@ def contact_neighbours(spec: Specimen) -> np.ndarray:
 
 # ---- the time step: the stiffness that can act -----------------------------
 STIFFNESS_CHUNK = 65_536  # pairs per NumPy block in ``stiffness_bound`` (about 3 kB each while it runs)
+GROUP_PAIRS = 8_192  # pairs of specimens taken together by ``stiffness_bounds`` (one with more is taken alone)
 
 
 def step_contacts(spec: Specimen) -> bool:
@@ -619,26 +620,31 @@ def stiffness_bound(spec: Specimen, contacts: np.ndarray | None = None, bonded_c
     return float(stiffness_bounds([(spec, contacts, bonded_contacts)])[0])
 
 
-def stiffness_bounds(items: Sequence[tuple[Specimen, np.ndarray | None, bool]]) -> np.ndarray:
+def stiffness_bounds(items: Iterable[tuple[Specimen, np.ndarray | None, bool]]) -> np.ndarray:
     """``stiffness_bound`` of each (specimen, contacts, bonded_contacts), in NumPy passes over groups of
-    whole specimens (a batch's set-up, where one pass per fibre cost about a millisecond). Each bound is
-    bitwise the specimen's alone: every sum over a ball's pairs runs in the same order (a specimen is
-    never split across blocks but as it is alone), and the 6 x 6 products are written out as sums in a
-    fixed order (no BLAS, whose order may depend on the batch)."""
-    out = np.zeros(len(items))
-    terms = [_pair_terms(spec, contacts, bonded) for spec, contacts, bonded in items]
-    group: list[int] = []
+    whole specimens of up to GROUP_PAIRS pairs of each kind (a batch's set-up, where one pass per fibre
+    cost about a millisecond); ``items`` is read once, and only one group's pairs are held. Each bound
+    is bitwise the specimen's alone: every sum over a ball's pairs runs in the same order (a specimen
+    is cut into blocks only as it is alone, one with more than GROUP_PAIRS pairs taken alone), and the
+    6 x 6 products are written out as sums in a fixed order (no BLAS, whose order may depend on the
+    batch)."""
+    out: list[np.ndarray] = []
+    specs: list[Specimen] = []
+    terms: list = []
     size = np.zeros(2, dtype=np.int64)  # the group's bond pairs and contact pairs
-    for i, t in enumerate(terms):
+    cap = min(GROUP_PAIRS, STIFFNESS_CHUNK)  # a group of several specimens is one block
+    for spec, contacts, bonded in items:
+        t = _pair_terms(spec, contacts, bonded)
         pairs = np.array([len(t[0][0]), len(t[1][0])])
-        if group and (size + pairs > STIFFNESS_CHUNK).any():
-            out[group] = _group_bounds([items[j][0] for j in group], [terms[j] for j in group])
-            group, size = [], np.zeros(2, dtype=np.int64)
-        group.append(i)
+        if specs and (size + pairs > cap).any():
+            out.append(_group_bounds(specs, terms))
+            specs, terms, size = [], [], np.zeros(2, dtype=np.int64)
+        specs.append(spec)
+        terms.append(t)
         size += pairs
-    if group:
-        out[group] = _group_bounds([items[j][0] for j in group], [terms[j] for j in group])
-    return out
+    if specs:
+        out.append(_group_bounds(specs, terms))
+    return np.concatenate(out) if out else np.zeros(0)
 
 
 def _product(m: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -426,3 +426,18 @@ def test_a_parameter_varied_twice_is_refused(tmp_path):
                             "--vary", "fibre.length=30 mm", "--out", str(tmp_path / "s")])
     assert r.exit_code == 2 and "fibre.length: varied twice" in r.stderr
     assert not (tmp_path / "s").exists()
+
+
+def test_a_batch_refuses_its_first_bad_scenario_first():
+    """A batch's specimens are laid out before their time steps are taken (in one pass): a refusal at
+    planning (a time step too long) still comes before a later scenario's refusal at lay-out (too
+    many balls), as scenario by scenario."""
+    from taichi_fibre import runner
+    from taichi_fibre.errors import ScenarioError
+
+    slow = load_scenario(SCENARIOS / "unretted.yaml", ["solver.timestep=1e-6 s"])
+    huge = load_scenario(SCENARIOS / "unretted.yaml", ["fibre.length=1000 km"])
+    for batch, field in (((slow, huge), "solver.timestep"), ((huge, slow), "fibre.length")):
+        with pytest.raises(ScenarioError) as caught:
+            runner.prepare_all(list(batch), ["first.yaml", "second.yaml"])
+        assert str(caught.value).startswith(f"first.yaml: {field}:")

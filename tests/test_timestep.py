@@ -228,20 +228,25 @@ def test_a_touching_line_needs_no_neighbour_search(make):
     assert line == (not searched)
 
 
-@pytest.mark.parametrize("chunk", [None, 40])
-def test_a_batch_of_steps_is_bitwise_each_alone(monkeypatch, chunk):
+@pytest.mark.parametrize("chunk, group", [(None, None), (40, None), (None, 100), (60, 150)])
+def test_a_batch_of_steps_is_bitwise_each_alone(monkeypatch, chunk, group):
     """``critical_timesteps`` (a batch's set-up: groups of specimens in one pass) gives each specimen
-    exactly the step it gets alone, whatever its neighbours, their order and the block size (40 pairs:
-    groups split, and a specimen longer than a block is cut into blocks as it is alone)."""
+    exactly the step it gets alone, whatever its neighbours, their order, the block size and the group
+    size (small ones: groups split, a specimen longer than a block is cut into blocks as it is alone,
+    one longer than a group taken alone)."""
     from taichi_fibre import specimen
 
     if chunk is not None:
         monkeypatch.setattr(specimen, "STIFFNESS_CHUNK", chunk)
+    if group is not None:
+        monkeypatch.setattr(specimen, "GROUP_PAIRS", group)
     specs = [build_chain(scenario(fibre={"length": f"{length} mm", "diameter": f"{d} mm"}))
              for length, d in ((25, 0.34), (3, 0.2), (8, 0.5))]
     specs += [build_chain(scenario(fibre={"length": "3 mm", "strands": 3}, interface=INTERFACE)),
               build_chain(scenario(fibre={"diameter_profile": ["0.30 mm", "0.38 mm", "0.32 mm"]})),
-              build_chain(crimped()), build_chain(scenario(fibre={"length": "2 mm", "direction": [1, 2, 3]}))]
+              build_chain(crimped()), build_chain(scenario(fibre={"length": "2 mm", "direction": [1, 2, 3]})),
+              build_chain(scenario(fibre={"length": "2 mm", "diameter": "0.1 mm", "strands": 7, "twist": "20 deg",
+                                          "packing": "compact"}, interface=INTERFACE))]
     rng = np.random.default_rng(7)
     for _ in range(3):
         order = rng.permutation(len(specs))

@@ -97,20 +97,54 @@ def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dic
     return out, drawn
 
 
-def weibull_fit(strengths: np.ndarray, seed: int, resamples: int = 200) -> dict[str, Any]:
-    """Two-parameter Weibull fit (maximum likelihood, location 0) with 95 % bootstrap intervals."""
-    from scipy import stats
+def weibull_mle(x: np.ndarray) -> tuple[float, float]:
+    """(modulus m, scale) of the two-parameter Weibull distribution (location 0) that maximises the
+    likelihood of the positive samples ``x``: m is the root of the profile equation
+    sum x^m ln x / sum x^m - 1/m - mean(ln x) = 0 (increasing in m, so one root; Brent's method to
+    machine precision), and scale = mean(x^m)^(1/m). The logarithms are taken relative to the largest,
+    so no power overflows. (scipy's generic fit minimises the same likelihood by Nelder-Mead, to about
+    1e-4 and some hundred passes over the data: minutes for a bootstrap of 100 000 strengths.)"""
+    from scipy.optimize import brentq
 
+    y = np.log(x)
+    top = float(y.max())
+    y = y - top
+    mean_y = float(y.mean())
+    if not np.ptp(y) > 0.0:
+        raise ValueError("a Weibull fit needs strengths that differ")
+
+    def profile(m):
+        w = np.exp(m * y)
+        return float((w * y).sum() / w.sum()) - 1.0 / m - mean_y
+
+    lo = hi = math.pi / (math.sqrt(6.0) * float(y.std()))  # the log-moment estimate, a start
+    while profile(lo) > 0.0:
+        lo /= 2.0
+    while profile(hi) < 0.0:
+        hi *= 2.0
+    m = brentq(profile, lo, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=200) if lo < hi else lo
+    scale = math.exp(top + math.log(float(np.exp(m * y).mean())) / m)
+    return m, scale
+
+
+def weibull_fit(strengths: np.ndarray, seed: int, resamples: int = 200) -> dict[str, Any]:
+    """Two-parameter Weibull fit (maximum likelihood, location 0: ``weibull_mle``) with 95 % bootstrap
+    intervals (``resamples`` resamples with replacement)."""
     x = np.asarray(strengths, float)
     x = x[np.isfinite(x) & (x > 0)]
-    if len(x) < 5:
+    if len(x) < 5 or not np.ptp(x) > 0.0:
         return {}
-    m, _, scale = stats.weibull_min.fit(x, floc=0)
+    m, scale = weibull_mle(x)
     rng = np.random.default_rng(seed)
-    boot = np.array([stats.weibull_min.fit(rng.choice(x, size=len(x)), floc=0)[::2] for _ in range(resamples)])
+    boot = []
+    for _ in range(resamples):
+        sample = rng.choice(x, size=len(x))
+        if np.ptp(sample) > 0.0:  # (a resample of a few equal values has no Weibull fit)
+            boot.append(weibull_mle(sample))
+    boot = np.array(boot)
     lo, hi = np.percentile(boot, [2.5, 97.5], axis=0)
     return {"modulus_m": float(m), "scale_MPa": float(scale), "modulus_ci95": [float(lo[0]), float(hi[0])],
-            "scale_ci95_MPa": [float(lo[1]), float(hi[1])], "n": int(len(x)), "bootstrap_resamples": resamples}
+            "scale_ci95_MPa": [float(lo[1]), float(hi[1])], "n": int(len(x)), "bootstrap_resamples": len(boot)}
 
 
 def describe(values: np.ndarray) -> dict[str, float]:

@@ -65,6 +65,24 @@ def test_weibull_fit_recovers_known_parameters():
     assert w["modulus_ci95"][0] < w["modulus_m"] < w["modulus_ci95"][1]
 
 
+@pytest.mark.parametrize("m, scale, n", [(0.8, 5.0, 40), (3.0, 800.0, 500), (12.0, 1e9, 3000)])
+def test_the_weibull_fit_is_the_likelihood_maximum(m, scale, n):
+    """``weibull_mle`` puts both partial derivatives of the log-likelihood at zero (the closed forms
+    of the Weibull likelihood, location 0), and no other fit (scipy's) has a higher likelihood."""
+    from scipy import stats
+
+    from taichi_fibre.population import weibull_mle
+
+    x = scale * np.random.default_rng(n).weibull(m, size=n)
+    k, lam = weibull_mle(x)
+    z = (x / lam) ** k
+    d_k = n / k + np.log(x / lam).sum() - (z * np.log(x / lam)).sum()  # d lnL / d k
+    d_lam = (k / lam) * (z.sum() - n)                                 # d lnL / d lambda
+    assert abs(d_k) * k <= 1e-9 * n and abs(d_lam) * lam <= 1e-9 * n * k
+    c, _, s = stats.weibull_min.fit(x, floc=0)
+    assert stats.weibull_min.logpdf(x, k, scale=lam).sum() >= stats.weibull_min.logpdf(x, c, scale=s).sum()
+
+
 def test_per_bond_strengths_come_from_the_seed():
     base = scenario(fibre={"length": "8 mm"}, bond={"weibull_modulus": 3.0})
     a, b, c = run_batch([base.with_overrides({"seed": 1}), base.with_overrides({"seed": 1}),

@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from . import kinds, specimen
-from .errors import ScenarioError
+from .errors import FibreError, ScenarioError
 from .scenario import Scenario
 from .specimen import (Specimen, ball_count, bond_properties, build_chain, critical_timesteps, perpendicular,
                        strand_extent, weakest_links)
@@ -230,7 +230,7 @@ def prepare_many(scenarios: Sequence[Scenario], sources: Sequence[str],
     for scn, src in zip(scenarios, sources):
         try:
             laid.append(lay_out(scn, src, True, count_contacts))
-        except Exception as exc:  # noqa: BLE001 (raised below, after the plans before it)
+        except FibreError as exc:  # raised below, after the refusals of the plans before it
             refused = exc
             break
     steps = critical_timesteps([x.spec for x in laid], [x.scenario.solver.damping for x in laid],

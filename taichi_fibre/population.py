@@ -103,15 +103,16 @@ def weibull_mle(x: np.ndarray) -> tuple[float, float]:
     sum x^m ln x / sum x^m - 1/m - mean(ln x) = 0 (increasing in m, so one root; Brent's method to
     machine precision), and scale = mean(x^m)^(1/m). The logarithms are taken relative to the largest,
     so no power overflows. (scipy's generic fit minimises the same likelihood by Nelder-Mead, to about
-    1e-4 and some hundred passes over the data: minutes for a bootstrap of 100 000 strengths.)"""
+    1e-4 and a hundred or more passes over the data: over a minute for the 200-resample bootstrap of
+    100 000 strengths, against about a second here.)"""
     from scipy.optimize import brentq
 
     y = np.log(x)
+    if not np.ptp(y) > 0.0:
+        raise ValueError("a Weibull fit needs strengths that differ")
     top = float(y.max())
     y = y - top
     mean_y = float(y.mean())
-    if not np.ptp(y) > 0.0:
-        raise ValueError("a Weibull fit needs strengths that differ")
 
     def profile(m):
         w = np.exp(m * y)

@@ -6,7 +6,6 @@ Pure logic, no measurement: ``python -m benchmarks`` fills the rows from one run
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 BEGIN = "<!-- benchmarks:begin -->"
@@ -88,17 +87,12 @@ def replace_between(text: str, body: str, source: str = "README.md") -> str:
 
 
 def write_between(path: Path, body: str) -> None:
-    """Write ``body`` between the markers of ``path``, atomically (a temporary file in the same
-    folder, then a rename over it); refuses, writing nothing, when the markers are not right."""
+    """Write ``body`` between the markers of ``path``, atomically (``folders.write_text``: a new
+    temporary file beside it, then a rename over it), its mode kept; refuses, writing nothing, when
+    the markers are not right."""
+    from taichi_fibre.folders import write_text
+
     path = Path(path)
-    text = path.read_text()
-    new = replace_between(text, body, path.name)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(new)
-        os.chmod(tmp, path.stat().st_mode & 0o777)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    mode = path.stat().st_mode & 0o777
+    write_text(path, replace_between(path.read_text(), body, path.name))
+    os.chmod(path, mode)

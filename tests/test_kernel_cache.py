@@ -204,6 +204,13 @@ def test_a_killed_build_is_cleaned_up_and_the_module_built(tmp_path, monkeypatch
     assert not [p for p in parent.iterdir() if p.name.startswith(aot.BUILD_PREFIX) and key in p.name]
 
 
+def at_once(env, code, n=2):
+    """``n`` Python processes running ``code`` at the same time: the processes and their (stdout, stderr)."""
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for _ in range(n)]
+    return procs, [p.communicate(timeout=600) for p in procs]
+
+
 @pytest.mark.parametrize("start", ["empty", "corrupt"])
 def test_two_processes_building_at_once_both_end_with_a_valid_module(tmp_path, start, pristine):
     env = {**os.environ, "TAICHI_FIBRE_CACHE": str(tmp_path), "PYTHONPATH": str(ROOT)}
@@ -212,9 +219,7 @@ def test_two_processes_building_at_once_both_end_with_a_valid_module(tmp_path, s
         shutil.copytree(pristine, folder)
         _truncate(folder, "metadata.tcb")
     code = "from taichi_fibre.engine import aot; print(aot.load().kernel('energies') and aot.ensure_built())"
-    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True) for _ in range(2)]
-    outs = [p.communicate(timeout=600) for p in procs]
+    procs, outs = at_once(env, code)
     for p, (stdout, stderr) in zip(procs, outs):
         assert p.returncode == 0, stderr
         assert stdout.strip() == str(folder)
@@ -269,9 +274,7 @@ def test_two_first_runs_at_once_both_run_and_leave_one_whole_module(tmp_path):
     env = {**os.environ, "TAICHI_FIBRE_CACHE": str(tmp_path), "PYTHONPATH": str(ROOT)}
     folder = tmp_path / "kernels" / aot.module_key()
     code = "from taichi_fibre.engine import runtime; print(runtime.init().backend)"
-    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True) for _ in range(2)]
-    outs = [p.communicate(timeout=600) for p in procs]
+    procs, outs = at_once(env, code)
     for p, (stdout, stderr) in zip(procs, outs):
         assert p.returncode == 0, stderr
         assert stdout.split() == ["jit"] and BUILDING in stderr

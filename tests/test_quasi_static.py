@@ -187,7 +187,7 @@ def test_check_convergence_runs_the_test_at_half_the_pace_in_the_same_batch():
         warnings.simplefilter("always")
         good, bad, plain = run_batch([base, fast, base], check_convergence=[0, 1])
     # the same to within one step's travel (the break is found at a step: 1 in the 2000 of min_steps)
-    assert good.extra["converged"] is True and good.extra["convergence_percent"] < 1.01 * 100.0 / good.steps * 1.0
+    assert good.extra["converged"] is True and good.extra["convergence_percent"] < 1.01 * 100.0 / good.steps
     assert good.extra["convergence_speedup"] == pytest.approx(good.speedup / 2)
     assert bad.extra["converged"] is False and bad.extra["convergence_percent"] > CONVERGENCE_LIMIT_PERCENT
     assert "convergence_percent" not in plain.extra

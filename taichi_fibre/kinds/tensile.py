@@ -473,7 +473,10 @@ class Tensile(TestKind):
         (one tensile strength; for any straight single strand the result gives F_break sum_j 1/k_j of its
         own bonds: ``closed_form_elongation``)."""
         if plan.chain_axial_stiffness_N_per_m is not None:  # a diameter profile
-            area_min = math.pi * (scn.bond.radius_multiplier * plan.ball_diameter_min_m / 2.0) ** 2
+            from ..specimen import bond_section
+
+            r_min = plan.ball_diameter_min_m / 2.0
+            area_min = bond_section(scn.bond.radius_multiplier, r_min, r_min).area
             return {"elongation_m": scn.bond.tensile_strength * area_min / plan.chain_axial_stiffness_N_per_m}
         return {"elongation_m": plan.gauge_length_m * scn.bond.tensile_strength / scn.bond.modulus}
 

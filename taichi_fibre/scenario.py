@@ -315,7 +315,7 @@ class Solver(_Strict):
                                                  "cantilever/torsion: the rate of the static response to the ramp)")
     force_speedup: bool = Field(False, description="run an explicit speed-up that leaves fewer than min_steps steps")
     grip_schedule: bool = Field(True, description="tensile, one straight strand, auto speed-up: the grip runs fast to "
-                                                  "98 % of the expected travel to the break, then slow (break_resolution)")
+                                                  "two fast steps before the expected break, then slow (break_resolution)")
     break_resolution: Number = Field(1e-4, gt=0, le=0.01, description="scheduled pull: grip travel per step in the slow "
                                                                       "stage, relative to the expected travel")
     schedule_transits: Number = Field(2.0, ge=0.1, le=1e4, description="scheduled pull: the fast stage lasts this many "

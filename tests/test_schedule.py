@@ -2,7 +2,7 @@
 
 A single straight strand pulled on its series-spring velocity profile moves on its exact static path
 at any grip speed, and its first break is known in closed form (the weakest bond's force times the
-strand's compliance). The schedule runs the grip fast to 98 % of that travel and slowly to the
+strand's compliance). The schedule runs the grip fast to two fast steps short of that travel and slowly to the
 break: the answer within 0.05 % of a pull 10 times slower than its fast stage, in at most 1 000 steps.
 """
 import numpy as np
@@ -10,7 +10,7 @@ import pytest
 
 from conftest import SCENARIOS, scenario
 from taichi_fibre import loading, runner, specimen
-from taichi_fibre.kinds.tensile import SWITCH_MARGIN, Tensile, affine_profile, series_profile
+from taichi_fibre.kinds.tensile import SWITCH_STEPS, Tensile, affine_profile, series_profile
 from taichi_fibre.runner import prepare_all, run, run_batch
 from taichi_fibre.scenario import load_scenario
 
@@ -93,7 +93,8 @@ def test_the_schedule_gives_the_answer_of_a_ten_times_slower_pull_in_at_most_100
         assert rel(scheduled.max_force_N, other.max_force_N) < AGREE
         assert rel(scheduled.elongation_mm, other.elongation_mm) < AGREE
         assert rel(scheduled.extension_at_break_mm, other.extension_at_break_mm) < AGREE
-    assert scheduled.failed_bond == static.failed_bond
+    if case != "uniform":  # (a uniform chain's bonds carry one force to round-off: any one may break first)
+        assert scheduled.failed_bond == static.failed_bond
     # From rest at 10 times slower the grip's start sends a wave down the strand that local damping hardly
     # takes out (its elongation or force 0.3-2 % off): its own indicator says so. It
     # converges on the schedule's answer as the pull slows (within 0.05 % at 1000 times slower).
@@ -139,7 +140,7 @@ def test_the_series_profile_is_exactly_static_where_the_affine_one_is_not(varied
 
 
 def test_a_wrong_prediction_is_reported_coarse_and_not_quasi_static(monkeypatch):
-    """The expected travel 10 % high: the break comes in the fast stage, 8 % before the switch; the
+    """The expected travel 10 % high: the break comes in the fast stage, 9 % before the switch; the
     resolution at the break is the fast stage's travel per step (tens of times break_resolution), more
     than 1/min_steps, and the verdict says not quasi-static."""
     scn = scenario()
@@ -150,7 +151,7 @@ def test_a_wrong_prediction_is_reported_coarse_and_not_quasi_static(monkeypatch)
     assert right.extra["resolution_at_break"] == pytest.approx(scn.solver.break_resolution, rel=0.01)
     assert wrong.extra["resolution_at_break"] > 1.0 / scn.solver.min_steps
     assert wrong.extra["quasi_static"] is False and right.extra["quasi_static"] is True
-    assert wrong.steps < (1 - SWITCH_MARGIN) * prepare_all([scn])[0].plan.stages[0][1]
+    assert wrong.steps < 0.95 * prepare_all([scn])[0].plan.stages[0][1]
 
 
 def test_the_schedule_stops_at_a_target_stress_on_its_closed_form():
@@ -185,7 +186,7 @@ def test_a_resumed_run_carries_the_schedule_on_bitwise():
     the same numbers as the run straight through."""
     scn = scenario()
     whole = run(scn)
-    for steps in (300, 500):
+    for steps in (300, 430):  # 401 fast steps, about 50 slow
         p = prepare_all([scn])
         batch = runner.build_batch(p)
         batch.advance(steps)
@@ -199,16 +200,22 @@ def test_a_resumed_run_carries_the_schedule_on_bitwise():
         assert resumed.max_force_N == whole.max_force_N and resumed.elongation_mm == whole.elongation_mm
 
 
-@pytest.mark.parametrize("length", ["25 mm", "5 mm"])  # 457 fast steps (2 transits), 98 (the floor)
+@pytest.mark.parametrize("length", ["25 mm", "5 mm"])  # 401 fast steps (2 transits), 139 (the fewest)
 def test_check_convergence_halves_both_stages(length):
+    """The twin at half the pace: twice the fast steps, the slow stage's speed halved; the fast
+    stage's speed halved too, within the margins (its switch two of its own, half as long, fast
+    steps before the break)."""
     scn = scenario(fibre={"length": length})
     r = run(scn, check_convergence=True)
     assert r.extra["converged"] is True and r.extra["convergence_percent"] < 0.05
     plan = prepare_all([scn])[0].plan
     twin = prepare_all([Tensile().slower(scn, plan)])[0].plan
-    for (fast, fast_steps), (slow, slow_steps) in zip(plan.stages, twin.stages):
-        assert slow == pytest.approx(fast / 2, rel=1e-12) and slow_steps == 2 * fast_steps
-    assert r.extra["convergence_speedup"] == pytest.approx(r.speedup / 2, rel=1e-12)
+    (fast, fast_steps), (slow, _) = plan.stages
+    (fast_2, fast_steps_2), (slow_2, _) = twin.stages
+    assert fast_steps_2 == 2 * fast_steps and slow_2 == pytest.approx(slow / 2, rel=1e-12)
+    margin = SWITCH_STEPS / (fast_steps + SWITCH_STEPS)
+    assert fast_2 == pytest.approx(fast / 2, rel=margin) and fast_2 != pytest.approx(fast / 2, rel=margin / 10)
+    assert r.extra["convergence_speedup"] == pytest.approx(r.speedup / 2, rel=margin)
 
 
 @pytest.mark.parametrize("name", ["unretted", "retted"])
@@ -228,7 +235,8 @@ def test_a_long_strands_slow_stage_is_no_faster_than_a_pull_at_one_speed():
     transits = p.plan.wave_transit_time_s / p.plan.timestep_s
     (fast, fast_steps), (slow, slow_steps) = p.plan.stages
     assert fast_steps == pytest.approx(2 * transits, abs=1)
-    assert slow_steps == pytest.approx(SWITCH_MARGIN * scn.solver.quasi_static_ratio * transits, abs=1)
+    margin = SWITCH_STEPS / (fast_steps + SWITCH_STEPS)
+    assert slow_steps == pytest.approx(margin * scn.solver.quasi_static_ratio * transits, abs=1)
     r = run(scn)
     assert r.extra["quasi_static"] is True and r.extra["kinetic_energy_fraction_at_peak"] < 0.01
     assert rel(r.elongation_mm, r.extra["theory_elongation_mm"]) < AGREE

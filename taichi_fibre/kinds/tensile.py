@@ -12,7 +12,7 @@ start-up wave has to die out.
   start is exact, the motion of a pulled chain of linear springs at any
   speed, and its first break is known in closed form (``breaking_forces``,
   ``compliances``). The grip runs fast (``solver.schedule_transits`` axial
-  transits) to 1 - SWITCH_MARGIN of the expected travel, then, the balls put
+  transits) to SWITCH_STEPS fast steps before the expected travel, then, the balls put
   on the static profile of the slow speed, slow (travel per step
   ``solver.break_resolution`` of the expected travel) to the break.
 - Else (bundles, crimp, yarns, other stop rules) at one speed: with
@@ -76,10 +76,11 @@ def strand_bonds(spec) -> np.ndarray:
     return np.arange(k * per).reshape(k, per)
 
 
-# The grip speed schedule of a single straight strand: the slow stage starts at 1 - SWITCH_MARGIN of
-# the expected travel to the break. A break before it is a wrong prediction; it shows as a coarse
+# The grip speed schedule of a single straight strand: the slow stage starts SWITCH_STEPS fast steps'
+# travel before the expected break (the watch sees the switch at most one fast step late, so at least
+# one fast step before it). A break before the switch is a wrong prediction; it shows as a coarse
 # resolution at the break (the fast stage's travel per step), which the verdict refuses.
-SWITCH_MARGIN = 0.02
+SWITCH_STEPS = 2
 
 
 @dataclass(frozen=True)
@@ -106,29 +107,32 @@ class Schedule:
         transits so that the quasi-static indicators, which open one transit in (before it a wave
         from the grip has not reached the fixed end), watch the force balance over at least one
         transit before the slow stage: a start that is not static (a stiffness the profile does not
-        know) shows there. And at least 98 steps: the watch sees the switch's travel at most one fast
-        step late, so a fast step must stay below half the margin. The slow stage moves
-        ``break_resolution`` of the expected travel per step: the resolution of the elongation and of
-        the force at the break, or less on a strand so long that this would be faster than the pull at
-        one speed (``quasi_static_ratio`` transits to the break): the kinetic energy of the static
+        know) shows there. The switch comes ``SWITCH_STEPS`` fast steps' travel before the expected
+        break, the margin m = SWITCH_STEPS / (fast steps + SWITCH_STEPS) of the travel: the watch
+        sees it at most one fast step late, still a fast step before the break. The slow stage moves
+        ``break_resolution`` (r) of the expected travel per step: the resolution of the elongation and
+        of the force at the break, or less on a strand so long that this would be faster than the pull
+        at one speed (``quasi_static_ratio`` transits to the break): the kinetic energy of the static
         motion at the break, (t_transit / t_slow)^2 / 3 of the grip's work, is then what it would be
-        at one speed."""
+        at one speed. A short strand's fast stage lasts at least sqrt(SWITCH_STEPS / r) -
+        SWITCH_STEPS steps (139 at r = 1e-4), where the steps of both stages, fast + m / r, are
+        fewest."""
         solver, test = scn.solver, scn.test
         if not (solver.grip_schedule and solver.speedup == "auto" and solver.affine_start and kind == "tensile"
                 and strands == 1 and scn.fibre.crimp is None and scn.fibre.twist is None
                 and test.stop in ("first_break", "target_stress") and travel > 0.0):
             return None
-        switch = (1.0 - SWITCH_MARGIN) * travel
-        # the switch comes at most one fast step late: at most half the margin, so it comes before the break
-        fast_steps = max(math.ceil(solver.schedule_transits * transit / dt),
-                         math.ceil(2.0 * (1.0 - SWITCH_MARGIN) / SWITCH_MARGIN))
+        fewest = math.ceil(math.sqrt(SWITCH_STEPS / solver.break_resolution)) - SWITCH_STEPS
+        fast_steps = max(math.ceil(solver.schedule_transits * transit / dt), fewest, 1)
+        margin = SWITCH_STEPS / (fast_steps + SWITCH_STEPS)  # of the travel: SWITCH_STEPS fast steps
+        switch = (1.0 - margin) * travel
         fast = switch / (fast_steps * dt)
         # no faster than the pull at one speed (quasi_static_ratio transits to the break): the kinetic energy
         # of the static motion at the break, (t_transit / t_slow)^2 / 3 of the work, stays within its limit
         slow = min(solver.break_resolution * travel / dt, travel / (solver.quasi_static_ratio * transit))
         if not test.pull_velocity <= slow < fast:  # the real speed is as slow already: one speed
             return None
-        return Schedule(switch, fast, slow, fast_steps, math.ceil(SWITCH_MARGIN * travel / (slow * dt)))
+        return Schedule(switch, fast, slow, fast_steps, math.ceil((travel - switch) / (slow * dt)))
 
     @staticmethod
     def of_plan(scn, plan) -> "Schedule | None":

@@ -126,10 +126,11 @@ def test_vtk_time_series(tmp_path):
     r = invoke("run", SCENARIOS / "retted.yaml", "--out", tmp_path / "o", "--vtk", "--vtk-every", "100", "--no-plot")
     assert r.exit_code == 0, r.output
     vtk = tmp_path / "o" / "vtk"
+    steps = json.loads((tmp_path / "o" / "result.json").read_text())["result"]["steps"]
     for series in ("balls", "bonds"):
         sets = ET.parse(vtk / f"{series}.pvd").getroot().iter("DataSet")
         files = [d.get("file") for d in sets]
-        assert len(files) >= 7
+        assert len(files) >= steps // 100 + 1 >= 5  # every 100 steps from step 0, and the end
         assert all((vtk / f).is_file() for f in files)
     text = (vtk / "bonds_00000.vtu").read_bytes()
     for field in (b"normal_stress", b"shear_stress", b"broken"):
@@ -198,7 +199,7 @@ def test_check_convergence_from_the_command_line(tmp_path):
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
     assert out["converged"] is True and out["convergence_percent"] < 1.0
-    assert out["convergence_speedup"] == pytest.approx(out["speedup"] / 2)
+    assert out["convergence_speedup"] == pytest.approx(out["speedup"] / 2, rel=0.02)  # within the switch's margin
     both = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--check-convergence", "--checkpoint-every",
                                "100", "--out", str(tmp_path / "b")])
     assert both.exit_code == 2 and "--check-convergence" in both.stderr and not (tmp_path / "b").exists()

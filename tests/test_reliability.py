@@ -64,7 +64,7 @@ def ctrl_c_after(monkeypatch):
 def test_interrupted_sweep_keeps_finished_points_and_resumes(ctrl_c_after, tmp_path, monkeypatch):
     out = tmp_path / "s"
     args = ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=3mm,400mm", "--out", str(out)]
-    ctrl_c_after(6)  # 3000 steps: the 3 mm fibre is done (298 steps), the 400 mm one is not (7 500)
+    ctrl_c_after(6)  # 3000 steps: the 3 mm fibre is done (281 steps), the 400 mm one is not (6 475)
     r = runner.invoke(app, args)
     assert r.exit_code == 130, r.output
     doc = json.loads((out / "sweep.json").read_text())

@@ -200,7 +200,7 @@ def test_a_resumed_run_carries_the_schedule_on_bitwise():
         assert resumed.max_force_N == whole.max_force_N and resumed.elongation_mm == whole.elongation_mm
 
 
-@pytest.mark.parametrize("length", ["25 mm", "5 mm"])  # 401 fast steps (2 transits), 139 (the fewest)
+@pytest.mark.parametrize("length", ["25 mm", "5 mm"])  # 401 fast steps (2 transits), 140 (the fewest)
 def test_check_convergence_halves_both_stages(length):
     """The twin at half the pace: twice the fast steps, the slow stage's speed halved; the fast
     stage's speed halved too, within the margins (its switch two of its own, half as long, fast

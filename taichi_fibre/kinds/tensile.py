@@ -115,7 +115,7 @@ class Schedule:
         at one speed (``quasi_static_ratio`` transits to the break): the kinetic energy of the static
         motion at the break, (t_transit / t_slow)^2 / 3 of the grip's work, is then what it would be
         at one speed. A short strand's fast stage lasts at least sqrt(SWITCH_STEPS / r) -
-        SWITCH_STEPS steps (139 at r = 1e-4), where the steps of both stages, fast + m / r, are
+        SWITCH_STEPS steps (140 at r = 1e-4), where the steps of both stages, fast + m / r, are
         fewest."""
         solver, test = scn.solver, scn.test
         if not (solver.grip_schedule and solver.speedup == "auto" and solver.affine_start and kind == "tensile"

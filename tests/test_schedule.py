@@ -154,6 +154,34 @@ def test_a_wrong_prediction_is_reported_coarse_and_not_quasi_static(monkeypatch)
     assert wrong.steps < 0.95 * prepare_all([scn])[0].plan.stages[0][1]
 
 
+@pytest.mark.parametrize("sets", [[], ["bond.weibull_modulus=3", "seed=1"], ["fibre.length=2 mm"],
+                                  ["fibre.direction=[1, 2, 3]"]])
+def test_the_fast_stage_ends_on_its_last_step_and_the_slow_stage_takes_two_of_its_steps(sets):
+    """The watch's level is half a fast step short of the fast stage's end: the switch comes at the
+    fast stage's last step whatever the round-off (at the level of that end it came one step late for
+    some strands), and the slow stage then runs the two fast steps' travel left, to its expected step."""
+    scn = load_scenario(SCENARIOS / "unretted.yaml", sets)
+    p = prepare_all([scn])[0]
+    (_, fast_steps), (_, slow_steps) = p.plan.stages
+    batch = runner.build_batch([p])
+    batch.advance(10 * fast_steps)
+    assert batch.paused[0] and int(batch.steps[0]) == fast_steps
+    r = run(scn)
+    assert abs(r.steps - (fast_steps + slow_steps)) <= 1 and r.extra["quasi_static"] is True
+
+
+def test_a_slow_stage_coarser_than_min_steps_is_not_made():
+    """break_resolution 1e-2 on a 1 mm strand: a slow stage of 1 % of the travel per step would be
+    refused by the verdict (coarser than 1/min_steps); the pull runs at one speed instead, resolved to
+    1/min_steps, and is quasi-static."""
+    scn = scenario(fibre={"length": "1 mm"}, solver={"break_resolution": 1e-2})
+    p = prepare_all([scn])[0]
+    assert p.plan.stages == () and p.plan.expected_steps >= scn.solver.min_steps
+    r = run(scn)
+    assert r.extra["quasi_static"] is True
+    assert rel(r.elongation_mm, r.extra["theory_elongation_mm"]) <= 1.0 / scn.solver.min_steps
+
+
 def test_the_schedule_stops_at_a_target_stress_on_its_closed_form():
     """Stopped at 300 MPa: the grip's travel is sigma A_f sum 1/k, within the slow stage's resolution."""
     scn = scenario(test={"stop": "target_stress", "target_stress": "300 MPa"})

@@ -76,10 +76,10 @@ def strand_bonds(spec) -> np.ndarray:
     return np.arange(k * per).reshape(k, per)
 
 
-# The grip speed schedule of a single straight strand: the slow stage starts SWITCH_STEPS fast steps'
-# travel before the expected break (the watch sees the switch at most one fast step late, so at least
-# one fast step before it). A break before the switch is a wrong prediction; it shows as a coarse
-# resolution at the break (the fast stage's travel per step), which the verdict refuses.
+# The grip speed schedule of a single straight strand: the slow stage takes the last SWITCH_STEPS fast
+# steps' travel before the expected break. A break before the switch is a wrong prediction; it shows as
+# the fast stage's travel per step at the break, a resolution the verdict refuses when it is coarser
+# than 1/min_steps.
 SWITCH_STEPS = 2
 
 
@@ -107,16 +107,18 @@ class Schedule:
         transits so that the quasi-static indicators, which open one transit in (before it a wave
         from the grip has not reached the fixed end), watch the force balance over at least one
         transit before the slow stage: a start that is not static (a stiffness the profile does not
-        know) shows there. The switch comes ``SWITCH_STEPS`` fast steps' travel before the expected
-        break, the margin m = SWITCH_STEPS / (fast steps + SWITCH_STEPS) of the travel: the watch
-        sees it at most one fast step late, still a fast step before the break. The slow stage moves
-        ``break_resolution`` (r) of the expected travel per step: the resolution of the elongation and
-        of the force at the break, or less on a strand so long that this would be faster than the pull
-        at one speed (``quasi_static_ratio`` transits to the break): the kinetic energy of the static
-        motion at the break, (t_transit / t_slow)^2 / 3 of the grip's work, is then what it would be
-        at one speed. A short strand's fast stage lasts at least sqrt(SWITCH_STEPS / r) -
-        SWITCH_STEPS steps (140 at r = 1e-4), where the steps of both stages, fast + m / r, are
-        fewest."""
+        know) shows there. The slow stage takes the last ``SWITCH_STEPS`` fast steps' travel before
+        the expected break, the margin m = SWITCH_STEPS / (fast steps + SWITCH_STEPS) of the travel:
+        the watch's level (``switch``) is half a fast step short of the fast stage's end, so the fast
+        stage ends on its last step whatever the round-off. The slow stage moves ``break_resolution``
+        (r) of the expected travel per step: the resolution of the elongation and of the force at the
+        break, or less on a strand so long that this would be faster than the pull at one speed
+        (``quasi_static_ratio`` transits to the break): the kinetic energy of the static motion at the
+        break, (t_transit / t_slow)^2 / 3 of the grip's work, is then what it would be at one speed.
+        A short strand's fast stage lasts at least sqrt(SWITCH_STEPS / r) - SWITCH_STEPS steps (140
+        at r = 1e-4), where the steps of both stages, fast + m / r, are fewest. One speed where the
+        slow stage would be no slower than the fast one or no faster than the real pull, or coarser
+        than 1/``min_steps`` (a resolution the verdict refuses, where a pull at one speed meets it)."""
         solver, test = scn.solver, scn.test
         if not (solver.grip_schedule and solver.speedup == "auto" and solver.affine_start and kind == "tensile"
                 and strands == 1 and scn.fibre.crimp is None and scn.fibre.twist is None
@@ -124,15 +126,14 @@ class Schedule:
             return None
         fewest = math.ceil(math.sqrt(SWITCH_STEPS / solver.break_resolution)) - SWITCH_STEPS
         fast_steps = max(math.ceil(solver.schedule_transits * transit / dt), fewest, 1)
-        margin = SWITCH_STEPS / (fast_steps + SWITCH_STEPS)  # of the travel: SWITCH_STEPS fast steps
-        switch = (1.0 - margin) * travel
-        fast = switch / (fast_steps * dt)
+        step = travel / (fast_steps + SWITCH_STEPS)  # the fast stage's grip travel per step [m]
         # no faster than the pull at one speed (quasi_static_ratio transits to the break): the kinetic energy
         # of the static motion at the break, (t_transit / t_slow)^2 / 3 of the work, stays within its limit
         slow = min(solver.break_resolution * travel / dt, travel / (solver.quasi_static_ratio * transit))
-        if not test.pull_velocity <= slow < fast:  # the real speed is as slow already: one speed
+        if not test.pull_velocity <= slow < step / dt or slow * dt > travel / solver.min_steps:
             return None
-        return Schedule(switch, fast, slow, fast_steps, math.ceil((travel - switch) / (slow * dt)))
+        return Schedule((fast_steps - 0.5) * step, step / dt, slow, fast_steps,
+                        math.ceil(SWITCH_STEPS * step / (slow * dt)))
 
     @staticmethod
     def of_plan(scn, plan) -> "Schedule | None":

@@ -231,8 +231,7 @@ def test_a_resumed_run_carries_the_schedule_on_bitwise():
 @pytest.mark.parametrize("length", ["25 mm", "5 mm"])  # 401 fast steps (2 transits), 140 (the fewest)
 def test_check_convergence_halves_both_stages(length):
     """The twin at half the pace: twice the fast steps, the slow stage's speed halved; the fast
-    stage's speed halved too, within the margins (its switch two of its own, half as long, fast
-    steps before the break)."""
+    stage's speed halved too but for the margins: travel / (n + 2) per step becomes travel / (2n + 2)."""
     scn = scenario(fibre={"length": length})
     r = run(scn, check_convergence=True)
     assert r.extra["converged"] is True and r.extra["convergence_percent"] < 0.05
@@ -241,9 +240,9 @@ def test_check_convergence_halves_both_stages(length):
     (fast, fast_steps), (slow, _) = plan.stages
     (fast_2, fast_steps_2), (slow_2, _) = twin.stages
     assert fast_steps_2 == 2 * fast_steps and slow_2 == pytest.approx(slow / 2, rel=1e-12)
-    margin = SWITCH_STEPS / (fast_steps + SWITCH_STEPS)
-    assert fast_2 == pytest.approx(fast / 2, rel=margin) and fast_2 != pytest.approx(fast / 2, rel=margin / 10)
-    assert r.extra["convergence_speedup"] == pytest.approx(r.speedup / 2, rel=margin)
+    halved = (fast_steps + SWITCH_STEPS) / (2 * fast_steps + SWITCH_STEPS)
+    assert fast_2 == pytest.approx(fast * halved, rel=1e-12)
+    assert r.extra["convergence_speedup"] == pytest.approx(r.speedup * halved, rel=1e-12)
 
 
 @pytest.mark.parametrize("name", ["unretted", "retted"])

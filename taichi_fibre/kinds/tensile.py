@@ -12,7 +12,7 @@ start-up wave has to die out.
   start is exact, the motion of a pulled chain of linear springs at any
   speed, and its first break is known in closed form (``breaking_forces``,
   ``compliances``). The grip runs fast (``solver.schedule_transits`` axial
-  transits) to SWITCH_STEPS fast steps before the expected travel, then, the balls put
+  transits) to SWITCH_STEPS fast steps' travel short of the expected break, then, the balls put
   on the static profile of the slow speed, slow (travel per step
   ``solver.break_resolution`` of the expected travel) to the break.
 - Else (bundles, crimp, yarns, other stop rules) at one speed: with

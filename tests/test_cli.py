@@ -199,7 +199,14 @@ def test_check_convergence_from_the_command_line(tmp_path):
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
     assert out["converged"] is True and out["convergence_percent"] < 1.0
-    assert out["convergence_speedup"] == pytest.approx(out["speedup"] / 2, rel=0.02)  # within the switch's margin
+    # the twin at half the pace: travel / (n + 2) per fast step becomes travel / (2n + 2) (tests/test_schedule.py)
+    from taichi_fibre.kinds.tensile import SWITCH_STEPS
+    from taichi_fibre.runner import prepare_all
+    from taichi_fibre.scenario import load_scenario
+
+    n = prepare_all([load_scenario(SCENARIOS / "unretted.yaml", ["fibre.length=5 mm"])])[0].plan.stages[0][1]
+    halved = (n + SWITCH_STEPS) / (2 * n + SWITCH_STEPS)
+    assert out["convergence_speedup"] == pytest.approx(out["speedup"] * halved, rel=1e-12)
     both = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--check-convergence", "--checkpoint-every",
                                "100", "--out", str(tmp_path / "b")])
     assert both.exit_code == 2 and "--check-convergence" in both.stderr and not (tmp_path / "b").exists()

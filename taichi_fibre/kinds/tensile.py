@@ -125,7 +125,7 @@ class Schedule:
                 and test.stop in ("first_break", "target_stress") and travel > 0.0):
             return None
         fewest = math.ceil(math.sqrt(SWITCH_STEPS / solver.break_resolution)) - SWITCH_STEPS
-        fast_steps = max(math.ceil(solver.schedule_transits * transit / dt), fewest, 1)
+        fast_steps = max(math.ceil(solver.schedule_transits * transit / dt), fewest)
         step = travel / (fast_steps + SWITCH_STEPS)  # the fast stage's grip travel per step [m]
         # no faster than the pull at one speed (quasi_static_ratio transits to the break): the kinetic energy
         # of the static motion at the break, (t_transit / t_slow)^2 / 3 of the work, stays within its limit

@@ -655,6 +655,39 @@ def _product(m: np.ndarray, w: np.ndarray) -> np.ndarray:
     return acc
 
 
+PERRON_ITERATIONS = 200  # at most, for each S_max's Perron vector
+PERRON_IN_PYTHON = 4  # up to this many specimens, their iterations run on Python floats (NumPy's calls cost more)
+
+
+def _perron_weights(top: np.ndarray) -> np.ndarray:
+    """(k, 6) the Perron vector of each (6, 6) S_max, by power iteration to a bitwise fixed point (every
+    further iteration gives it again) or PERRON_ITERATIONS, each scaled to its largest entry and kept
+    positive (+1e-12): any positive w gives a bound. The same numbers on NumPy arrays (many specimens)
+    or Python floats (a few): the same IEEE operations in the same order (``_product``'s)."""
+    if len(top) > PERRON_IN_PYTHON:
+        w = np.ones((len(top), 6))
+        for _ in range(PERRON_ITERATIONS):
+            nxt = _product(top, w)
+            nxt = nxt / nxt.max(axis=1, keepdims=True) + 1e-12
+            if nxt.tobytes() == w.tobytes():  # fixed points: every further iteration gives them again
+                break
+            w = nxt
+        return w
+    out = np.ones((len(top), 6))
+    for k, rows in enumerate(top.tolist()):
+        w = [1.0] * 6
+        for _ in range(PERRON_ITERATIONS):
+            w0, w1, w2, w3, w4, w5 = w
+            nxt = [r0 * w0 + r1 * w1 + r2 * w2 + r3 * w3 + r4 * w4 + r5 * w5 for r0, r1, r2, r3, r4, r5 in rows]
+            big = max(nxt)
+            nxt = [x / big + 1e-12 for x in nxt]
+            if nxt == w:
+                break
+            w = nxt
+        out[k] = w
+    return out
+
+
 def _group_bounds(specs: list[Specimen], terms: list) -> np.ndarray:
     """The bounds of specimens whose pairs (of each kind) fit one block together, or of one specimen."""
     counts = np.array([s.n_balls for s in specs])
@@ -692,13 +725,7 @@ def _group_bounds(specs: list[Specimen], terms: list) -> np.ndarray:
     starts = np.concatenate([[0], np.cumsum(counts[live])[:-1]])
     plain = np.maximum.reduceat(s.sum(axis=2).max(axis=1), starts)
     top = np.maximum.reduceat(s, starts, axis=0)  # S_max of each specimen
-    w = np.ones((len(top), 6))
-    for _ in range(200):  # the Perron vector of each S_max, kept positive: any positive w gives a bound
-        nxt = _product(top, w)
-        nxt = nxt / nxt.max(axis=1, keepdims=True) + 1e-12
-        if nxt.tobytes() == w.tobytes():  # fixed points: every further iteration gives them again
-            break
-        w = nxt
+    w = _perron_weights(top)
     per_ball = np.repeat(w, counts[live], axis=0)
     weighted = np.maximum.reduceat((_product(s, per_ball) / per_ball).max(axis=1), starts)
     out[live] = np.where(weighted < plain, weighted, plain)

@@ -253,3 +253,26 @@ def test_a_batch_of_steps_is_bitwise_each_alone(monkeypatch, chunk, group):
         counted = [bool(c) for c in rng.integers(0, 2, len(order))]
         together = specimen.critical_timesteps([specs[i] for i in order], [0.7] * len(order), counted)
         assert together == [critical_timestep(specs[i], 0.7, c) for i, c in zip(order, counted)]
+
+
+def test_the_perron_iteration_is_bitwise_on_python_floats_and_numpy(monkeypatch):
+    """``_perron_weights`` runs a few specimens' iterations on Python floats and many on NumPy arrays:
+    the same weights to the bit (random non-negative S_max, some with a zero row, some nearly block
+    diagonal as a strand's, entries from 1e-3 to 1e12), each positive and at most 1 + 1e-12."""
+    from taichi_fibre import specimen
+
+    rng = np.random.default_rng(3)
+    tops = []
+    for trial in range(60):
+        top = np.abs(rng.standard_normal((int(rng.integers(1, 5)), 6, 6))) * 10.0 ** rng.uniform(-3, 12, (1, 1, 1))
+        if trial % 3 == 0:
+            top[:, int(rng.integers(0, 6)), :] = 0.0
+        if trial % 5 == 0:
+            top[:, :3, 3:] *= 1e-6
+        tops.append(top)
+    monkeypatch.setattr(specimen, "PERRON_IN_PYTHON", 4)
+    in_python = [specimen._perron_weights(t) for t in tops]
+    monkeypatch.setattr(specimen, "PERRON_IN_PYTHON", 0)
+    for top, w in zip(tops, in_python):
+        assert specimen._perron_weights(top).tobytes() == w.tobytes()
+        assert (w > 0.0).all() and (w <= 1.0 + 1e-12).all()

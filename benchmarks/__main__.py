@@ -590,7 +590,9 @@ def targets(report: dict) -> list[dict]:
     second = get(w, "cold_second_s")
     rows.append(T("cold", "first `fibre run` with empty caches (fresh TI_OFFLINE_CACHE_FILE_PATH, TAICHI_FIBRE_CACHE)",
                   get(w, "cold_first_s"), "s", "< 2",
-                  note=None if second is None else f"second run {second:.3g} s, third {get(w, 'cold_third_s'):.3g} s"))
+                  note=("" if second is None else f"second run {second:.3g} s, third {get(w, 'cold_third_s'):.3g} s; ")
+                  + "the issue's alternative is what is built: the first run compiles on Taichi's front end and "
+                    "the module is built in the background after it (README, Kernel cache and start-up)"))
     # 4. 1024 tests to their answers against LAMMPS 1024 fibres on 2 ranks
     l1024 = lmp_row(1024, 2)
     lsteps = get(a, "lammps", "steps")

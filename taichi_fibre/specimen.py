@@ -662,8 +662,9 @@ PERRON_IN_PYTHON = 4  # up to this many specimens, their iterations run on Pytho
 def _perron_weights(top: np.ndarray) -> np.ndarray:
     """(k, 6) the Perron vector of each (6, 6) S_max, by power iteration to a bitwise fixed point (every
     further iteration gives it again) or PERRON_ITERATIONS, each scaled to its largest entry and kept
-    positive (+1e-12): any positive w gives a bound. The same numbers on NumPy arrays (many specimens)
-    or Python floats (a few): the same IEEE operations in the same order (``_product``'s)."""
+    positive (+1e-12): any positive w gives a bound. The same numbers, for finite S_max, on NumPy arrays
+    (many specimens) or Python floats (a few: measured faster up to about six): the same IEEE operations
+    in the same order (``_product``'s)."""
     if len(top) > PERRON_IN_PYTHON:
         w = np.ones((len(top), 6))
         for _ in range(PERRON_ITERATIONS):

@@ -140,7 +140,8 @@ def test_the_series_profile_is_exactly_static_where_the_affine_one_is_not(varied
 
 
 def test_a_wrong_prediction_is_reported_coarse_and_not_quasi_static(monkeypatch):
-    """The expected travel 10 % high: the break comes in the fast stage, 9 % before the switch; the
+    """The expected travel 10 % high: the break comes in the fast stage, at 1/1.1 of the planned
+    travel (the static start is the exact motion: fast step (n + SWITCH_STEPS) / 1.1 of its n); the
     resolution at the break is the fast stage's travel per step (tens of times break_resolution), more
     than 1/min_steps, and the verdict says not quasi-static."""
     scn = scenario()
@@ -151,7 +152,8 @@ def test_a_wrong_prediction_is_reported_coarse_and_not_quasi_static(monkeypatch)
     assert right.extra["resolution_at_break"] == pytest.approx(scn.solver.break_resolution, rel=0.01)
     assert wrong.extra["resolution_at_break"] > 1.0 / scn.solver.min_steps
     assert wrong.extra["quasi_static"] is False and right.extra["quasi_static"] is True
-    assert wrong.steps < 0.95 * prepare_all([scn])[0].plan.stages[0][1]
+    n = prepare_all([scn])[0].plan.stages[0][1]
+    assert abs(wrong.extra["break_step"] - (n + SWITCH_STEPS) / 1.1) <= 1.0 and wrong.extra["break_step"] < n
 
 
 @pytest.mark.parametrize("sets", [[], ["bond.weibull_modulus=3", "seed=1"], ["fibre.length=2 mm"],

@@ -89,12 +89,14 @@ _columns("FI", "BALL0 NBALL BOND0 NBOND CON0 NCON CON_CAP CON_NEED CT0 NCT HASH0
 # two balls in cells that are not neighbours [m].
 # (FI) N_CONTACTS: the pairs touching at the last step; STOP_AT: the step at
 # which the launch stops the fibre (``Batch.advance``).
+# X0: the last ball's start [m]; SPAN: the fibre's start length, its first ball to its last [m] (the
+# divergence bound's: a fibre that flies off must not carry its bound with it).
 # EXT_CROSS: the extension where the watched quantity crossed its level
 # (interpolated within the step).
 # UNCOUNTED: the fibre's time step leaves its contacts out: a pair whose centres are
 # closer than sqrt(UNCOUNTED) (ra + rb) stops it with status UNCOUNTED (-1: every contact
 # is counted, nothing is watched).
-_columns("FF", "DT DAMPING WATCH_LEVEL STATIC_TOL DIR_X DIR_Y DIR_Z TDIR_X TDIR_Y TDIR_Z X0_X X0_Y X0_Z "
+_columns("FF", "DT DAMPING WATCH_LEVEL STATIC_TOL DIR_X DIR_Y DIR_Z TDIR_X TDIR_Y TDIR_Z X0_X X0_Y X0_Z SPAN "
                "PREV_MEASURE KE0 "
                "EXT FORCE FORCE_FIXED WORK TWIST TRAVEL CON_GAP CELL SKIN FAR_GAP "
                "PEAK_FORCE EXT_PEAK WORK_PEAK FORCE_FIXED_PEAK EXT_BREAK EXT_CROSS UNCOUNTED")

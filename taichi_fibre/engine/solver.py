@@ -507,7 +507,7 @@ def advance(
         axis = vec3(ff[f, FF_DIR_X], ff[f, FF_DIR_Y], ff[f, FF_DIR_Z])
         tdir = vec3(ff[f, FF_TDIR_X], ff[f, FF_TDIR_Y], ff[f, FF_TDIR_Z])
         x0_last = vec3(ff[f, FF_X0_X], ff[f, FF_X0_Y], ff[f, FF_X0_Z])
-        span = (x0_last - pos[b0]).norm()  # the fibre's length, for the divergence bound
+        span = ff[f, FF_SPAN]  # the fibre's start length, for the divergence bound
         n_f = ti.min(n_steps, fi[f, FI_STOP_AT] - fi[f, FI_STEP])  # a relaunch stops where the first would
         for _ in range(n_f):
             if fi[f, FI_STATUS] != RUNNING:

@@ -7,6 +7,7 @@ handed to the kernels as ndarrays: no per-element Python loops, no re-JIT.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -33,6 +34,11 @@ SKIN_RADII = 0.5
 # unstable grows past it.
 UNCOUNTED_OVERLAP = 1e-9
 CELL_RADII = 4.0
+# One launch of ``Batch.run`` is sized to take about LAUNCH_S of wall time [s]; the first is
+# sized for FIRST_LAUNCH_BALL_STEPS_S ball-steps a second (the slow end of one core), the
+# others from the launches before.
+LAUNCH_S = 0.2
+FIRST_LAUNCH_BALL_STEPS_S = 2e6
 CONTACTS_PER_BALL = 1
 _BOND_COLUMNS = {"kn_area": L.BD_KNA, "ks_area": L.BD_KSA, "ks_polar": L.BD_KSJ, "kn_inertia": L.BD_KNI,
                  "area": L.BD_AREA, "inertia": L.BD_INERTIA, "polar": L.BD_POLAR, "radius": L.BD_RADIUS,
@@ -312,6 +318,7 @@ class Batch:
             self.ff[f, L.FF_DIR_X:L.FF_DIR_Z + 1] = s.axis
             self.ff[f, L.FF_TDIR_X:L.FF_TDIR_Z + 1] = c.tdir
             self.ff[f, L.FF_X0_X:L.FF_X0_Z + 1] = s.pos[-1]
+            self.ff[f, L.FF_SPAN] = np.linalg.norm(s.pos[-1] - s.pos[0])
             r_max, r_min = float(np.max(s.radius)), float(np.min(s.radius))
             self.ff[f, L.FF_CELL] = CELL_RADII * r_max
             self.ff[f, L.FF_SKIN] = SKIN_RADII * r_min
@@ -442,19 +449,35 @@ class Batch:
         launch.run(name, {**vars(self), "rec": self.curve_records, "out": self._energy_out}, self._bound, **scalars)
 
     def run(self, chunk_steps: int = 20_000, progress: Callable[["Batch"], None] | None = None,
-            on_pause: Callable[["Batch", int], None] | None = None) -> None:
-        """Advance until every fibre has stopped, ``chunk_steps`` per launch.
+            on_pause: Callable[["Batch", int], None] | None = None, launch_s: float | None = None) -> None:
+        """Advance until every fibre has stopped, ``progress(batch)`` after every ``chunk_steps`` steps.
 
-        A fibre its watch paused is handed to ``on_pause(batch, f)`` between launches, which
-        resumes or finishes it (without ``on_pause`` it stays paused).
+        A chunk is advanced in launches of about ``launch_s`` of wall time each (sized from the
+        launches before; None: ``LAUNCH_S``), so that Ctrl-C, which Python handles between launches, acts at once
+        and a fibre its watch paused waits no longer than that. A chunk ends early when a fibre
+        pauses or every fibre has stopped; the paused fibre is handed to ``on_pause(batch, f)``,
+        which resumes or finishes it (without ``on_pause`` it stays paused). The numbers do not
+        depend on the launches' sizes (each fibre advances by its own step count).
         """
+        launch_s = LAUNCH_S if launch_s is None else launch_s
+        size = max(1, min(chunk_steps, int(launch_s * FIRST_LAUNCH_BALL_STEPS_S / max(1, len(self.pos)))))
         while True:
             if on_pause is not None:
                 for f in np.flatnonzero(self.paused):
                     on_pause(self, int(f))
             if not self.running.any():
                 return
-            self.advance(chunk_steps)
+            done = 0
+            while done < chunk_steps:
+                n = min(size, chunk_steps - done)
+                start = time.perf_counter()
+                self.advance(n)
+                took = time.perf_counter() - start
+                done += n
+                # the next launch's size: this one's rate, changed at most fourfold at a time
+                size = max(1, min(chunk_steps, 4 * n, max(n // 4, int(n * launch_s / max(took, 1e-9)))))
+                if self.paused.any() or not self.running.any():
+                    break
             if progress is not None:
                 progress(self)
 

@@ -13,6 +13,8 @@ from typing import Annotated, Optional
 
 import typer
 
+from taichi_fibre.limits import MAX_COUNT, MAX_SEED, MAX_STEPS
+
 from . import render
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode="rich",
@@ -128,7 +130,7 @@ def run(
     as_json: JsonOpt = False,
     force: ForceOpt = False,
     resume: Annotated[bool, typer.Option("--resume", help="continue from the checkpoint in --out (see --checkpoint-every)")] = False,
-    checkpoint_every: Annotated[Optional[int], typer.Option("--checkpoint-every", min=1, help="save the whole state every N steps into OUT/checkpoint.npz", show_default="no checkpoint")] = None,
+    checkpoint_every: Annotated[Optional[int], typer.Option("--checkpoint-every", min=1, max=MAX_STEPS, help="save the whole state every N steps into OUT/checkpoint.npz", show_default="no checkpoint")] = None,
     max_time: MaxTimeOpt = "24 h",
     force_speedup: ForceSpeedupOpt = False,
     check_convergence: Annotated[bool, typer.Option("--check-convergence", help="run the same test at half the speed-up in the same batch and report convergence_percent; exit 4 when above 1 %")] = False,
@@ -137,9 +139,9 @@ def run(
     threads: ThreadsOpt = None,
     plot: Annotated[bool, typer.Option("--plot/--no-plot", help="write curve.png")] = True,
     vtk: Annotated[bool, typer.Option("--vtk", help="write balls and bonds as ParaView .pvd time series into OUT/vtk/")] = False,
-    vtk_every: Annotated[Optional[int], typer.Option("--vtk-every", min=1, help="steps between VTK snapshots", show_default="about 40 snapshots")] = None,
+    vtk_every: Annotated[Optional[int], typer.Option("--vtk-every", min=1, max=MAX_STEPS, help="steps between VTK snapshots", show_default="about 40 snapshots")] = None,
     dump: Annotated[bool, typer.Option("--dump", help="write the balls as a LAMMPS text dump OUT/dump.lammpstrj (OVITO; SI units)")] = False,
-    dump_every: Annotated[Optional[int], typer.Option("--dump-every", min=1, help="steps between dump frames", show_default="about 40 frames, or --vtk-every")] = None,
+    dump_every: Annotated[Optional[int], typer.Option("--dump-every", min=1, max=MAX_STEPS, help="steps between dump frames", show_default="about 40 frames, or --vtk-every")] = None,
     measured: Annotated[Optional[Path], typer.Option("--measured", help="a sample table of 'fibre measure': overlay its curves on curve.png", show_default="none")] = None,
     group: Annotated[Optional[str], typer.Option("--group", help="with --measured: only this group's curves", show_default="every group")] = None,
 ):
@@ -187,8 +189,8 @@ def calibrate(
     measured_file: Annotated[Optional[Path], typer.Option("--measured", help="summary.json of 'fibre measure': take the targets from it", show_default="none")] = None,
     group: Annotated[Optional[str], typer.Option("--group", help="the group of --measured to calibrate against", show_default="none")] = None,
     population: Annotated[bool, typer.Option("--population", help="fit a population's Weibull strengths, bond modulus (and bundle fraction) to Table 1, the diameter SD held")] = False,
-    count: Annotated[int, typer.Option("--count", min=10, help="--population: fibres per evaluation")] = 150,
-    max_evaluations: Annotated[int, typer.Option("--max-evaluations", min=5, help="--population: populations to try")] = 150,
+    count: Annotated[int, typer.Option("--count", min=10, max=MAX_COUNT, help="--population: fibres per evaluation")] = 150,
+    max_evaluations: Annotated[int, typer.Option("--max-evaluations", min=5, max=MAX_COUNT, help="--population: populations to try")] = 150,
     reference: Annotated[Optional[str], typer.Option("--reference", help="--population: Table 1 column, unretted or retted", show_default="from the scenario's name")] = None,
     scheduler: SchedulerOpt = None,
     set_: SetOpt = None,
@@ -271,7 +273,7 @@ def measure(
     extension_column: Annotated[Optional[str], typer.Option("--extension-column", help="curve files: the extension (or strain) column, by name or 1-based number", show_default="found by name")] = None,
     load_column: Annotated[Optional[str], typer.Option("--load-column", help="curve files: the load column, by name or 1-based number", show_default="found by name")] = None,
     delimiter: Annotated[Optional[str], typer.Option("--delimiter", help="curve files: column separator ',', ';', tab or space", show_default="detected")] = None,
-    skip_rows: Annotated[int, typer.Option("--skip-rows", min=0, help="curve files: lines to skip at the top before the header")] = 0,
+    skip_rows: Annotated[int, typer.Option("--skip-rows", min=0, max=MAX_COUNT, help="curve files: lines to skip at the top before the header")] = 0,
     out: Annotated[Optional[Path], typer.Option("--out", help="results folder", show_default="results/measure/")] = None,
     as_json: JsonOpt = False,
     force: ForceOpt = False,
@@ -289,9 +291,9 @@ def measure(
 @guarded
 def population(
     scenario: ScenarioArg,
-    count: Annotated[int, typer.Option("--count", min=1, help="virtual fibres to draw")] = 1000,
-    seed: Annotated[Optional[int], typer.Option("--seed", min=0, max=2**32 - 1, help="population seed", show_default="the scenario's seed")] = None,
-    batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="fibres per batch (memory)")] = 2048,
+    count: Annotated[int, typer.Option("--count", min=1, max=MAX_COUNT, help="virtual fibres to draw")] = 1000,
+    seed: Annotated[Optional[int], typer.Option("--seed", min=0, max=MAX_SEED, help="population seed", show_default="the scenario's seed")] = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=1, max=MAX_COUNT, help="fibres per batch (memory)")] = 2048,
     reference: Annotated[Optional[str], typer.Option("--reference", help="Table 1 column to compare with: unretted or retted", show_default="from the scenario's name")] = None,
     scheduler: SchedulerOpt = None,
     set_: SetOpt = None,

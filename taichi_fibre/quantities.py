@@ -12,6 +12,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel, BeforeValidator, ConfigDict
 
 from . import units
+from .limits import MAX_SEED, MAX_STEPS  # noqa: F401 (the scenario's bounds)
 
 
 @dataclass(frozen=True)
@@ -62,8 +63,6 @@ def _not_bool(value: Any) -> Any:
 Number = Annotated[float, BeforeValidator(_not_bool)]
 Integer = Annotated[int, BeforeValidator(_not_bool)]
 
-MAX_STEPS = 2_000_000_000  # step counts: the kernels count steps in int32
-MAX_SEED = 2**32 - 1       # numpy seeds: 0 .. 2**32 - 1
 _NAME = re.compile(r"[A-Za-z0-9_+-]([A-Za-z0-9_.+-]*[A-Za-z0-9_+-])?")
 
 

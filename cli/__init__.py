@@ -23,9 +23,11 @@ def main() -> None:
     from taichi_fibre import signals
 
     signals.install()  # SIGTERM interrupts like Ctrl-C: finished work is kept, exit 143
+    _warnings_in_one_line()
     try:
         code = _run(sys.argv[1:])
         _wait_for_preload()  # here, where Ctrl-C is still caught, not at interpreter exit
+        signals.closing()  # a signal while the interpreter exits is noted, not raised
     except KeyboardInterrupt as exc:
         import signal
 
@@ -121,6 +123,23 @@ def _sentence(message: str) -> str:
     if len(text) > 1 and text[0].isupper() and text[1].islower():
         text = text[0].lower() + text[1:]
     return text
+
+
+def _warnings_in_one_line() -> None:
+    """Every Python warning (the tool's own, or a library's) is one line on stderr, ``warning: ...``,
+    each text once: no file, line or source line of Python's default format."""
+    import warnings
+
+    shown = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        if text not in shown:
+            shown.add(text)
+            sys.stderr.write(f"warning: {text}\n")
+            sys.stderr.flush()
+
+    warnings.showwarning = show
 
 
 def _error(message: str) -> None:

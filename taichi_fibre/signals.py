@@ -50,6 +50,18 @@ def install() -> None:
     signal.signal(signal.SIGTERM, _handler)
 
 
+def _note(signum, frame) -> None:
+    _STATE["signal"] = signum
+
+
+def closing() -> None:
+    """From now on a signal is noted, never raised: the command has finished, its results are in
+    place and its exit code is the answer; a signal raised while the interpreter exits would kill
+    the process with no word said."""
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, _note)
+
+
 @contextmanager
 def deferred():
     """Hold SIGINT and SIGTERM until the block ends, then raise the one that came."""

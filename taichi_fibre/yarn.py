@@ -105,12 +105,13 @@ def helix_distance(r: float, n: int, twist: float) -> float:
     """The least distance between the centre lines of two neighbouring helices of a ring of n
     strands at radius r, twist T [turns/m] (2 pi / n apart in phase)."""
     beta = 2.0 * math.pi / n
-    if twist == 0.0:
+    p = math.inf if twist == 0.0 else 1.0 / (2.0 * math.pi * twist)  # axial length per radian
+    if not math.isfinite(p):  # untwisted, or twisted too little for a float to tell: the chord
         return 2.0 * r * math.sin(beta / 2.0)
-    p = 1.0 / (2.0 * math.pi * twist)  # axial length per radian
 
-    def h(u):  # squared distance: the second helix's point u radians further along
-        return 2.0 * r * r * (1.0 - np.cos(u + beta)) + (p * u) ** 2
+    def h(u):  # squared distance: the second helix's point u radians further along (inf past a float's range)
+        with np.errstate(over="ignore"):
+            return 2.0 * r * r * (1.0 - np.cos(u + beta)) + (p * u) ** 2
 
     # the least lies in [-beta, 0]: for u > 0 up to 2 pi - 2 beta the first term is at least h(0),
     # beyond it the second at least h(-beta) (beta <= 2 pi / 3; for beta = pi, two strands, h is

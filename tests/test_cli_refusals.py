@@ -45,6 +45,8 @@ def assert_one_line(out, code, *words):
     (["frob"], ["frob", "fibre --help"]),                                      # unknown command
     (["--plot-format", "gif", "run", SCN], ["--plot-format"]),                 # the group's own option
     (["run", SCN, "--arch", "nonsense", "--out", "never"], ["--arch", "nonsense"]),
+    (["run", SCN, "--arch=", "--out", "never"], ["--arch", "''"]),               # empty: never cpu silently
+    (["run", SCN, "--checkpoint-every", "3000000000", "--out", "never"], ["--checkpoint-every"]),  # past 2^31
 ])
 def test_usage_errors_are_one_line_and_exit_2(env, tmp_path, args, words):
     assert_one_line(fibre(env, *args, cwd=tmp_path), 2, *words)
@@ -104,3 +106,27 @@ def test_ctrl_c_at_a_prompt_exits_130_with_one_line(env, tmp_path):
 def test_the_end_of_input_at_a_prompt_is_one_line(env, tmp_path):
     out = fibre(env, "init", tmp_path / "x.yaml", stdin=subprocess.DEVNULL)
     assert_one_line(out, 2, "input ended")
+
+
+def test_a_signal_as_the_process_exits_leaves_its_exit_code():
+    """A SIGINT that arrives once the command has finished (here: as the interpreter exits) is noted,
+    not raised: the exit code stays the command's, not death by the signal."""
+    code = ("import atexit, os, signal, taichi_fibre_cli as cli; cli._run = lambda args: 0; "
+            "atexit.register(lambda: os.kill(os.getpid(), signal.SIGINT)); cli.main()")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and not out.stderr, (out.returncode, out.stderr)
+
+
+def test_a_warning_is_one_line_once():
+    """Python's warnings (a library's, or the tool's) reach stderr as one line each, once."""
+    code = ("import warnings, taichi_fibre_cli as cli; "
+            "cli._run = lambda args: [warnings.warn('overflow\\n  in square', RuntimeWarning) for _ in range(3)] and 0; "
+            "cli.main()")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and out.stderr.splitlines() == ["warning: overflow in square"], out.stderr
+
+
+@pytest.mark.parametrize("twist", ["1e-300 turns/m", "1e-320 turns/m", "1e-300 deg"])
+def test_a_twist_too_small_for_a_float_is_no_noise(env, twist):
+    out = fibre(env, "show", SCENARIOS / "sweep_twist.yaml", "--set", f"fibre.twist={twist}", "--json")
+    assert out.returncode == 0 and not out.stderr, out.stderr

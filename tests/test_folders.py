@@ -378,9 +378,10 @@ def test_the_wall_time_is_estimated_before_running(tmp_path):
     assert r.exit_code == 2 and "would take about" in r.stderr and "ball-steps" in r.stderr
     huge = ["--set", "fibre.length=5 km", "--set", "solver.max_steps=2000000000"]
     r = invoke("run", UNRETTED, "--out", tmp_path / "o", *huge)
-    assert r.exit_code == 2 and "years" in r.stderr, r.output
-    r = invoke("show", UNRETTED, "--json", *huge)  # derived, not built: answers at once
-    assert r.exit_code == 0, r.output
+    # refused in years, or before that as too large for this machine's memory (20.5 GiB)
+    assert r.exit_code == 2 and ("years" in r.stderr or "GiB" in r.stderr), r.output
+    r = invoke("show", UNRETTED, "--json", *huge)  # derived, not built: answers at once (and says what run would)
+    assert r.exit_code == 0 or (r.exit_code == 2 and "GiB" in r.stderr), r.output
     derived = json.loads(r.stdout)["derived"]
     assert derived["derived_from_section"] is True and derived["n_balls"] == 14_705_883
     assert not (tmp_path / "o").exists()
@@ -562,3 +563,48 @@ def test_a_folder_with_the_staging_name_of_this_process_is_left_alone(tmp_path):
     r = invoke("run", UNRETTED, "--out", out, "--force")
     assert r.exit_code == 4, r.output
     assert (taken / "thesis.tex").read_text() == "data" and manifest(out)["state"] == "complete"
+
+
+@pytest.mark.parametrize("when", ["open", "write", "rename"])
+def test_a_signal_while_a_file_is_written_leaves_no_temporary_file(tmp_path, monkeypatch, when):
+    """SIGTERM at any point of ``write_bytes`` (a checkpoint into a results folder): the old file or the
+    new one, and no temporary copy beside it."""
+    import signal
+
+    from taichi_fibre import folders, signals
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signals.install()
+    signals.reset()
+    real = {"open": os.open, "replace": os.replace, "fdopen": os.fdopen}
+
+    def hit(name):
+        if name == when:
+            signals._handler(signal.SIGTERM, None)
+
+    def fake_open(*a, **kw):
+        fd = real["open"](*a, **kw)
+        hit("open")  # the signal comes as the open returns
+        return fd
+
+    def fake_fdopen(*a, **kw):
+        hit("write")
+        return real["fdopen"](*a, **kw)
+
+    def fake_replace(*a, **kw):
+        hit("rename")
+        return real["replace"](*a, **kw)
+
+    (tmp_path / "checkpoint.npz").write_bytes(b"old")
+    monkeypatch.setattr(folders.os, "open", fake_open)
+    monkeypatch.setattr(folders.os, "fdopen", fake_fdopen)
+    monkeypatch.setattr(folders.os, "replace", fake_replace)
+    try:
+        with pytest.raises(signals.Terminated):
+            folders.write_bytes(tmp_path / "checkpoint.npz", b"new", tmp_path / ".fibre-staging-1.checkpoint.npz.tmp")
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+        signals.reset()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.npz"]
+    assert (tmp_path / "checkpoint.npz").read_bytes() == b"old"

@@ -312,3 +312,55 @@ def test_after_a_failed_background_build_the_next_run_builds_in_the_foreground(c
     assert out.returncode == 0 and out.stdout.split() == ["aot"], out.stderr
     assert BUILDING not in out.stderr
     assert aot.verify(folder)[0] is None and not failed.exists()
+
+
+@pytest.fixture
+def cli_signals():
+    """The command line's SIGINT and SIGTERM handlers, and a way to deliver one as if it came now."""
+    import signal
+
+    from taichi_fibre import signals
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    signals.install()
+    signals.reset()
+
+    def deliver():
+        signals._handler(signal.SIGINT, None)
+
+    yield deliver
+    for s, handler in before.items():
+        signal.signal(s, handler)
+    signals.reset()
+
+
+@pytest.mark.parametrize("when", ["making its folder", "building", "removing its folder"])
+def test_ctrl_c_during_a_foreground_build_leaves_no_build_folder(tmp_path, monkeypatch, cli_signals, when):
+    """Whenever Ctrl-C comes during a build, its folder is removed: the signal waits for the folder to be
+    known (made) and for its removal to end."""
+    monkeypatch.setenv("TAICHI_FIBRE_CACHE", str(tmp_path))
+    real_mkdtemp, real_remove = aot.tempfile.mkdtemp, aot._remove
+
+    def mkdtemp(**kw):
+        path = real_mkdtemp(**kw)
+        if when == "making its folder":
+            cli_signals()
+        return path
+
+    def build_in(tmp, key):
+        (tmp / "advance.ll").write_text("half")
+        if when == "building":
+            cli_signals()
+        raise aot.AotError("the build failed")
+
+    def remove(path):
+        if when == "removing its folder":
+            cli_signals()
+        real_remove(path)
+
+    monkeypatch.setattr(aot.tempfile, "mkdtemp", mkdtemp)
+    monkeypatch.setattr(aot, "_build_in", build_in)
+    monkeypatch.setattr(aot, "_remove", remove)
+    with pytest.raises((KeyboardInterrupt, aot.AotError)):
+        aot._ensure()
+    assert not [p.name for p in aot.cache_dir().iterdir() if p.name.startswith(aot.BUILD_PREFIX)]

@@ -30,6 +30,8 @@ import threading
 import time
 from pathlib import Path
 
+from .. import signals
+
 # NumPy and the kernels' argument tables (``launch``) are imported where used: loading the
 # module in the background (``preload``) starts its C work without waiting for them.
 _ARCH_X64 = 4
@@ -302,15 +304,20 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None,
         own = sorted(x for x in strays if x.startswith(f"{BUILD_PREFIX}{key}-"))  # an old one of another key is no cause
         if why == _MISSING and own:
             why = f"an interrupted build left {own[0]}"
+        tmp = None  # the build's folder, known as soon as it is made (a signal waits for that, and for its removal)
         try:
-            tmp = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-", dir=parent))
-        except OSError as exc:
-            raise AotError(f"cannot write the kernel cache {parent}: {exc.strerror}") from None
-        try:
+            with signals.deferred():
+                try:
+                    tmp = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-", dir=parent))
+                except OSError as exc:
+                    raise AotError(f"cannot write the kernel cache {parent}: {exc.strerror}") from None
             _build_in(tmp, key)
-            sig = _install(tmp, final, key)
+            with signals.deferred():
+                sig = _install(tmp, final, key)
         finally:
-            _remove(tmp)
+            if tmp is not None:
+                with signals.deferred():
+                    _remove(tmp)
         with contextlib.suppress(OSError):
             (parent / f"{FAILED_PREFIX}{key}").unlink()  # built after all: background builds again
     if why != _MISSING:
@@ -428,9 +435,10 @@ def _discard(final: Path, identity: tuple[int, int] | None) -> None:
     key = final.name
     with contextlib.suppress(OSError), _locked(final.parent, key):
         if identity is not None and _identity(final) == identity:
-            aside = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-old-", dir=final.parent))
-            os.replace(final, aside / "module")
-            _remove(aside)
+            with signals.deferred():
+                aside = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-old-", dir=final.parent))
+                os.replace(final, aside / "module")
+                _remove(aside)
 
 
 def build(out: Path) -> None:

@@ -6,6 +6,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from conftest import SCENARIOS, scenario
 from taichi_fibre import specimen
@@ -108,6 +110,28 @@ def test_a_crimped_fibre_converges():
     assert abs(auto.max_force_N / slow.max_force_N - 1) < 0.02
     assert abs(auto.elongation_mm / slow.elongation_mm - 1) < 0.02
     assert auto.extra["quasi_static"] is True
+
+
+@settings(max_examples=16, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(amplitude=st.floats(0.005, 0.6), wavelength=st.floats(0.25, 2.9))
+def test_the_auto_pace_makes_any_crimp_quasi_static(amplitude, wavelength):
+    """Any crimp a scenario accepts (its amplitude at most its wavelength, which may be shorter than a
+    ball) is paced for the earliest force at which it can break and outlasts its start's axial ringing:
+    it reaches its first break (not max_steps) and the verdict is quasi-static. A 3 mm fibre of 9 balls."""
+    wavelength = max(wavelength, amplitude)
+    r = run(scenario(fibre={"length": "3 mm", "crimp": {"amplitude": f"{amplitude} mm", "wavelength": f"{wavelength} mm"}}))
+    assert r.status == "done" and r.broken_bonds >= 1
+    assert r.extra["quasi_static"] is True, (r.steps, r.extra["quasi_static_max_imbalance"],
+                                             r.extra["kinetic_energy_fraction_at_peak"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("amplitude, wavelength", [("0.05 mm", "0.5 mm"), ("0.1 mm", "1.2 mm"), ("0.2 mm", "1.5 mm"),
+                                                   ("0.01 mm", "0.3 mm"), ("0.05 mm", "8 mm")])
+def test_the_auto_pace_makes_a_crimped_25_mm_fibre_quasi_static(amplitude, wavelength):
+    """The unretted fibre (74 balls) crimped at wavelengths from under one ball to 24 of them."""
+    r = run(scenario(fibre={"crimp": {"amplitude": amplitude, "wavelength": wavelength}}))
+    assert r.status == "done" and r.extra["quasi_static"] is True, r.extra["quasi_static_max_imbalance"]
 
 
 BUNDLE = {"seed": 7, "fibre": {"length": "8 mm", "diameter": "0.1 mm", "strands": 3},

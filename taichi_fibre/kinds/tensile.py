@@ -156,6 +156,11 @@ def affine_profile(pos: np.ndarray, axis: np.ndarray, v: float, k: int) -> np.nd
 # scheduled pull) its largest force imbalance over the loading and its kinetic energy at peak stay below these.
 IMBALANCE_LIMIT = 0.05    # |F_pull - F_fixed| / F_peak over the loading (one axial transit to the first break)
 KINETIC_LIMIT = 0.01      # free kinetic energy at peak / the grip's work up to the peak
+# A crimped fibre starts on the affine velocity profile, not its static one (which has no closed form):
+# the difference rings as an axial wave of force up to about (EA / c) v, its impedance times the grip's
+# speed. Pulled to the earliest force F_e at which it can break in CRIMP_TRANSITS axial transits
+# (n-1) sqrt(m / k), that is F_e / CRIMP_TRANSITS: half IMBALANCE_LIMIT of any peak beyond F_e.
+CRIMP_TRANSITS = 2.0 / IMBALANCE_LIMIT
 GRADUAL_LOAD = 0.2        # a curve is gradual when this much of the peak force is still carried after the first break
 
 
@@ -293,25 +298,44 @@ class Tensile(TestKind):
         return spec.n_balls // spec.strands == setup.balls_per_strand
 
     @classmethod
-    def breaking_forces(cls, setup: Setup) -> np.ndarray:
-        """(strands,) each strand's expected axial force at its first break [N]: pulled straight,
-        every bond of a strand carries the same force, so the first to break is the one of the least
-        (sigma_j - E_bar R_j kappa_0) A_j, each bond its own tensile strength sigma_j (with Weibull
-        strengths, its own draw), area A_j and radius R_j, less the bending stress that a crimp's
-        sharpest crest takes when pulled straight (never below zero). From a short section of a
-        Weibull fibre (a derived plan): the expected weakest of the whole strand's draws
-        (``weakest_links``) on the section's least bond area."""
-        from ..specimen import crimp_peak_curvature, weakest_links
+    def _strengths(cls, setup: Setup) -> np.ndarray:
+        """(strands, bonds per strand) each bond's tensile strength [Pa] (with Weibull strengths, its own
+        draw; from a short section of a Weibull fibre, a derived plan, the expected weakest of the whole
+        strand's draws, ``weakest_links``)."""
+        from ..specimen import weakest_links
 
         scn, spec = setup.scenario, setup.specimen
         bonds = strand_bonds(spec)
-        prop = spec.bond_prop
-        strength, area = prop["tensile_strength"][bonds], prop["area"][bonds]
+        strength = spec.bond_prop["tensile_strength"][bonds]
         if scn.bond.weibull_modulus and not cls._full(setup):
             strength = np.broadcast_to(weakest_links(scn, spec, setup.balls_per_strand)[:, None], bonds.shape)
-        if scn.fibre.crimp is not None:
-            strength = np.maximum(strength - scn.bond.modulus * prop["radius"][bonds] * crimp_peak_curvature(scn), 0.0)
-        return (strength * area).min(axis=1)
+        return strength
+
+    @classmethod
+    def breaking_forces(cls, setup: Setup) -> np.ndarray:
+        """(strands,) each strand's axial force at its first break pulled straight [N]: every bond of a
+        strand then carries the same force, so the first to break is the one of the least sigma_j A_j,
+        each bond its own tensile strength sigma_j (``_strengths``) and area A_j. (A crimp's bonds bend
+        as it straightens: ``earliest_breaking_forces``.)"""
+        bonds = strand_bonds(setup.specimen)
+        return (cls._strengths(setup) * setup.specimen.bond_prop["area"][bonds]).min(axis=1)
+
+    @classmethod
+    def earliest_breaking_forces(cls, setup: Setup) -> np.ndarray:
+        """(strands,) the least axial force at which a crimped strand's first bond can fail [N]. Held at
+        both grips, the strand's line of action lies within the band of its centre line (clamped ends
+        turn no net angle), so no bond's moment exceeds F h, h the band's width (at most twice the amplitude),
+        nor its shear force F: bond j fails no sooner than at min(sigma_j / (1/A_j + h R_j / I_j),
+        tau_j A_j), R_j, I_j its radius and second moment of area, tau_j its shear strength."""
+        spec = setup.specimen
+        bonds = strand_bonds(spec)
+        prop = spec.bond_prop
+        area, radius, inertia = prop["area"][bonds], prop["radius"][bonds], prop["inertia"][bonds]
+        centres = spec.pos[: setup.balls_per_strand]  # the first strand's (each is crimped alike)
+        across = centres - np.outer(centres @ spec.axis, spec.axis)
+        band = float(np.linalg.norm(np.ptp(across, axis=0)))
+        tension = cls._strengths(setup) / (1.0 / area + band * radius / inertia)
+        return np.minimum(tension, prop["shear_strength"][bonds] * area).min(axis=1)
 
     @classmethod
     def compliances(cls, setup: Setup) -> np.ndarray:
@@ -338,8 +362,10 @@ class Tensile(TestKind):
         """The grip's travel to the test's expected end [m]: to the first break, the first strand's
         force at break times its compliance, min_s F_s C_s (``last``: the last strand's, max_s); to a
         target stress, the force sigma A over the strands' parallel stiffness, F / sum_s (1/C_s). A
-        crimped strand straightens first ((n-1) D less the gauge length); a straight one's balls span
-        the gauge already (a diameter profile's too); a twisted yarn at its stiffest (``yarn.travel``)."""
+        crimped strand straightens first ((n-1) D less the gauge length): its travel is the latest its
+        end can come (its bonds bend as it straightens, and may break before: ``earliest_travel``); a
+        straight one's balls span the gauge already (a diameter profile's too); a twisted yarn at its
+        stiffest (``yarn.travel``)."""
         scn = setup.scenario
         target = scn.test.stop == "target_stress" and not last
         if scn.fibre.twist is not None:  # a twisted yarn (no crimp)
@@ -358,6 +384,21 @@ class Tensile(TestKind):
         arc = (setup.balls_per_strand - 1) * setup.diameter
         return stretch + (arc - setup.gauge_length)
 
+    def earliest_travel(self, setup: Setup) -> float:
+        """The least grip travel at which the test can end [m]: ``travel`` of a straight strand, whose end
+        is known; a crimped one's bonds bend as it straightens, by as much as its bending stiffness and
+        the crimp's shape make them (no closed form), and its force is at most its straight chain's at
+        the same travel, F <= u / C (bending only adds compliance): so no sooner than at the least force
+        at which a bond can fail (``earliest_breaking_forces``; for a target stress, the target's force
+        if less) times its compliance C."""
+        if setup.scenario.fibre.crimp is None:
+            return self.travel(setup)
+        compliance = self.compliances(setup)
+        earliest = float((self.earliest_breaking_forces(setup) * compliance).min())
+        if setup.scenario.test.stop == "target_stress":
+            earliest = min(earliest, setup.scenario.test.target_stress * setup.area / float((1.0 / compliance).sum()))
+        return earliest
+
     def pull(self, setup: Setup, expected_ext: float, travel: float) -> tuple[float, float, float, int]:
         """Pull the last balls (one per strand) along the axis, held in rotation as a grip holds
         them, the balls on their static start (``static_start``): (real velocity, simulated velocity,
@@ -368,6 +409,10 @@ class Tensile(TestKind):
         v_real = scn.test.pull_velocity
         if solver.speedup == "auto":
             duration = max(solver.quasi_static_ratio * setup.transit, solver.min_steps * dt)
+            if scn.fibre.crimp is not None:  # and its start's axial ringing
+                spec = setup.specimen
+                axial = (setup.balls_per_strand - 1) * math.sqrt(spec.mass[0] / spec.bond_prop["kn_area"][0])
+                duration = max(duration, CRIMP_TRANSITS * axial)
             speedup = max(1.0, expected_ext / duration / v_real)
         else:
             speedup = float(solver.speedup)
@@ -425,8 +470,8 @@ class Tensile(TestKind):
             watch = Watch("force", above=False, level=1.0 - test.load_drop, relative_to_peak=True)
         schedule = Schedule.of(scn, self.name, setup.strands, end, setup.transit, setup.timestep)
         stages = ()
-        if schedule is None:
-            v_real, v_sim, speedup, expected_steps = self.pull(setup, expected_ext, end)
+        if schedule is None:  # at one speed, paced for the earliest end the test can have
+            v_real, v_sim, speedup, expected_steps = self.pull(setup, self.earliest_travel(setup), end)
         else:  # fast to the switch, where on_pause slows the grip down
             v_real, v_sim = test.pull_velocity, schedule.fast
             speedup = v_sim / v_real

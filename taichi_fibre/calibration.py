@@ -33,6 +33,14 @@ class Row:
     relative_error_percent: float      # on the elongation
     stress_error_percent: float | None = None
     result: Any = field(default=None, repr=False)
+    # (elongation [mm], maximum stress [MPa]) as the run reported them and calibration.json keeps them: the
+    # SI values are made from these, so that a resumed calibration writes bitwise what it read
+    shown: tuple[float, float] | None = field(default=None, repr=False)
+
+    @property
+    def shown_values(self) -> tuple[float, float]:
+        """(simulated elongation [mm], simulated maximum stress [MPa])."""
+        return self.shown or (self.simulated_elongation_m * 1e3, self.simulated_max_stress_Pa * 1e-6)
 
 
 @dataclass
@@ -105,7 +113,7 @@ class Evaluator:
         self._keep(todo, results)
         rows = [self.cache[_key(c)] for c in candidates]
         return [Row(dict(c), r.simulated_elongation_m, r.simulated_max_stress_Pa, r.relative_error_percent,
-                    r.stress_error_percent, r.result) for c, r in zip(candidates, rows)]
+                    r.stress_error_percent, r.result, r.shown) for c, r in zip(candidates, rows)]
 
     def _keep(self, candidates, results) -> None:
         for values, r in zip(candidates, results):
@@ -119,7 +127,8 @@ class Evaluator:
             e_s = r.elongation_mm * 1e-3
             s_s = r.max_stress_MPa * 1e6
             stress_err = relative_error(self.s_m, s_s) if len(values) > 1 else None
-            row = Row(dict(values), e_s, s_s, relative_error(self.e_m, e_s), stress_err, r)
+            row = Row(dict(values), e_s, s_s, relative_error(self.e_m, e_s), stress_err, r,
+                      (r.elongation_mm, r.max_stress_MPa))
             self.cache[_key(values)] = row
             self.evaluated.append(row)
 
@@ -144,6 +153,56 @@ def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elong
     return Calibration([parameter], measured_elongation, measured_max_stress, "grid", rows, [rows], best, 0.0)
 
 
+# The widest bracket an automatic search tries: [v/2, 2v] widened WIDENINGS - 1 times by 2 each way.
+WIDENINGS = 14
+# A candidate whose expected strain at the measured stress exceeds this is outside the model (its
+# bonds, linear springs, stretched past their own length): the search does not widen to it.
+MAX_STRAIN = 1.0
+# A target is refused before the search when it lies beyond what the bracket is expected to reach (each
+# end's plan: its closed-form elongation at the target stress) by more than this factor: 1 % for one
+# straight strand, whose closed form is exact; half as much again where it is an estimate (a crimp's
+# bending, a bundle's or a yarn's strands add compliance).
+REACH_MARGIN_EXACT, REACH_MARGIN = 1.01, 1.5
+
+
+def _reachable(scn: Scenario, parameter: str, lo: float, hi: float, e_m: float, source: str,
+               widenings: int) -> list[tuple[float, float]]:
+    """The brackets the search may try: [lo, hi] widened by 2 each way each time, at most ``widenings``
+    of them, each end held where the next would not be a valid scenario or its expected strain at the
+    target stress would exceed MAX_STRAIN. Refuses (exit 2, before any run) a measured elongation
+    ``e_m`` that the widest is not expected to reach (``REACH_MARGIN``)."""
+    from .runner import derive_plans
+
+    def expected(v: float) -> float | None:
+        try:
+            plan = derive_plans([scn.with_overrides({parameter: v}, source)], source)[0]
+        except FibreError:
+            return None
+        return plan.expected_extension_m if plan.expected_extension_m <= MAX_STRAIN * plan.gauge_length_m else None
+
+    sides = []
+    for end, factor in ((lo, 0.5), (hi, 2.0)):
+        side = [(end, expected(end))]
+        while len(side) < widenings and side[-1][1] is not None:
+            side.append((side[-1][0] * factor, expected(side[-1][0] * factor)))
+        sides.append([row for row in side if row[1] is not None])
+    if not all(sides):
+        raise ScenarioError(source, parameter, f"the bracket's end {(lo, hi)[not sides[0]]:.4g} is no test the model "
+                                               f"can run (refused, or a strain beyond {100 * MAX_STRAIN:g} % at the "
+                                               f"measured stress)")
+    reach = [e for side in sides for _, e in side]
+    fibre = scn.fibre
+    margin = REACH_MARGIN_EXACT if fibre.strands == 1 and fibre.crimp is None and fibre.twist is None else REACH_MARGIN
+    if not min(reach) / margin <= e_m <= max(reach) * margin:
+        raise ScenarioError(source, "measured_elongation",
+                            f"{e_m * 1e3:.4g} mm cannot be reached: {parameter} from {sides[0][-1][0]:.4g} to "
+                            f"{sides[1][-1][0]:.4g} is expected to give {min(reach) * 1e3:.4g} to "
+                            f"{max(reach) * 1e3:.4g} mm at the measured stress (at most a strain of "
+                            f"{100 * MAX_STRAIN:g} %, the model's range)")
+    n = max(len(side) for side in sides)
+    return [(sides[0][min(k, len(sides[0]) - 1)][0], sides[1][min(k, len(sides[1]) - 1)][0]) for k in range(n)]
+
+
 def solve(base: Scenario, parameter: str, measured_elongation: float, measured_max_stress: float,
           tolerance_percent: float = 0.1, bracket: tuple[float, float] | None = None, per_round: int = 4,
           max_rounds: int = 30, progress=None, source: str = "<calibrate>", cache=None,
@@ -153,7 +212,9 @@ def solve(base: Scenario, parameter: str, measured_elongation: float, measured_m
     Each round evaluates ``per_round`` candidates spread over the current
     bracket as one batch and keeps the sub-interval where the elongation
     crosses the measured one. Without a bracket one is found by widening
-    [v/2, 2v] around the scenario's value, up to a factor 1e4 each way.
+    [v/2, 2v] around the scenario's value, up to a factor 2^WIDENINGS each way
+    and no further than candidates the model can run (``_reachable``, which
+    refuses a target none of them is expected to reach before any run).
     """
     scn = _stress_target(base, measured_max_stress)
     e_m = measured_elongation
@@ -175,20 +236,18 @@ def solve(base: Scenario, parameter: str, measured_elongation: float, measured_m
         lo, hi = map(float, bracket)
         if not (0 < lo < hi):
             raise ScenarioError(source, "bracket", f"needs 0 < low < high, got [{lo:g}, {hi:g}]")
-    widen = 0
-    while True:
+    brackets = _reachable(scn, parameter, lo, hi, e_m, source, 1 if bracket is not None else WIDENINGS)
+    for k, (lo, hi) in enumerate(brackets):
         ends = run([lo, hi])
         r_lo, r_hi = (row.simulated_elongation_m - e_m for row in ends)
         if r_lo * r_hi <= 0:
             break
-        if bracket is not None or widen >= 13:
+        if k + 1 == len(brackets):
             raise FibreError(
                 f"{source}: cannot bracket {parameter}: simulated elongation is "
                 f"{ends[0].simulated_elongation_m * 1e3:.4g} mm at {lo:.4g} and "
                 f"{ends[1].simulated_elongation_m * 1e3:.4g} mm at {hi:.4g}, "
                 f"measured {e_m * 1e3:.4g} mm")
-        lo, hi = lo / 2.0, hi * 2.0
-        widen += 1
     best = min(rows, key=_score)
     while best.relative_error_percent > tolerance_percent and len(rounds) < max_rounds:
         xs = np.linspace(lo, hi, per_round + 2)[1:-1]
@@ -222,6 +281,9 @@ def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: f
     rounds: list[list[Row]] = []
     m0 = float(get_path(base, p_mod))
     brackets = {p_mod: [m0 / 4.0, m0 * 4.0], p_str: [s_m / 2.0, s_m * 2.0]}
+    # the moduli its widening (by 1.5, up to 8 times) can reach, within 2^6 of the first bracket's ends:
+    # a measured elongation none of them is expected to give at the measured stress is refused at once
+    _reachable(_stress_target(base, s_m), p_mod, m0 / 4.0, m0 * 4.0, e_m, source, 6)
 
     def values_for(p):
         lo, hi = brackets[p]
@@ -311,8 +373,8 @@ FILE = "calibration.json"  # also read back for --resume
 
 def row_doc(r: Row) -> dict[str, Any]:
     """A candidate as calibration.json keeps it."""
-    return {"values": r.values, "simulated_elongation_mm": r.simulated_elongation_m * 1e3,
-            "simulated_max_stress_MPa": r.simulated_max_stress_Pa * 1e-6,
+    elongation_mm, stress_MPa = r.shown_values
+    return {"values": r.values, "simulated_elongation_mm": elongation_mm, "simulated_max_stress_MPa": stress_MPa,
             "relative_error_percent": r.relative_error_percent,
             **({"stress_error_percent": r.stress_error_percent} if r.stress_error_percent is not None else {})}
 
@@ -354,8 +416,7 @@ def write_calibration(out: Path, cal: Calibration, scn: Scenario) -> None:
     for k, rnd in enumerate(cal.rounds):
         for row in rnd:
             rows.append([*(row.values[p] for p in cal.parameters), k, cal.measured_elongation_m * 1e3,
-                         row.simulated_elongation_m * 1e3, row.simulated_max_stress_Pa * 1e-6,
-                         row.relative_error_percent])
+                         *row.shown_values, row.relative_error_percent])
     atomic_write(out / "calibration.csv", csv_text(cols, rows))
     write_resolved(out, scn)
     plots.save(plots.calibration_figure(cal, scn.name), out / "calibration.png")
@@ -388,6 +449,7 @@ def read_saved(path: Path) -> dict[tuple, Row]:
     cache = {}
     for r in read(path, evaluated=(list[SavedRow], ...))["evaluated"]:
         values = {k: float(v) for k, v in r["values"].items()}
-        cache[_key(values)] = Row(values, r["simulated_elongation_mm"] * 1e-3, r["simulated_max_stress_MPa"] * 1e6,
-                                  r["relative_error_percent"], r.get("stress_error_percent"), None)
+        shown = (r["simulated_elongation_mm"], r["simulated_max_stress_MPa"])
+        cache[_key(values)] = Row(values, shown[0] * 1e-3, shown[1] * 1e6, r["relative_error_percent"],
+                                  r.get("stress_error_percent"), None, shown)
     return cache

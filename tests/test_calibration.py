@@ -54,9 +54,14 @@ def test_two_targets_with_breakage():
 
 
 def test_unbracketable_target_is_a_clear_error():
+    """A bracket whose ends are expected (each end's closed form) to miss the target is refused before
+    any candidate runs; one that is expected to hold it but does not, after its ends ran."""
     base = load_scenario(SCENARIOS / "calibrate_unretted.yaml")
-    with pytest.raises(FibreError, match="cannot bracket"):
+    with pytest.raises(ScenarioError, match="measured_elongation: 0.88 mm cannot be reached: bond.modulus from "
+                                            "2e[+]10 to 3e[+]10 is expected to give 0.2962 to 0.4443 mm"):
         C.solve(base, "bond.modulus", 0.88e-3, 358e6, bracket=(2e10, 3e10))
+    with pytest.raises(FibreError, match="cannot bracket"):  # within the estimate's 1 %, outside the runs'
+        C.solve(base, "bond.modulus", 0.2962e-3 / 1.005, 358e6, bracket=(2e10, 3e10))
 
 
 def test_grid_rejects_non_positive_values():

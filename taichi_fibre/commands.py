@@ -77,7 +77,8 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
     that is not ``converged`` is unfinished, exit 4).
     """
     from . import folders, output
-    from .runner import prepare_all, run_batch
+    from .loading import SECTION_ABOVE_BALLS, check_size
+    from .runner import derive_plans, prepare_all, run_batch
     from .scenario import resolved
 
     scn, source, inputs = _scenario(scenario, overrides)
@@ -89,9 +90,11 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         raise FibreError("--dump and --checkpoint-every: choose one (a resumed run cannot continue a dump)")
     if check_convergence and checkpoint_every:
         raise FibreError("--check-convergence and --checkpoint-every: choose one (a checkpoint holds one test)")
+    if check_size(scn, source) > SECTION_ABOVE_BALLS:  # refused from its derived plan before it is laid out
+        _check_plans(derive_plans([scn], source), max_time, source, threads)
     plan = prepare_all([scn], [source])[0].plan  # validates time step and the like before any work
     frames = _frame_steps(plan, vtk, vtk_every, dump, dump_every)
-    _check_time([plan], max_time, source, threads)
+    _check_plans([plan], max_time, source, threads)
     path = _out(out, RESULTS / scn.name, vtk, dump, measured, checkpoint_every, resume, force)
     if path is None:
         _init(arch, threads)
@@ -162,15 +165,16 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
 def show(scenario, *, overrides: Sequence[str] = ()) -> Outcome:
     """The resolved scenario and its plan, derived without running (``fibre show``): an Outcome whose
     ``result`` is the Plan; a plan that cannot reach its stop rule is its ``problem``."""
-    from .loading import refuse_unfinishable
+    from .loading import check_size, refuse_unfinishable
     from .runner import plan_of
     from .scenario import resolved
 
     scn, source, _ = _scenario(scenario, overrides)
     plan = plan_of(scn, source, refuse=False)
     problem = None
-    try:
-        refuse_unfinishable(plan, scn, source)  # said, as 'fibre run' would, when the test cannot finish
+    try:  # said, as 'fibre run' would, when the test cannot finish or its fibre cannot fit in memory
+        refuse_unfinishable(plan, scn, source)
+        check_size(scn, source)
     except FibreError as exc:
         problem = exc
     return Outcome(plan, {"scenario": resolved(scn), "derived": plan.as_dict()}, problem=problem, scenario=scn)
@@ -262,7 +266,7 @@ def _population_fit(scn, src, inputs, count, max_evaluations, reference, measure
     def fit():
         with _progress(display, None, f"{scn.name} population fit") as update:
             return fit_population(scn, targets, count=count, seed=scn.seed, max_evaluations=max_evaluations,
-                                  progress=update, curve_targets=curve_targets)
+                                  progress=update, curve_targets=curve_targets, source=src)
 
     def missed(result):  # exit 4: the fit ran, but its population is not Table 1's
         from .errors import Unfinished
@@ -310,7 +314,7 @@ def sweep(scenario, *, overrides: Sequence[str] = (), vary: Sequence | None = No
     zip_ = zip_ or block_zip
     points = expand(scn, pairs, zip_, src)  # validates every point before any work
     check_outputs(chosen, src)
-    _check_time(derive_plans([pt.scenario for pt in points], src), max_time, src, threads)
+    _check_plans(derive_plans([pt.scenario for pt in points], src), max_time, src, threads)
     def compute(done):
         with _progress(display, len(points) - len(done or {}), f"{scn.name} sweep") as update:
             return run_sweep(scn, pairs, zip_, chosen, progress=update, source=src, done=done, scheduler=scheduler)
@@ -350,13 +354,12 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     if reference not in (None, "unretted", "retted"):
         raise FibreError(f"--reference: must be unretted or retted, got {reference!r}")
     seed = scn.seed if seed is None else seed
-    if max_time is not None:
-        first = draw(scn, 1, seed)[0]  # the work of one drawn fibre, for the wall-time estimate
-        _check_time(derive_plans(first, src), max_time, src, threads, copies=count)
+    first = draw(scn, 1, seed, src)[0]  # the work of one drawn fibre, for the estimates of time and memory
+    _check_plans(derive_plans(first, src), max_time, src, threads, copies=count, at_once=min(count, batch_size))
     def compute(done):
         with _progress(display, count - len(done or {}), f"{scn.name} population") as update:
             return run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,
-                                  done=done, scheduler=scheduler)
+                                  done=done, scheduler=scheduler, source=src)
 
     path = _out(out, RESULTS / f"{scn.name}-population", resume, force)
     if path is None:
@@ -612,7 +615,7 @@ def _init(arch: str | None, threads: int | None) -> None:
     from .engine import runtime
 
     if arch is not None or threads is not None:
-        runtime.init(arch=arch or "cpu", threads=threads)
+        runtime.init(arch="cpu" if arch is None else arch, threads=threads)
     elif runtime.current() is None:
         runtime.init()
 
@@ -708,10 +711,14 @@ def run_named(files: Sequence[str]) -> list[str]:
     return [f for f in named if f in files]
 
 
-def _check_time(plans, max_time, source: str, threads: int | None, copies: int = 1) -> None:
-    """Refuse, before any work, what would run longer than ``max_time`` (None: no limit)."""
+def _check_plans(plans, max_time, source: str, threads: int | None, copies: int = 1, at_once: int = 1) -> None:
+    """Refuse, before anything is built, what would run longer than ``max_time`` (None: no limit) or
+    not fit in memory, ``at_once`` copies of ``plans`` in one batch."""
+    from .loading import check_memory
     from .runner import check_wall_time
 
+    check_memory(at_once * sum(p.n_balls for p in plans), source, "fibre.length",
+                 f" ({len(plans) * at_once} fibres in one batch)" if len(plans) * at_once > 1 else "")
     if max_time is not None:
         check_wall_time(plans, _quantity("--max-time", max_time, "time", "24 h"), source, threads, copies=copies)
 
@@ -745,6 +752,22 @@ def _plain(value):
     return value.model_dump(mode="json") if hasattr(value, "model_dump") else value
 
 
+def _too_fast(row: dict) -> str:
+    """Which of a result's quasi-static indicators failed, each with its value and limit."""
+    from .kinds.tensile import IMBALANCE_LIMIT, KINETIC_LIMIT
+
+    imbalance, kinetic = row.get("quasi_static_max_imbalance"), row.get("kinetic_energy_fraction_at_peak")
+    failed = []
+    if imbalance is not None and imbalance > IMBALANCE_LIMIT:
+        failed.append(f"largest imbalance {imbalance:.3g} over its limit {IMBALANCE_LIMIT:g}")
+    if kinetic is not None and kinetic > KINETIC_LIMIT:
+        failed.append(f"kinetic energy fraction at peak {kinetic:.3g} over its limit {KINETIC_LIMIT:g}")
+    if imbalance is None or kinetic is None:
+        failed.append("no loading to measure its balance on")
+    return "; ".join(failed) or "its elongation resolved coarser than 1/solver.min_steps (a forced speed-up " \
+                                "below solver.min_steps steps, or a break before a scheduled pull's slow stage)"
+
+
 def _unfinished(results, what: str) -> Exception | None:
     """Exit 4 (3 when one diverged) when a test did not reach its stop rule: its numbers are no result."""
     from .results import UNFINISHED
@@ -753,11 +776,7 @@ def _unfinished(results, what: str) -> Exception | None:
     fast = [r for r in rows if r.get("quasi_static") is False]
     if fast:
         r = fast[0]
-        why = ("ran with a forced speed-up below solver.min_steps" if r.get("quasi_static_max_imbalance") is None
-               and r.get("kinetic_energy_fraction_at_peak") is None else
-               f"ran too fast for its indicators (forced speed-up, or largest imbalance "
-               f"{r.get('quasi_static_max_imbalance')}, kinetic energy fraction at peak "
-               f"{r.get('kinetic_energy_fraction_at_peak')} over their limits: README, Quasi-static scheme)")
+        why = f"ran too fast: {_too_fast(r)} (README, Quasi-static scheme)"
         return Unfinished(f"{len(fast)} of {len(results)} {what} {why}: not quasi-static, so the numbers are "
                           f"outside the model's validity")
     loose = [r for r in rows if r.get("converged") is False]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -66,26 +67,61 @@ class Plan:
         return asdict(self)
 
 
-# Memory per ball while a run is set up: the specimen's arrays (about 360 B) and the
-# batch's engine arrays (about 430 B with the broad phase's grid and a contact list of one
-# pair per ball; measured on a 250 mm fibre), curve records aside. A list that grows (a
-# yarn, a packing) takes 116 B more per pair.
-BYTES_PER_BALL = 800
+# Memory per ball at the peak of a run's set-up: the specimen's arrays, the batch's engine arrays (the
+# broad phase's grid and a contact list of one pair per ball) and the set-up's temporaries above them
+# (the process's peak resident memory grew by 1.46 kB per ball from 294 k to 1.18 M balls of a straight
+# strand, to 1.87 GB), curve records aside. A list that grows (a yarn, a packing) takes 116 B more per pair.
+BYTES_PER_BALL = 1500
 
 
 def memory_limit_bytes() -> int:
-    """Half the machine's physical memory: what one run may plan to use."""
+    """What one run may plan to use: half the machine's physical memory, and no more than the process's
+    address-space limit (``ulimit -v``) or its control group's memory limit leave free."""
     import os
+    import resource
 
     try:
-        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+        limit = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
     except (ValueError, OSError, AttributeError):
-        return 8 * 2**30
+        limit = 8 * 2**30
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft != resource.RLIM_INFINITY:
+        limit = min(limit, soft - _status_kib("VmSize") * 1024)
+    try:
+        cgroup = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if cgroup.isdigit():
+            limit = min(limit, int(cgroup) - _status_kib("VmRSS") * 1024)
+    except OSError:
+        pass
+    return max(limit, 0)
 
 
-def check_size(scn: Scenario, source: str) -> int:
-    """Refuse, before allocating anything, a specimen that cannot fit in memory; its balls (all of
-    them: a kind may add some to the scenario's fibre, as the crossing's second fibre)."""
+def _status_kib(key: str) -> int:
+    """This process's ``key`` line of /proc/self/status [kiB] (0 where there is none)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def check_memory(balls: int, source: str, field: str, what: str = "") -> None:
+    """Refuse, before allocating anything, ``balls`` balls (of one batch) that cannot fit in memory."""
+    need = balls * BYTES_PER_BALL
+    limit = memory_limit_bytes()
+    if balls > 2**31 - 1 or need > limit:
+        raise ScenarioError(source, field,
+                            f"{balls:.3g} balls{what} would need about {need / 2**30:.3g} GiB, more than the "
+                            f"{limit / 2**30:.3g} GiB this run may use (half of this machine's memory, within "
+                            f"the process's limits)")
+
+
+def check_size(scn: Scenario, source: str, memory: bool = True) -> int:
+    """Refuse, before allocating anything, a specimen that cannot fit in memory (unless not ``memory``:
+    only a section of it is laid out); its balls (all of them: a kind may add some to the scenario's
+    fibre, as the crossing's second fibre)."""
     n = ball_count(scn.fibre.length, scn.fibre.diameter) * scn.fibre.strands
     field = "fibre.length"
     if scn.fibre.diameter_profile is not None:  # its balls, estimated from the profile before laying them
@@ -95,12 +131,8 @@ def check_size(scn: Scenario, source: str) -> int:
 
         n = ball_total(scn)
     n = kinds.get(scn.test.kind).specimen_balls(n)
-    need = n * BYTES_PER_BALL
-    limit = memory_limit_bytes()
-    if n > 2**31 - 1 or need > limit:
-        raise ScenarioError(source, field,
-                            f"{n:.3g} balls would need about {need / 2**30:.3g} GiB, more than the "
-                            f"{limit / 2**30:.3g} GiB allowed (half of this machine's memory)")
+    if memory:
+        check_memory(n, source, field)
     return n
 
 
@@ -260,9 +292,9 @@ def lay_out(scn: Scenario, source: str, build: bool, count_contacts: bool | None
     drawn = scn.distributions()
     if drawn:
         raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
-    n_total = check_size(scn, source)
     profiled = scn.fibre.diameter_profile is not None
     build = build or profiled
+    n_total = check_size(scn, source, memory=build)
     if build and n_total > SECTION_ABOVE_BALLS and not profiled:
         prepare(scn, source, build=False)  # refuses before the full arrays exist
     spec = build_chain(scn if build else section(scn))

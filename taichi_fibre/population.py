@@ -69,8 +69,9 @@ class Population:
         return "\n".join(lines)
 
 
-def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dict[str, float]]]:
-    """``count`` concrete scenarios, reproducibly from ``seed``.
+def draw(scn: Scenario, count: int, seed: int,
+         source: str = "<scenario>") -> tuple[list[Scenario], list[dict[str, float]]]:
+    """``count`` concrete scenarios, reproducibly from ``seed`` (a draw refused is refused as ``source``).
 
     With a ``population:`` mix, each fibre then draws one uniform number u and is a bundle of
     ``bundle_strands`` k strands when u < ``bundle_fraction`` (the same u whatever the fraction:
@@ -82,7 +83,7 @@ def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dic
     out, drawn = [], []
     for i in range(count):
         fibre_seed = int(rng.integers(0, 2**31 - 1))
-        concrete = scn.draw(rng, {"seed": fibre_seed, "name": f"{scn.name}-{i:06d}"})
+        concrete = scn.draw(rng, {"seed": fibre_seed, "name": f"{scn.name}-{i:06d}"}, source)
         values = {p: float(get_path(concrete, p)) for p in ("fibre.diameter", "bond.modulus", "bond.tensile_strength")}
         if mix is not None:
             k = mix.bundle_strands if rng.random() < mix.bundle_fraction else 1
@@ -90,7 +91,7 @@ def draw(scn: Scenario, count: int, seed: int) -> tuple[list[Scenario], list[dic
             one = {"population": None}  # a member is a plain fibre
             if k > 1:
                 one.update({"fibre.strands": k, "fibre.diameter": measured / math.sqrt(k)})
-            concrete = concrete.with_overrides(one)
+            concrete = concrete.with_overrides(one, source)
             values.update({"fibre.diameter": concrete.fibre.diameter, "strands": k, "measured_diameter": measured})
         out.append(concrete)
         drawn.append({"fibre": i, "seed": fibre_seed, **values})
@@ -166,9 +167,9 @@ def reference_for(name: str) -> str | None:
 def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048, keep_curves: int = 20,
                    progress: Callable | None = None, reference: str | None = None,
                    done: dict[int, dict[str, Any]] | None = None, fit_weibull: bool = True,
-                   scheduler: str | None = None) -> Population:
+                   scheduler: str | None = None, source: str = "<scenario>") -> Population:
     """Draw, run in batches of ``batch_size`` (skipping the fibres in ``done``), classify every
-    curve, summarise, fit Weibull.
+    curve, summarise, fit Weibull (``source``: the scenario's file, named by any refusal).
 
     Ctrl-C raises ``errors.Interrupted`` with the finished fibres as ``partial`` (a Population
     whose unfinished fibres are None, without statistics)."""
@@ -178,7 +179,7 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
     from .executor import execute
 
     t0 = time.perf_counter()
-    scenarios, drawn = draw(scn, count, seed)
+    scenarios, drawn = draw(scn, count, seed, source)
     rows: dict[int, dict[str, Any]] = dict(done or {})
     curves = []
 
@@ -193,7 +194,7 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
 
     todo = [i for i in range(count) if i not in rows]
     try:  # a diverged fibre is kept, marked
-        fresh = execute([scenarios[i] for i in todo], [scn.name] * len(todo), progress=progress, scheduler=scheduler,
+        fresh = execute([scenarios[i] for i in todo], [source] * len(todo), progress=progress, scheduler=scheduler,
                         batch_size=batch_size, keep=row)
     except Interrupted as exc:
         rows.update({i: r for i, r in zip(todo, exc.results) if r is not None})
@@ -348,7 +349,8 @@ def _fitted(base: Scenario, values: dict[str, float], bundle_fraction: float | N
 
 def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: int = 200, seed: int = 1,
                    max_evaluations: int = 80, progress: Callable | None = None,
-                   curve_targets: dict[str, float] | None = None, bundle_sample: int = BUNDLE_SAMPLE) -> PopulationFit:
+                   curve_targets: dict[str, float] | None = None, bundle_sample: int = BUNDLE_SAMPLE,
+                   source: str = "<scenario>") -> PopulationFit:
     """Fit a population to the means and SDs of ``targets`` (maximum load, maximum stress,
     elongation, modulus) and, with a ``population:`` mix, to the gradual share of ``curve_targets``,
     the diameter distribution held as given (the measured one).
@@ -382,7 +384,8 @@ def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: 
     def pop_for(x):
         key = tuple(np.round(x, 12))
         if key not in seen:
-            seen[key] = run_population(_fitted(inner, values_for(x)), count, seed, progress=progress, fit_weibull=False)
+            seen[key] = run_population(_fitted(inner, values_for(x)), count, seed, progress=progress, fit_weibull=False,
+                                       source=source)
         return seen[key]
 
     def objective(x):
@@ -396,15 +399,18 @@ def fit_population(base: Scenario, targets: dict[str, dict[str, float]], count: 
     curve_targets = dict(curve_targets or {})
     if mix is not None and "gradual" in curve_targets:
         all_bundles = _fitted(base, values, 1.0)
-        sample = run_population(all_bundles, min(bundle_sample, count), seed, progress=progress, fit_weibull=False)
+        sample = run_population(all_bundles, min(bundle_sample, count), seed, progress=progress, fit_weibull=False,
+                                source=source)
         g_b, g_s = sample.curve_fractions["gradual"], final.curve_fractions["gradual"]
         p = float(np.clip((curve_targets["gradual"] - g_s) / (g_b - g_s), 0.0, 1.0)) if g_b != g_s else mix.bundle_fraction
         bundles = {"sample": sample.count, "strands": mix.bundle_strands, "gradual_share_of_bundles": g_b,
                    "gradual_share_of_strands": g_s, "bundle_fraction": p}
         values["population.bundle_fraction"] = p
-        final = run_population(_fitted(base, values, p), count, seed, progress=progress, fit_weibull=False)
+        final = run_population(_fitted(base, values, p), count, seed, progress=progress, fit_weibull=False,
+                               source=source)
     elif mix is not None:
-        final = run_population(_fitted(base, values), count, seed, progress=progress, fit_weibull=False)
+        final = run_population(_fitted(base, values), count, seed, progress=progress, fit_weibull=False,
+                               source=source)
     st = final.stats
     errors = {k: {q: (st[k][q] - targets[k][q]) / targets[k][q] * 100.0 for q in ("mean", "sd")} for k in FIT_STATS}
     sim = {k: {"mean": st[k]["mean"], "sd": st[k]["sd"]} for k in FIT_STATS}

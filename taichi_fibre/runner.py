@@ -37,7 +37,8 @@ def prepare_all(scenarios: Sequence[Scenario], sources: Sequence[str] | None = N
 
 def plan_of(scn: Scenario, source: str, refuse: bool = True) -> Plan:
     """One scenario's plan: exact (its fibre laid out) up to ``SECTION_ABOVE_BALLS`` balls, derived beyond."""
-    build = not scn.distributions() and check_size(scn, source) <= SECTION_ABOVE_BALLS  # prepare refuses a distribution
+    # prepare refuses a distribution, and a fibre laid out whole that does not fit in memory
+    build = not scn.distributions() and check_size(scn, source, memory=False) <= SECTION_ABOVE_BALLS
     return prepare(scn, source, build=build, refuse=refuse)[2]
 
 

@@ -457,14 +457,15 @@ class Scenario(_Strict):
                 out[path] = v
         return out
 
-    def draw(self, rng, also: dict[str, Any] | None = None) -> "Scenario":
+    def draw(self, rng, also: dict[str, Any] | None = None, source: str = "<scenario>") -> "Scenario":
         """One concrete fibre: every distribution replaced by a draw, and the dotted-path values ``also``
-        set in the same validation (a population's seed and name of each fibre)."""
+        set in the same validation (a population's seed and name of each fibre). A draw the schema
+        refuses is refused as ``source`` (the scenario's file), with the drawn values."""
         values = {p: d.draw(rng) for p, d in self.distributions().items()}
         if not values:
-            return self.with_overrides(also) if also else self
+            return self.with_overrides(also, source) if also else self
         drawn = ", ".join(f"{p} = {display(v, DRAWN[p]):.6g} {units.SHOWN[DRAWN[p]][0]}" for p, v in values.items())
-        return self.with_overrides({**values, **(also or {})}, f"scenario {self.name!r}, a fibre drawn with {drawn}")
+        return self.with_overrides({**values, **(also or {})}, f"{source} (a fibre drawn with {drawn})")
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<override>") -> "Scenario":
         """A copy with dotted-path values replaced (and validated)."""

@@ -171,7 +171,7 @@ def test_fitted_population_is_the_readme_table(tmp_path):
 
 
 def test_a_drawn_fibre_that_is_refused_names_its_scenario_and_draw():
-    """A twist that a drawn diameter cannot take is refused naming the scenario and the drawn value."""
+    """A twist that a drawn diameter cannot take is refused naming the scenario's file and the drawn value."""
     from taichi_fibre.errors import FibreError
     from taichi_fibre.population import draw
     from taichi_fibre import scenario_from_dict
@@ -184,6 +184,6 @@ def test_a_drawn_fibre_that_is_refused_names_its_scenario_and_draw():
         "bond": {"modulus": "1.05e10 Pa", "stiffness_ratio": 1.0, "tensile_strength": "700 MPa",
                  "shear_strength": "700 MPa", "radius_multiplier": 1.0},
         "interface": "none", "test": {"kind": "tensile", "pull_velocity": "2 mm/min", "stop": "first_break"}})
-    with pytest.raises(FibreError, match=r"scenario 'pop_tw', a fibre drawn with fibre.diameter = [0-9.]+ mm: "
+    with pytest.raises(FibreError, match=r"pop_tw.yaml \(a fibre drawn with fibre.diameter = [0-9.]+ mm\): "
                                          r"fibre.twist: .* too much twist"):
-        draw(scn, 6, 3)
+        draw(scn, 6, 3, "pop_tw.yaml")

@@ -1,5 +1,6 @@
 """Numerical faults, interruption and resume, and a fuzzed loader."""
 import json
+import math
 
 import pytest
 import yaml
@@ -97,7 +98,9 @@ def test_interrupted_calibration_resumes_from_saved_candidates(ctrl_c_after, tmp
     resumed = json.loads(r.stdout)
     r2 = runner.invoke(app, ["calibrate", str(SCENARIOS / "calibrate_unretted.yaml"), "--solve", "--json",
                              "--out", str(tmp_path / "fresh")])
-    assert resumed["calibrated"] == json.loads(r2.stdout)["calibrated"]
+    fresh = json.loads(r2.stdout)
+    assert resumed["calibrated"] == fresh["calibrated"]
+    assert resumed["rounds"] == fresh["rounds"]  # bitwise: every candidate's numbers, read back or run again
 
 
 def test_ctrl_c_during_run_exits_130_and_writes_nothing(ctrl_c_after, tmp_path):
@@ -184,3 +187,134 @@ def test_interrupted_population_keeps_finished_fibres_and_resumes(tmp_path, monk
     fresh = runner.invoke(app, args[:-1] + [str(tmp_path / "fresh"), "--json"])
     keep = ("stats", "curve_types", "weibull_strength")
     assert {k: json.loads(r.stdout)[k] for k in keep} == {k: json.loads(fresh.stdout)[k] for k in keep}
+
+
+# ---- finished work is kept whatever the launch size --------------------------------------------
+def test_an_interrupted_sweep_keeps_the_fibre_that_paused_while_a_long_one_ran(monkeypatch, tmp_path):
+    """A 3 mm fibre pauses at its grip's switch (step 140) and a 400 mm one runs 6 475 steps: the
+    launches are sized to a fraction of a second, so the short one is resumed and finished long
+    before a Ctrl-C 3 000 steps in (one 20 000-step launch held it paused to the end)."""
+    real, seen = state.Batch.advance, {"steps": 0}
+
+    def advance(self, n_steps):
+        if seen["steps"] >= 3000:
+            raise KeyboardInterrupt
+        seen["steps"] += n_steps
+        real(self, n_steps)
+
+    monkeypatch.setattr(state.Batch, "advance", advance)
+    out = tmp_path / "s"
+    r = runner.invoke(app, ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=3mm,400mm",
+                            "--out", str(out)])
+    assert r.exit_code == 130, r.output
+    doc = json.loads((out / "sweep.json").read_text())
+    assert len(doc["points"]) == 1 and len(doc["missing"]) == 1
+    seen["steps"] = -math.inf  # no more interrupts
+    fresh = run_batch([load_scenario(SCENARIOS / "unretted.yaml", ["fibre.length=3mm"])])[0]
+    assert doc["points"][0]["elongation_mm"] == fresh.elongation_mm
+
+
+def test_the_launches_do_not_change_the_numbers(monkeypatch):
+    """Launches of any size (here: of one step) give bitwise the numbers of one launch per chunk."""
+    scns = [scenario(fibre={"length": "3 mm"}), scenario(fibre={"length": "10 mm"}, solver={"grip_schedule": False})]
+    whole = run_batch(scns)
+    monkeypatch.setattr(state, "LAUNCH_S", 1e-12)
+    monkeypatch.setattr(state, "FIRST_LAUNCH_BALL_STEPS_S", 1.0)
+    real, sizes = state.Batch.advance, []
+    monkeypatch.setattr(state.Batch, "advance", lambda self, n: (sizes.append(n), real(self, n))[1])
+    tiny = run_batch(scns)
+    assert max(sizes) == 1  # a launch sized for 1e-12 s: one step
+    for a, b in zip(whole, tiny):
+        assert (a.elongation_mm, a.max_force_N, a.steps) == (b.elongation_mm, b.max_force_N, b.steps)
+
+
+# ---- refusals before anything is built ---------------------------------------------------------
+@pytest.fixture
+def nothing_big_is_laid_out(monkeypatch):
+    """A fibre of more than SECTION_ABOVE_BALLS balls must not be laid out whole."""
+    import taichi_fibre.loading as loading
+
+    real = loading.lay_out
+
+    def lay_out(scn, source, build, count_contacts):
+        if build and loading.check_size(scn, source) > loading.SECTION_ABOVE_BALLS:
+            raise AssertionError(f"{scn.fibre.length} m laid out before its refusal")
+        return real(scn, source, build, count_contacts)
+
+    monkeypatch.setattr(loading, "lay_out", lay_out)
+    return loading
+
+
+POPULATION = str(SCENARIOS / "population_unretted.yaml")
+
+
+@pytest.mark.parametrize("args, words", [
+    (["run", str(SCENARIOS / "unretted.yaml"), "--set", "fibre.length=2 km", "--set", "solver.max_steps=2000000000"],
+     ["--max-time"]),
+    (["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=3 mm,2 km", "--set",
+      "solver.max_steps=2000000000"], ["--max-time"]),
+    (["population", POPULATION, "--count", "20", "--set", "fibre.length=2 km", "--set", "solver.max_steps=2000000000"],
+     ["GiB"]),
+    (["run", str(SCENARIOS / "unretted.yaml"), "--set", "fibre.length=2 km", "--set", "solver.max_steps=1000000",
+      "--max-time", "1e9 s"], ["solver.max_steps"]),
+])
+def test_a_test_that_cannot_finish_is_refused_before_it_is_built(nothing_big_is_laid_out, tmp_path, args, words):
+    r = runner.invoke(app, [*args, "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert all(w in r.stderr for w in words) and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", [
+    ["run", str(SCENARIOS / "unretted.yaml"), "--set", "fibre.length=400 m"],
+    ["sweep", str(SCENARIOS / "unretted.yaml"), "--vary", "fibre.length=200 m,300 m"],
+    ["population", POPULATION, "--count", "2000", "--set", "fibre.length=400 mm"],
+])
+def test_what_does_not_fit_in_memory_is_refused_with_its_estimate(nothing_big_is_laid_out, monkeypatch, tmp_path,
+                                                                  command):
+    """The estimate counts every fibre of one batch (a sweep's points, a population's batch)."""
+    monkeypatch.setattr(nothing_big_is_laid_out, "memory_limit_bytes", lambda: 2**30)
+    r = runner.invoke(app, [*command, "--set", "solver.max_steps=2000000000", "--max-time", "1e9 s",
+                            "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "GiB" in r.stderr and "fibre.length" in r.stderr, r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_drawn_fibre_refused_names_the_file(tmp_path):
+    r = runner.invoke(app, ["population", POPULATION, "--count", "5", "--set", "fibre.length=1 mm", "--set",
+                            "fibre.diameter={distribution: normal, mean: 0.9 mm, sd: 0.3 mm}", "--out",
+                            str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.startswith(f"error: {POPULATION} (a fibre drawn with fibre.diameter = "), r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+# ---- calibration targets ----------------------------------------------------------------------
+@pytest.mark.parametrize("elongation", ["1e6 mm", "500 mm", "2 mm", "1e-6 mm"])
+@pytest.mark.parametrize("mode", [["--solve"], ["--two-targets"]])
+def test_a_calibration_target_the_bracket_cannot_reach_is_refused_before_any_run(monkeypatch, tmp_path, elongation,
+                                                                                mode):
+    """A 3 mm fibre reaches at most a strain of 100 % (1.5 mm at half the modulus of the last widening that
+    stays within it; 3 mm would need bonds stretched past their length): beyond, and below what 2^14 times
+    the modulus gives, the target is refused (exit 2) before any candidate runs."""
+    import taichi_fibre.calibration as calibration
+
+    monkeypatch.setattr(calibration.Evaluator, "__call__", lambda self, c: pytest.fail("a candidate ran"))
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({**UNRETTED, "fibre": {**UNRETTED["fibre"], "length": "3 mm"}}))
+    r = runner.invoke(app, ["calibrate", str(path), *mode, "--measured-stress", "358 MPa", "--measured-elongation",
+                            elongation, "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert "measured_elongation" in r.stderr and "cannot be reached" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_reachable_calibration_target_is_found_at_the_edge_of_the_bracket():
+    """A target 10^4 times stiffer than the scenario's value: found by widening the bracket."""
+    from taichi_fibre.calibration import solve
+
+    scn = scenario(fibre={"length": "3 mm"})
+    e0 = 3e-3 * 358e6 / 1.02e10
+    cal = solve(scn, "bond.modulus", e0 / 1e4, 358e6, tolerance_percent=0.5)
+    assert cal.best.relative_error_percent <= 0.5
+    assert cal.calibrated["bond.modulus"] > 1.02e10 * 2**12

@@ -67,6 +67,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         raise BackendError(f"precision {precision!r} is not supported; the engine is f64 only")
     if backend not in BACKENDS:
         raise BackendError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if arch not in ARCHS:
+        raise BackendError(f"unknown arch {arch!r}; choose one of {', '.join(ARCHS)}", option="--arch")
     if backend == "aot" and not _aot_runs(arch, threads):
         raise BackendError("the AOT backend runs on the CPU with all cores only (no arch other than cpu, no thread cap)")
     if _uses_aot(arch, threads, backend):
@@ -81,8 +83,6 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
             if backend == "aot":
                 raise BackendError(str(exc)) from None
             print(f"taichi-fibre: {exc}; using Taichi's Python front end", file=sys.stderr)
-    if arch not in ARCHS:
-        raise BackendError(f"unknown arch {arch!r}; choose one of {', '.join(ARCHS)}", option="--arch")
     import taichi as ti
 
     # "gpu" is the first of these that works. Not Taichi's own list: it goes on to OpenGL,

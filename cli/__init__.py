@@ -26,8 +26,8 @@ def main() -> None:
     _warnings_in_one_line()
     try:
         code = _run(sys.argv[1:])
-        _wait_for_preload()  # here, where Ctrl-C is still caught, not at interpreter exit
-        signals.closing()  # a signal while the interpreter exits is noted, not raised
+        signals.closing()  # the command is done: a signal from now on leaves its exit code
+        _wait_for_preload()  # here, not at interpreter exit
     except KeyboardInterrupt as exc:
         import signal
 

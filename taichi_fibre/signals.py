@@ -50,16 +50,13 @@ def install() -> None:
     signal.signal(signal.SIGTERM, _handler)
 
 
-def _note(signum, frame) -> None:
-    _STATE["signal"] = signum
-
-
 def closing() -> None:
-    """From now on a signal is noted, never raised: the command has finished, its results are in
-    place and its exit code is the answer; a signal raised while the interpreter exits would kill
-    the process with no word said."""
+    """From now on SIGINT and SIGTERM are ignored: the command has finished, its results are in place
+    and its exit code is the answer. (Ignored, not handled: Python puts the default action back for
+    a signal it handles as the interpreter exits, and a signal then would kill the process with no
+    word said.)"""
     for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, _note)
+        signal.signal(signum, signal.SIG_IGN)
 
 
 @contextmanager

@@ -109,12 +109,13 @@ def test_the_end_of_input_at_a_prompt_is_one_line(env, tmp_path):
 
 
 def test_a_signal_as_the_process_exits_leaves_its_exit_code():
-    """A SIGINT that arrives once the command has finished (here: as the interpreter exits) is noted,
-    not raised: the exit code stays the command's, not death by the signal."""
-    code = ("import atexit, os, signal, taichi_fibre_cli as cli; cli._run = lambda args: 0; "
-            "atexit.register(lambda: os.kill(os.getpid(), signal.SIGINT)); cli.main()")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0 and not out.stderr, (out.returncode, out.stderr)
+    """A signal that arrives once the command has finished (after it, as the interpreter exits) is
+    ignored: the exit code stays the command's, not death by the signal."""
+    for when in ("atexit.register(lambda: os.kill(os.getpid(), signal.SIGINT))",  # as the interpreter exits
+                 "cli._wait_for_preload = lambda: (os.kill(os.getpid(), signal.SIGTERM), time.sleep(0.2))"):
+        code = f"import atexit, os, signal, time, taichi_fibre_cli as cli; cli._run = lambda args: 0; {when}; cli.main()"
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+        assert out.returncode == 0 and not out.stderr, (when, out.returncode, out.stderr)
 
 
 def test_a_warning_is_one_line_once():

@@ -14,6 +14,7 @@ kernels read and write them exactly as with the Python front end.
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import fcntl
@@ -311,6 +312,7 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None,
                     tmp = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{key}-", dir=parent))
                 except OSError as exc:
                     raise AotError(f"cannot write the kernel cache {parent}: {exc.strerror}") from None
+                _FOLDERS.add(tmp)
             _build_in(tmp, key)
             with signals.deferred():
                 sig = _install(tmp, final, key)
@@ -318,6 +320,7 @@ def _ensure(broken: tuple[tuple[int, int] | None, str] | None = None,
             if tmp is not None:
                 with signals.deferred():
                     _remove(tmp)
+                    _FOLDERS.discard(tmp)
         with contextlib.suppress(OSError):
             (parent / f"{FAILED_PREFIX}{key}").unlink()  # built after all: background builds again
     if why != _MISSING:
@@ -393,14 +396,37 @@ def _background_build(key: str, after: int | None = None) -> None:
         failed.unlink()
 
 
+# Builds in progress in this process: their children and folders. A build in the preload thread is not
+# waited for when the command is interrupted: at exit its child is stopped and its folder removed.
+_CHILDREN: set = set()
+_FOLDERS: set = set()
+
+
+@atexit.register
+def _abandon() -> None:
+    for proc in list(_CHILDREN):
+        with contextlib.suppress(OSError, subprocess.TimeoutExpired):
+            proc.kill()
+            proc.wait(timeout=10)
+    for tmp in list(_FOLDERS):
+        _remove(tmp)
+
+
 def _build_in(tmp: Path, key: str) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_fibre.engine.aot", str(tmp)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _CHILDREN.add(proc)
     try:
-        proc = subprocess.run([sys.executable, "-m", "taichi_fibre.engine.aot", str(tmp)],
-                              capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+        stdout, stderr = proc.communicate(timeout=BUILD_TIMEOUT_S)
     except subprocess.TimeoutExpired:
         raise AotError(f"building the engine's AOT module took over {BUILD_TIMEOUT_S:.0f} s") from None
+    finally:
+        if proc.returncode is None:  # interrupted, or timed out: the child goes with it
+            proc.kill()
+            proc.wait()
+        _CHILDREN.discard(proc)
     if proc.returncode != 0:
-        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
+        tail = (stderr or stdout).strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
         raise AotError(f"building the engine's AOT module failed: {tail[0]}")
     why, _ = verify(tmp, key)
     if why is not None:

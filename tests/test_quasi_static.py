@@ -125,6 +125,15 @@ def test_the_auto_pace_makes_any_crimp_quasi_static(amplitude, wavelength):
                                              r.extra["kinetic_energy_fraction_at_peak"])
 
 
+def test_a_crimp_pulled_to_a_load_drop_ends_after_a_break_not_in_its_slack_start():
+    """The load drop is watched once a bond has broken: a crimp's force dips while it straightens (a
+    0.2 mm crimp on 1 mm stopped after 22 steps, a tenth of its peak 'dropped')."""
+    r = run(scenario(fibre={"length": "3 mm", "crimp": {"amplitude": "0.2 mm", "wavelength": "1 mm"}},
+                     test={"stop": "load_drop"}))
+    assert r.status == "done" and r.broken_bonds >= 1 and r.extra["quasi_static"] is True
+    assert r.curve.force_N[-1] < 0.9 * r.max_force_N
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("amplitude, wavelength", [("0.05 mm", "0.5 mm"), ("0.1 mm", "1.2 mm"), ("0.2 mm", "1.5 mm"),
                                                    ("0.01 mm", "0.3 mm"), ("0.05 mm", "8 mm")])

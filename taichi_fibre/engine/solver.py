@@ -342,7 +342,7 @@ def _stop_rule(f: ti.i32, step: ti.i32, ext: ti.f64, ext_prev: ti.f64, f_pull: t
     if fi[f, FI_WATCH_PEAK] == 1:
         level = ff[f, FF_WATCH_LEVEL] * ff[f, FF_PEAK_FORCE]
     crossed = 0
-    if watch != Q_NONE and (fi[f, FI_WATCH_PEAK] == 0 or ff[f, FF_PEAK_FORCE] > 0.0):
+    if watch != Q_NONE and (fi[f, FI_WATCH_PEAK] == 0 or (ff[f, FF_PEAK_FORCE] > 0.0 and fi[f, FI_N_BROKEN] > 0)):
         if fi[f, FI_WATCH_SENSE] > 0 and q >= level:
             crossed = 1
         elif fi[f, FI_WATCH_SENSE] < 0 and q < level:

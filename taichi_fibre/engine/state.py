@@ -50,7 +50,8 @@ class Watch:
     """A stop rule on the grip: ``quantity`` ("extension" [m] or "force" [N]) reaching ``level``
     from below (``above``) or falling below it; then the fibre stops ("done") or pauses
     ("pause": its controller sets the next rule and resumes it). ``relative_to_peak``: the
-    level is that fraction of the peak force so far."""
+    level is that fraction of the peak force so far, watched once a bond has broken (a load drop:
+    before any break the force can dip only by the fibre's own motion, as a crimp's slack start does)."""
 
     quantity: str
     above: bool

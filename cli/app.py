@@ -77,8 +77,11 @@ def guarded(fn):
         signals.reset()
         from taichi_fibre.errors import DivergedError, FibreError, Interrupted
 
+        out_of_memory = False
         try:
             return fn(*args, **kwargs)
+        except MemoryError:  # said below, once its frames (what filled the memory) are let go
+            out_of_memory = True
         except FibreError as exc:
             _fail(str(exc), exc.exit_code)
         except RuntimeError as exc:  # a BackendError? (imported here: it loads the engine's runtime module)
@@ -90,14 +93,14 @@ def guarded(fn):
             _fail(f"{exc.option}: {exc}" if getattr(exc, "option", None) else str(exc), 2)
         except DivergedError as exc:
             _fail(str(exc), 3)
-        except MemoryError:
-            _fail("out of memory: the request is too large for this machine (fewer fibres, balls or points)", 2)
         except (KeyboardInterrupt, Interrupted) as exc:
             from taichi_fibre import signals
 
             message = str(exc) if isinstance(exc, Interrupted) and str(exc) != "interrupted" else \
                 "interrupted; nothing new was written"
             _fail(message, signals.exit_code())
+        if out_of_memory:
+            _fail("out of memory: the request is too large for this machine (fewer fibres, balls or points)", 2)
 
     return wrapper
 
@@ -351,7 +354,7 @@ def animate(
     scenario: ScenarioArg,
     out: Annotated[Path, typer.Option("--out", help="the animation, .gif (or .mp4 with ffmpeg)")] = Path("results/animation.gif"),
     frames: Annotated[int, typer.Option("--frames", min=2, max=2000, help="about this many frames")] = 60,
-    magnify: Annotated[float, typer.Option("--magnify", min=1.0, help="displacement magnification")] = 10.0,
+    magnify: Annotated[float, typer.Option("--magnify", min=1.0, max=1e6, help="displacement magnification")] = 10.0,
     set_: SetOpt = None,
     force: ForceOpt = False,
     quiet: QuietOpt = False,

@@ -187,7 +187,7 @@ def _reachable(scn: Scenario, parameter: str, lo: float, hi: float, e_m: float, 
             side.append((side[-1][0] * factor, expected(side[-1][0] * factor)))
         sides.append([row for row in side if row[1] is not None])
     if not all(sides):
-        raise ScenarioError(source, parameter, f"the bracket's end {(lo, hi)[not sides[0]]:.4g} is no test the model "
+        raise ScenarioError(source, parameter, f"the bracket's end {lo if not sides[0] else hi:.4g} is no test the model "
                                                f"can run (refused, or a strain beyond {100 * MAX_STRAIN:g} % at the "
                                                f"measured stress)")
     reach = [e for side in sides for _, e in side]

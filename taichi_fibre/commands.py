@@ -345,7 +345,9 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     scenario's), described like Table 1 of ``reference`` (``fibre population``); a Population. With
     ``out``: population.csv, population.json and the figures (and ``resume`` from a partial one)."""
     from . import folders
-    from .population import FILE, draw, population_doc, read_saved, run_population, write_partial_population
+    from .loading import memory_limit_bytes
+    from .population import BYTES_PER_FIBRE, FILE, draw, population_doc, read_saved, run_population
+    from .population import write_partial_population
     from .population import write_population
     from .runner import derive_plans
     from .scenario import resolved
@@ -354,6 +356,10 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     if reference not in (None, "unretted", "retted"):
         raise FibreError(f"--reference: must be unretted or retted, got {reference!r}")
     seed = scn.seed if seed is None else seed
+    if count * BYTES_PER_FIBRE > memory_limit_bytes():  # its drawn fibres and rows, before drawing them
+        raise FibreError(f"--count: {count:,} fibres would hold about {count * BYTES_PER_FIBRE / 2**30:.3g} GiB "
+                         f"(drawn scenarios and results), more than the {memory_limit_bytes() / 2**30:.3g} GiB "
+                         f"this run may use; draw fewer, or several populations with other seeds")
     first = draw(scn, 1, seed, src)[0]  # the work of one drawn fibre, for the estimates of time and memory
     _check_plans(derive_plans(first, src), max_time, src, threads, copies=count, at_once=min(count, batch_size))
     def compute(done):

@@ -69,6 +69,11 @@ class Population:
         return "\n".join(lines)
 
 
+# Memory a population holds per fibre besides its batch: the drawn scenario (7.2 kB measured over 20 000
+# draws of population_unretted) and its result row.
+BYTES_PER_FIBRE = 10_000
+
+
 def draw(scn: Scenario, count: int, seed: int,
          source: str = "<scenario>") -> tuple[list[Scenario], list[dict[str, float]]]:
     """``count`` concrete scenarios, reproducibly from ``seed`` (a draw refused is refused as ``source``).

@@ -318,3 +318,10 @@ def test_a_reachable_calibration_target_is_found_at_the_edge_of_the_bracket():
     cal = solve(scn, "bond.modulus", e0 / 1e4, 358e6, tolerance_percent=0.5)
     assert cal.best.relative_error_percent <= 0.5
     assert cal.calibrated["bond.modulus"] > 1.02e10 * 2**12
+
+
+def test_a_population_too_large_to_hold_is_refused_before_it_is_drawn(tmp_path):
+    r = runner.invoke(app, ["population", POPULATION, "--count", "2147483647", "--max-time", "1e12 s",
+                            "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and r.stderr.startswith("error: --count: 2,147,483,647 fibres would hold"), r.output
+    assert not (tmp_path / "o").exists()

@@ -135,11 +135,17 @@ def test_a_crimp_pulled_to_a_load_drop_ends_after_a_break_not_in_its_slack_start
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("amplitude, wavelength", [("0.05 mm", "0.5 mm"), ("0.1 mm", "1.2 mm"), ("0.2 mm", "1.5 mm"),
-                                                   ("0.01 mm", "0.3 mm"), ("0.05 mm", "8 mm")])
-def test_the_auto_pace_makes_a_crimped_25_mm_fibre_quasi_static(amplitude, wavelength):
-    """The unretted fibre (74 balls) crimped at wavelengths from under one ball to 24 of them."""
-    r = run(scenario(fibre={"crimp": {"amplitude": amplitude, "wavelength": wavelength}}))
+@pytest.mark.parametrize("amplitude, wavelength, stop", [("0.05 mm", "0.5 mm", "first_break"),
+                                                         ("0.1 mm", "1.2 mm", "first_break"),
+                                                         ("0.2 mm", "1.5 mm", "first_break"),
+                                                         ("0.01 mm", "0.3 mm", "first_break"),
+                                                         ("0.05 mm", "8 mm", "first_break"),
+                                                         ("0.2 mm", "1 mm", "load_drop")])
+def test_the_auto_pace_makes_a_crimped_25_mm_fibre_quasi_static(amplitude, wavelength, stop):
+    """The unretted fibre (74 balls) crimped at wavelengths from under one ball to 24 of them. Pulled on
+    past its break (load_drop), its force peaks 491 steps after it, within the crimped chain's transit
+    (559 steps, 288 straight): that peak's kinetic energy is read at the break."""
+    r = run(scenario(fibre={"crimp": {"amplitude": amplitude, "wavelength": wavelength}}, test={"stop": stop}))
     assert r.status == "done" and r.extra["quasi_static"] is True, r.extra["quasi_static_max_imbalance"]
 
 

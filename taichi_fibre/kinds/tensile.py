@@ -217,7 +217,18 @@ def quasi_static_measures(prepared, reading, records) -> dict:
     imbalance = float(max(imbalances)) / peak if imbalances and peak > 0.0 else None
     schedule = Schedule.of_plan(scn, plan)
     kinetic = None
-    at = np.flatnonzero(steps <= reading.peak_step)
+    # a peak within one axial transit after the first break is the break's (the grip pulls on until its
+    # news arrives): the kinetic energy there would be the broken bond's release, so it is read at the break.
+    # A crimp's bending adds compliance a^2 / (2 E I) per length to the axial 1 / (E A): its transit is
+    # sqrt(1 + A a^2 / (2 I)) times as long.
+    news = start
+    if scn.fibre.crimp is not None:
+        prop = prepared.specimen.bond_prop
+        news *= math.sqrt(1.0 + prop["area"][0] * scn.fibre.crimp.amplitude**2 / (2.0 * prop["inertia"][0]))
+    peak_at = reading.peak_step
+    if reading.break_step is not None and 0 < reading.peak_step - reading.break_step <= news:
+        peak_at = reading.break_step
+    at = np.flatnonzero(steps <= peak_at)
     if len(at) and reading.work_at_peak_J > 0.0:  # the grip's own at its speed then (the specimen holds the first)
         grip = grip_kinetic_energy(prepared.specimen) * (grip_speed(schedule, plan, records, steps[at[-1]])
                                                          / plan.simulated_pull_velocity_m_per_s) ** 2

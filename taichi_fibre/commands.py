@@ -346,7 +346,7 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     ``out``: population.csv, population.json and the figures (and ``resume`` from a partial one)."""
     from . import folders
     from .loading import memory_limit_bytes
-    from .population import BYTES_PER_FIBRE, FILE, draw, population_doc, read_saved, run_population
+    from .population import BYTES_PER_FIBRE, FILE, draw, population_doc, read_saved, run_population, sources_of
     from .population import write_partial_population
     from .population import write_population
     from .runner import derive_plans
@@ -361,7 +361,8 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
                          f"(drawn scenarios and results), more than the {memory_limit_bytes() / 2**30:.3g} GiB "
                          f"this run may use; draw fewer, or several populations with other seeds")
     first = draw(scn, 1, seed, src)[0]  # the work of one drawn fibre, for the estimates of time and memory
-    _check_plans(derive_plans(first, src), max_time, src, threads, copies=count, at_once=min(count, batch_size))
+    _check_plans(derive_plans(first, sources_of(scn, first, src)[0]), max_time, src, threads, copies=count,
+                 at_once=min(count, batch_size))
     def compute(done):
         with _progress(display, count - len(done or {}), f"{scn.name} population") as update:
             return run_population(scn, count, seed, batch_size=batch_size, progress=update, reference=reference,

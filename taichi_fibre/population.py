@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -72,6 +72,14 @@ class Population:
 # Memory a population holds per fibre besides its batch: the drawn scenario (7.2 kB measured over 20 000
 # draws of population_unretted) and its result row.
 BYTES_PER_FIBRE = 10_000
+
+
+def sources_of(scn: Scenario, drawn: Sequence[Scenario], source: str) -> list[str]:
+    """How a refusal names each drawn fibre of ``scn``: the scenario's file and the values drawn."""
+    from .scenario import drawn_source
+
+    paths = list(scn.distributions())
+    return [drawn_source(source, {p: float(get_path(c, p)) for p in paths}) if paths else source for c in drawn]
 
 
 def draw(scn: Scenario, count: int, seed: int,
@@ -199,7 +207,8 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
 
     todo = [i for i in range(count) if i not in rows]
     try:  # a diverged fibre is kept, marked
-        fresh = execute([scenarios[i] for i in todo], [source] * len(todo), progress=progress, scheduler=scheduler,
+        sources = sources_of(scn, [scenarios[i] for i in todo], source)
+        fresh = execute([scenarios[i] for i in todo], sources, progress=progress, scheduler=scheduler,
                         batch_size=batch_size, keep=row)
     except Interrupted as exc:
         rows.update({i: r for i, r in zip(todo, exc.results) if r is not None})

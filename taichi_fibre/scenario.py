@@ -464,8 +464,7 @@ class Scenario(_Strict):
         values = {p: d.draw(rng) for p, d in self.distributions().items()}
         if not values:
             return self.with_overrides(also, source) if also else self
-        drawn = ", ".join(f"{p} = {display(v, DRAWN[p]):.6g} {units.SHOWN[DRAWN[p]][0]}" for p, v in values.items())
-        return self.with_overrides({**values, **(also or {})}, f"{source} (a fibre drawn with {drawn})")
+        return self.with_overrides({**values, **(also or {})}, drawn_source(source, values))
 
     def with_overrides(self, overrides: dict[str, Any], source: str = "<override>") -> "Scenario":
         """A copy with dotted-path values replaced (and validated)."""
@@ -473,6 +472,13 @@ class Scenario(_Strict):
         for path, value in overrides.items():
             set_path(raw, path, value, source)
         return validate(raw, source)
+
+
+def drawn_source(source: str, values: dict[str, float]) -> str:
+    """How a refusal names a population's drawn fibre: its scenario's file and the values drawn (SI in,
+    shown in the units of the tables)."""
+    drawn = ", ".join(f"{p} = {display(v, DRAWN[p]):.6g} {units.SHOWN[DRAWN[p]][0]}" for p, v in values.items())
+    return f"{source} (a fibre drawn with {drawn})"
 
 
 def _members(annotation) -> list:

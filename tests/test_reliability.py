@@ -325,3 +325,12 @@ def test_a_population_too_large_to_hold_is_refused_before_it_is_drawn(tmp_path):
                             "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and r.stderr.startswith("error: --count: 2,147,483,647 fibres would hold"), r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_a_drawn_fibre_refused_from_its_plan_names_the_file_and_the_values(tmp_path):
+    r = runner.invoke(app, ["population", POPULATION, "--count", "20", "--set",
+                            "fibre.diameter={distribution: values, values: [0.001 mm, 0.0011 mm]}",
+                            "--set", "solver.max_steps=100000", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.startswith(f"error: {POPULATION} (a fibre drawn with fibre.diameter = 0.001"), r.stderr
+    assert "solver.max_steps" in r.stderr and not (tmp_path / "o").exists()

@@ -1,5 +1,5 @@
 """`python -m benchmarks`: taichi-fibre against LAMMPS BPM and this machine's limit, every target
-of issue 18 measured in one run.
+of the performance targets measured in one run.
 
 Prints the tables, writes benchmarks/results/latest.json and, with ``--readme``, the targets'
 table into README.md between ``<!-- benchmarks:begin -->`` and ``<!-- benchmarks:end -->``
@@ -441,7 +441,7 @@ def whole_processes(scn, answer: dict | None, lmp: str | None, pairs: int) -> di
 
 def lammps_constant(scn, plan, lmp) -> dict:
     """LAMMPS's whole run of the unretted test on tensile_bpm.lmp (affine start, a constant speed)
-    at 1 m/s (the issue's first figure) and at our plan's pull speed."""
+    at 1 m/s (the comparison's first figure) and at our plan's pull speed."""
     from . import lammps
 
     out = {}
@@ -556,7 +556,7 @@ def yarn_table(rows: list[dict]):
 
 
 def targets(report: dict) -> list[dict]:
-    """The issue's targets from this run's figures (a figure missing: its row's met is "-")."""
+    """The performance targets from this run's figures (a figure missing: its row's met is "-")."""
     import math
 
     T, ratio = table.target, table.ratio
@@ -591,7 +591,7 @@ def targets(report: dict) -> list[dict]:
     rows.append(T("cold", "first `fibre run` with empty caches (fresh TI_OFFLINE_CACHE_FILE_PATH, TAICHI_FIBRE_CACHE)",
                   get(w, "cold_first_s"), "s", "< 2",
                   note=("" if second is None else f"second run {second:.3g} s, third {get(w, 'cold_third_s'):.3g} s; ")
-                  + "the issue's alternative is what is built: the first run compiles on Taichi's front end and "
+                  + "the alternative the targets allow is what is built: the first run compiles on Taichi's front end and "
                     "the module is built in the background after it (README, Kernel cache and start-up)"))
     # 4. 1024 tests to their answers against LAMMPS 1024 fibres on 2 ranks
     l1024 = lmp_row(1024, 2)
@@ -718,7 +718,7 @@ def print_tables(report: dict) -> None:
         for g in report["growth"]:
             t3.add_row(g["length"], str(g["n_balls"]), str(g["steps"]), str(g["ball_steps"]), f"{g['wall_s']:.3f}")
         c.print(t3)
-    print("\ntargets of issue 18 (this run)\n")
+    print("\nperformance targets (this run)\n")
     print(table.markdown(report["targets"]))
     for n in report["notes"]:
         c.print(f"note: {n}")

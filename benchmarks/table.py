@@ -1,4 +1,4 @@
-"""The targets of issue 18 as rows (value, peer, ratio, bound, met) and the README table they make.
+"""The performance targets as rows (value, peer, ratio, bound, met) and the README table they make.
 
 Pure logic, no measurement: ``python -m benchmarks`` fills the rows from one run; the tests
 (tests/test_bench_harness.py) check the verdicts and the README writer without running anything.

@@ -14,7 +14,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .scenario import Scenario, get_path, typical
+from .scenario import Scenario, drawn_source, get_path, typical
 from .units import display
 
 # result key -> Table 1 key of the reference data
@@ -76,8 +76,6 @@ BYTES_PER_FIBRE = 10_000
 
 def sources_of(scn: Scenario, drawn: Sequence[Scenario], source: str) -> list[str]:
     """How a refusal names each drawn fibre of ``scn``: the scenario's file and the values drawn."""
-    from .scenario import drawn_source
-
     paths = list(scn.distributions())
     return [drawn_source(source, {p: float(get_path(c, p)) for p in paths}) if paths else source for c in drawn]
 

@@ -1,4 +1,4 @@
-"""The house rules of issue 14, checked on the source so they cannot quietly erode.
+"""The house rules, checked on the source so they cannot quietly erode.
 
 - only engine/ reads or writes the engine's column layout;
 - only kinds/ branches on the test kind;

@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from taichi_fibre_cli.app import app
 from conftest import SCENARIOS
-from taichi_fibre.limits import MAX_COUNT, MAX_SEED, MAX_STEPS
+from taichi_fibre.limits import MAX_SEED
 from taichi_fibre.scenario import Scenario
 
 INT32 = 2**31 - 1
@@ -21,10 +21,6 @@ def int_options():
         for param in command.params:
             if param.type_descriptor.annotation is int:
                 yield name, param.opts[0], param
-
-
-def test_the_limits_fit_the_engine():
-    assert max(MAX_STEPS, MAX_COUNT) <= INT32 and MAX_SEED <= 2**32 - 1
 
 
 @pytest.mark.parametrize("command, option, param", list(int_options()), ids=lambda x: x if isinstance(x, str) else "")

@@ -1,5 +1,5 @@
 """The diameter effect, the modulus distribution, populations mixing strands and bundles, and the
-population fit to Table 1 with the measured diameter SD held (issue 17, point 8)."""
+population fit to Table 1 with the measured diameter SD held."""
 import copy
 import json
 import math

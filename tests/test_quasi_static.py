@@ -1,4 +1,4 @@
-"""Mechanics beyond the straight fibre that can be trusted (issue 17): crimp held by grips, an
+"""Mechanics beyond the straight fibre that can be trusted: crimp held by grips, an
 honest quasi-static indicator and convergence check, curve types from what carries load, and
 Weibull fibres paced on their weakest bond."""
 import math

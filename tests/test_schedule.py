@@ -1,4 +1,4 @@
-"""The static start of a strand whose bonds differ and the grip speed schedule (issue 18, point 3).
+"""The static start of a strand whose bonds differ and the grip speed schedule.
 
 A single straight strand pulled on its series-spring velocity profile moves on its exact static path
 at any grip speed, and its first break is known in closed form (the weakest bond's force times the

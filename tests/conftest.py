@@ -50,3 +50,20 @@ def scenario(**sections):
 def close(actual, expected, rtol, atol=0.0):
     """Mixed tolerance: |a - e| <= max(atol, rtol |e|)."""
     return abs(actual - expected) <= max(atol, rtol * abs(expected))
+
+
+def refused_in_one_line(tmp_path, raw: dict, field: str, words: str) -> None:
+    """``fibre run`` of the scenario ``raw`` (a dict, written to bad.yaml) exits 2 with one line naming the
+    file, the field and the problem, no traceback, and writes nothing."""
+    import yaml
+    from typer.testing import CliRunner
+
+    from taichi_fibre_cli.app import app
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2, r.output
+    lines = [ln for ln in r.output.strip().splitlines() if ln]
+    assert len(lines) == 1 and "bad.yaml" in lines[0] and field in lines[0] and words in lines[0], r.output
+    assert "Traceback" not in r.output and not (tmp_path / "out").exists()

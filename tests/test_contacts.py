@@ -255,23 +255,13 @@ def test_crossing_fibres_press_with_the_load_and_slide_at_mu_n(angle):
     ({"slide_distance": "1e-3 mm"}, "test.slide_distance", "B would ride down A's middle ball"),
 ])
 def test_crossing_refuses_bad_input_in_one_line(tmp_path, test, field, words):
-    import yaml
-    from typer.testing import CliRunner
-
-    from conftest import UNRETTED
-    from taichi_fibre_cli.app import app
+    from conftest import UNRETTED, refused_in_one_line
 
     raw = {**UNRETTED, "fibre": {**UNRETTED["fibre"], "length": "3 mm"},
            "test": {"kind": "crossing", "crossing_angle_deg": 60.0, "normal_load": "2e-5 N"}}
     raw["test"].update(test)
     raw["test"] = {k: v for k, v in raw["test"].items() if v is not None}
-    path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(raw))
-    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
-    assert r.exit_code == 2, r.output
-    lines = [ln for ln in r.output.strip().splitlines() if ln]
-    assert len(lines) == 1 and "bad.yaml" in lines[0] and field in lines[0] and words in lines[0], r.output
-    assert "Traceback" not in r.output and not (tmp_path / "out").exists()
+    refused_in_one_line(tmp_path, raw, field, words)
 
 
 def test_crossing_fields_belong_to_crossing_tests():

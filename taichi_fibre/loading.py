@@ -293,7 +293,7 @@ def lay_out(scn: Scenario, source: str, build: bool, count_contacts: bool | None
     if drawn:
         raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
     profiled = scn.fibre.diameter_profile is not None
-    build = build or profiled
+    build = build or profiled or kinds.get(scn.test.kind).whole
     n_total = check_size(scn, source, memory=build)
     if build and n_total > SECTION_ABOVE_BALLS and not profiled:
         prepare(scn, source, build=False)  # refuses before the full arrays exist
@@ -352,7 +352,7 @@ def plan_laid(laid: Laid, dt_crit: float, refuse: bool) -> tuple[Specimen, "kind
             setup, loading = load(spec, dt, dt_crit)
     loading = replace(loading, control=replace(loading.control, uncounted_contacts=not counted))
     kn_bar, ks_bar = specimen.bond_stiffness(scn.bond.modulus, d, scn.bond.stiffness_ratio)
-    ball_mass, ranges = float(spec.mass[0]), {}
+    ball_mass, ranges = float(spec.mass[-1]), {}  # a fibre ball (a kind may lay others first: a drum)
     if profiled:  # the lightest ball, the softest bond (which the plan's rows name), and their ranges
         bp = spec.bond_prop
         soft = int(np.argmin(bp["kn_area"]))

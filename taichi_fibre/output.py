@@ -240,7 +240,8 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
     write_resolved(out, scn)
     from . import kinds
 
-    if plot and kinds.get(result.kind).plots_curve:
+    kind = kinds.get(result.kind)
+    if plot and kind.plots_curve:
         from . import plots
 
-        plots.save(plots.curve_figure(result, measured=measured), out / "curve.png")
+        plots.save(plots.RUN_FIGURES[kind.figure](result, measured=measured), out / "curve.png")

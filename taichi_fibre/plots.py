@@ -260,6 +260,50 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
     return fig
 
 
+@_styled
+def tension_ratio_figure(result, measured: dict | None = None):
+    """A capstan test: the pull over the hold force against the pulled end's travel, with the capstan
+    law exp(mu theta), the ratio of a fibre of finite thickness and the window over which steady sliding
+    is judged (the mean there is the test's tension ratio). ``measured``: unused (no lab
+    export of a capstan test is read)."""
+    import numpy as np
+
+    from .kinds.capstan import STEADY_WINDOW
+
+    c, x = result.curve, result.extra
+    hold = x["hold_force_N"]
+    fig = _new("single")
+    ax = fig.subplots()
+    ax.plot(c.extension_mm, c.force_N / hold, color=style.OURS, lw=1.4, zorder=3, label=r"simulated $T_\mathrm{pull}/T_\mathrm{hold}$")
+    ax.axhline(x["capstan_ratio"], color=style.PAPER, ls="--", lw=1.1,
+               label=f"capstan law exp(μθ) = {style.number(x['capstan_ratio'], 4)}")
+    ax.axhline(x["theory_tension_ratio"], color="0.3", ls=":", lw=1.1,
+               label=r"fibre of finite thickness $\exp(\mu\theta D_d/(D_d + D))$" + f" = {style.number(x['theory_tension_ratio'], 4)}")
+    travel = float(np.nanmax(c.extension_mm)) if len(c.extension_mm) else 0.0
+    if travel > 0:
+        ax.axvspan((1.0 - STEADY_WINDOW) * travel, travel, color=style.REFERENCE_FILL, zorder=0,
+                   label="steady sliding judged here")
+    if x.get("tension_ratio") is not None:
+        ax.plot([travel], [x["tension_ratio"]], "o", color=style.OURS, ms=6, zorder=4,
+                label=f"tension ratio while sliding {style.number(x['tension_ratio'], 4)}")
+    ax.set_xlim(0.0, travel * 1.02 if travel > 0 else 1.0)
+    ax.set_ylim(0.0, 1.15 * max([x["capstan_ratio"], *(c.force_N / hold if len(c.force_N) else [1.0])]))
+    ax.set_xlabel("pulled end's travel [mm]")
+    ax.set_ylabel(r"tension ratio $T_\mathrm{pull}/T_\mathrm{hold}$")
+    sec = ax.secondary_yaxis("right", functions=(lambda r: r * hold, lambda f: f / hold))
+    sec.set_ylabel(style.label("force_N").replace("load", "pull"))
+    title = f"{result.name}: capstan test, hold {style.quantity_text(hold, 'N')}"
+    if result.status != "done":
+        title += f"\n{style.STATUS.get(result.status, result.status)}: no tension ratio claimed"
+    ax.set_title(title)
+    _legend_below(fig, ax, ncols=1)
+    return fig
+
+
+# The figure of one run (curve.png), by the kind's ``figure``
+RUN_FIGURES = {"load_extension": curve_figure, "tension_ratio": tension_ratio_figure}
+
+
 def load_extension(result, path: Path, band: tuple[float, float] | None = None, measured: dict | None = None,
                    primary: str | None = None):
     """curve.png: ``curve_figure`` saved at ``path`` (in FORMAT); the Figure."""

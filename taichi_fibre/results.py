@@ -22,6 +22,7 @@ UNFINISHED = {
     "diverged": "diverged (non-finite forces or energy)",
     "broken": "broke before it reached a static state, so there is no static measure",
     "broken_before_target": "broke before it reached the target stress",
+    "not_sliding": "never slid steadily over its drum, so there is no tension ratio",
 }
 STATUSES = ("done", "running", *UNFINISHED)
 

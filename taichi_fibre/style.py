@@ -70,6 +70,8 @@ QUANTITIES: dict[str, tuple[str, str]] = {
     "theory_twist_rad": ("twist, closed form", "rad"),
     # curve columns
     "extension_mm": ("extension", "mm"),
+    "tension_ratio": (r"tension ratio $T_\mathrm{pull}/T_\mathrm{hold}$", ""),
+    "log_tension_ratio": (r"$\ln(T_\mathrm{pull}/T_\mathrm{hold})$", ""),
     "force_N": ("load", "N"),
     "reaction_N": ("reaction at the fixed ball", "N"),
     "stress_MPa": ("stress", "MPa"),
@@ -103,6 +105,7 @@ PARAMETERS: dict[str, tuple[str, str, float]] = {
     "interface.shear_strength": ("interface shear strength", "MPa", 1e-6),
     "test.pull_velocity": ("pull velocity", "mm/min", 6e4),
     "test.target_stress": ("target stress", "MPa", 1e-6),
+    "test.wrap_angle_deg": (r"wrap angle $\theta$", "rad", math.pi / 180.0),
     "solver.damping": (r"local damping $\alpha$", "", 1.0),
     "solver.timestep_safety": ("time step safety factor", "", 1.0),
     "solver.quasi_static_ratio": ("quasi-static ratio", "", 1.0),

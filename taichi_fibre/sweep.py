@@ -279,19 +279,19 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
     if len(sweep.paths) == 1 and numeric:
         path = sweep.paths[0]
         x = [pt.params[path] for pt in sweep.points]
-        extra = {}
-        if path == "fibre.twist" and scn.fibre.strands > 1 and isinstance(scn.fibre.diameter, float):
-            # a yarn of one diameter: the theory, and the helix angle above
-            from . import yarn
+        from . import kinds, yarn
 
-            extra = {"top": yarn.angle_scale(scn, x)}
+        # a yarn of one diameter: its theory, and the helix angle above; else the kind's closed forms
+        twisted = path == "fibre.twist" and scn.fibre.strands > 1 and isinstance(scn.fibre.diameter, float)
+        top = {"top": yarn.angle_scale(scn, x)} if twisted else {}
         for name in plotted:
             y = [r.as_dict()[name] for r in sweep.results]
             fit = sweep.fits.get(name)
-            if extra:
-                extra["theory"] = yarn.sweep_theory(scn, name, x)
+            theory = yarn.sweep_theory(scn, name, x) if twisted else \
+                kinds.get(scn.test.kind).sweep_theory(scn, path, name, x)
             fig = plots.sweep_figure(path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
-                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0], **extra)
+                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0],
+                                     theory=theory, **top)
             plots.save(fig, out / f"sweep_{name}.png")
     elif len(sweep.paths) == 2 and len(numeric) == 2:
         grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]

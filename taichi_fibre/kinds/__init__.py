@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from .base import Loading, Outcome, Setup, TestKind
 from .beams import Cantilever, Torsion
+from .capstan import Capstan
 from .crossing import Crossing
 from .cyclic import Cyclic
 from .tensile import Tensile
 
-KINDS: dict[str, TestKind] = {k.name: k for k in (Tensile(), Cantilever(), Torsion(), Cyclic(), Crossing())}
+KINDS: dict[str, TestKind] = {k.name: k for k in (Tensile(), Cantilever(), Torsion(), Cyclic(), Crossing(), Capstan())}
 
 __all__ = ["KINDS", "Loading", "Outcome", "Setup", "TestKind", "as_kind", "get", "names"]
 

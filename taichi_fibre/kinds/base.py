@@ -80,8 +80,10 @@ class TestKind:
     uses: ClassVar[tuple[str, ...]] = ()  # every test: field it reads (its own and shared ones)
     bundles: ClassVar[bool] = False       # supports fibre.strands > 1
     extra_keys: ClassVar[tuple[str, ...]] = ()  # the keys it adds to a result
-    plots_curve: ClassVar[bool] = False   # a load-extension curve worth a figure (curve.png)
+    plots_curve: ClassVar[bool] = False   # a curve worth a figure (curve.png) ...
+    figure: ClassVar[str] = "load_extension"  # ... drawn by this figure of ``plots.RUN_FIGURES``
     paced: ClassVar[bool] = False         # loaded at a pace (a speed-up) that ``slower`` can halve
+    whole: ClassVar[bool] = False         # its loads need the whole fibre laid out (never a section of it)
 
     def specimen_balls(self, fibre_balls: int) -> int:
         """The balls this kind's specimen has for a scenario fibre of ``fibre_balls`` balls (a kind
@@ -130,4 +132,9 @@ class TestKind:
 
     def summary_lines(self, r) -> list[str]:
         """Lines of a result's repr, between the fibre and the run."""
+        return []
+
+    def sweep_theory(self, scn, path: str, output: str, values) -> list[tuple[str, Any, list[float]]]:
+        """Closed-form curves (label, parameter values [SI], output values) a sweep of ``path`` draws
+        beside its points of ``output``."""
         return []

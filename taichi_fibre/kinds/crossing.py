@@ -67,7 +67,8 @@ class Crossing(TestKind):
         "normal_load": (Force | None, Field(None, description="crossing: the force pressing fibre B onto A [N]")),
         "slide_distance": (Length | None, Field(
             None, description="crossing: how far B's middle ball slides along A before the test ends [m] "
-                              f"(default {DEFAULT_SLIDE_STICKS:g} times the stick displacement mu N / ks)")),
+                              f"(default {DEFAULT_SLIDE_STICKS:g} times the stick displacement mu N / ks); "
+                              "capstan: how far the pulled end travels [m]")),
     }
     uses = ("crossing_angle_deg", "normal_load", "slide_distance")
     extra_keys = ("normal_force_N", "theory_normal_force_N", "overlap_mm", "theory_overlap_mm", "friction_force_N",

@@ -102,7 +102,7 @@ CASES = [
      "load belongs to cantilever and torsion tests, not tensile"),
     ("pull-velocity-on-a-beam", variant(lambda r: r["test"].update(kind="torsion", end_torque="1e-7 N m",
                                                                    pull_velocity="5 mm/min")),
-     "pull_velocity belongs to tensile and cyclic tests, not torsion"),
+     "pull_velocity belongs to tensile, cyclic and capstan tests, not torsion"),
     ("target-stress-on-a-beam", variant(lambda r: r["test"].update(kind="torsion", end_torque="1e-7 N m",
                                                                    stop="target_stress")),
      "stop 'target_stress' is not for torsion tests; choose first_break or at_rest"),

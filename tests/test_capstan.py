@@ -57,7 +57,7 @@ def test_a_wrap_of_more_than_half_a_turn_lies_as_a_helix_whose_turns_clear():
     from taichi_fibre.loading import prepare
 
     for theta in (90.0, 270.0, 720.0):
-        scn = capstan(0.3, theta, "test.drum_diameter=10mm")
+        scn = capstan(0.3, theta, "test.drum_diameter=10mm", "test.hold_force=0.1mN")
         spec, _, _ = prepare(scn)
         d, rc = scn.fibre.diameter, scn.test.drum_diameter / 2.0
         fibre, centre = spec.pos[3:], spec.pos[1]
@@ -94,6 +94,9 @@ def test_a_test_that_ends_before_the_wrap_slides_reports_no_ratio(tmp_path):
     ({"wrap_angle_deg": 0}, {}, "test", "wrap_angle_deg must be above 0 and at most 720"),
     ({"wrap_angle_deg": 800}, {}, "test", "wrap_angle_deg must be above 0 and at most 720"),
     ({"wrap_angle_deg": None}, {}, "test", "needs test.wrap_angle_deg"),
+    ({"wrap_angle_deg": 720.0001}, {}, "test", "got 720.0001"),
+    ({"wrap_angle_deg": 1e-9}, {}, "test.wrap_angle_deg", "a capstan needs at least 5"),
+    ({"hold_force": "1e-12 N"}, {}, "test.pull_velocity", "fewer than solver.min_steps"),
     ({"hold_force": "0 N"}, {}, "test", "positive test.hold_force"),
     ({"hold_force": None}, {}, "test", "positive test.hold_force"),
     ({"drum_diameter": "0.02 mm"}, {}, "test.drum_diameter", "thinner than the fibre"),
@@ -112,6 +115,18 @@ def test_a_capstan_that_cannot_be_laid_is_refused_in_one_line(tmp_path, test, fi
     raw["test"] = {k: v for k, v in raw["test"].items() if v is not None}
     raw["fibre"].update(fibre)
     refused_in_one_line(tmp_path, raw, field, words)
+
+
+def test_a_frictionless_drum_passes_the_hold_force_on_and_a_jerky_slide_is_no_result():
+    """Friction 0: T_pull = T_hold. Friction 1.5 over a quarter turn: the wrap slides in jerks (the fibre's
+    kinetic energy above 1.3 (1/2) M v^2) and the test says it never slid steadily."""
+    from taichi_fibre.runner import run_batch
+
+    free, jerky = run_batch([capstan(0.3, 45.0, "test.drum_friction=0"),
+                             capstan(0.3, 90.0, "test.drum_friction=1.5", "test.hold_force=0.1mN")])
+    assert free.status == "done" and free.extra["tension_ratio"] == pytest.approx(1.0, abs=2e-3)
+    assert jerky.status == "not_sliding" and jerky.extra["tension_ratio"] is None
+    assert jerky.extra["sliding_kinetic_ratio"] > 1.3
 
 
 def test_capstan_fields_belong_to_capstan_tests():

@@ -33,10 +33,11 @@ displacement mu N / ks per step (and the test lasts at least
 
 Steady sliding is judged from the record, over the last ``STEADY_WINDOW`` of
 the pulled end's travel: the pull within ``STEADY_SPREAD`` of its mean, the
-fibre's kinetic energy at least ``1 - STEADY_KINETIC`` of (1/2) M v^2 (the
-whole fibre moving at the grip's speed; a wrap that still sticks leaves the
-held side at rest), and the held end moved at least as far as the grip over
-the window. A run that never slides steadily reports no ratio (status
+fibre's kinetic energy within ``STEADY_KINETIC`` of (1/2) M v^2 (the whole
+fibre moving at the grip's speed: a wrap that still sticks leaves the held
+side at rest, one that slides in jerks carries more; a drum friction of 1.5
+slid so, its ratio 4 % below the closed form), and the held end moved at
+least as far as the grip over the window. A run that never slides steadily reports no ratio (status
 ``not_sliding``, exit 4).
 """
 from __future__ import annotations
@@ -55,16 +56,18 @@ MAX_WRAP_DEG = 720.0        # two turns
 PLANAR_UP_TO = math.pi      # a wrap up to half a turn lies in one plane; a longer one as a helix ...
 TURN_CLEARANCE = 1.2        # ... its turns and its two tails this many fibre diameters apart along the drum's axis
 MAX_TILT = 0.1              # the helix's ends at most this fraction of rho off the drum ball's equator
+MIN_WRAP_BALLS = 5          # the wrap at least this many balls long: a capstan, not a fibre that grazes its drum
 MIN_TAIL_BALLS = 3          # each tail (held end, pulled end) at least this many balls off the drum
 TRAVEL_OVER_ELASTIC = 3.0   # the default travel: this many times the elastic travel to the sliding tension ...
 MIN_TRAVEL_STICKS = 50.0    # ... and at least this many contact stick displacements mu N / ks
 PACE_OF_STICK = 0.001       # auto speed-up: the grip's travel per step, at most this part of the least-loaded
                             # contact's stick displacement (the excess pull of local damping falls with the pace)
+PACE_FRICTION = (0.1, 0.7)  # ... of a contact of friction mu held to this range (where the pace was measured)
 TRAVEL_TIME_FACTOR = 3      # the step cap: this many times the expected steps
 RECORDS = 400               # curve records over the expected steps
 STEADY_WINDOW = 0.25        # sliding judged over the last this fraction of the pulled end's travel
 STEADY_SPREAD = 0.02        # the pull within this fraction of its mean over the window
-STEADY_KINETIC = 0.1        # the kinetic energy at least 1 - this of (1/2) M v^2 over the window
+STEADY_KINETIC = (0.9, 1.3) # the kinetic energy in this range of (1/2) M v^2 over the window
 MAX_OVERLAP = 0.05          # the fibre pressed into the drum at most this many diameters (a linear contact)
 FLEXIBLE_SHARE = 0.01       # stiff against the drum: EI / rho^2 above this share of the pull
 
@@ -175,7 +178,7 @@ class Capstan(TestKind):
                              f"(above 0, at most {MAX_WRAP_DEG:g} degrees)")
         if not (math.isfinite(theta) and 0.0 < theta <= MAX_WRAP_DEG):
             raise ValueError(f"wrap_angle_deg must be above 0 and at most {MAX_WRAP_DEG:g} degrees (two turns), "
-                             f"got {theta:g}")
+                             f"got {theta:.10g}")
         if test.drum_diameter is None or not test.drum_diameter > 0.0:
             raise ValueError("a capstan test needs a positive test.drum_diameter (e.g. '2.5 mm')")
         if test.hold_force is None or not test.hold_force > 0.0:
@@ -192,6 +195,11 @@ class Capstan(TestKind):
             raise ValueError(f"test.drum_diameter: {display(scn.test.drum_diameter, 'length'):.4g} mm is thinner "
                              f"than the fibre ({display(d, 'length'):.4g} mm); a drum is at least as thick")
         g = geometry(scn, d)
+        if g["wrap_length"] < MIN_WRAP_BALLS * d:
+            least = math.degrees(MIN_WRAP_BALLS * d / g["rho"])
+            raise ValueError(f"test.wrap_angle_deg: {scn.test.wrap_angle_deg:.10g} degrees lays "
+                             f"{g['wrap_length'] / d:.3g} balls on a {display(scn.test.drum_diameter, 'length'):.4g} mm "
+                             f"drum; a capstan needs at least {MIN_WRAP_BALLS} ({least:.3g} degrees)")
         if 0.5 * g["span"] > MAX_TILT * g["rho"]:
             least = 2.0 * 0.5 * g["span"] / MAX_TILT - d
             raise ValueError(f"test.drum_diameter: a wrap of {scn.test.wrap_angle_deg:g} degrees lies as a helix "
@@ -235,7 +243,8 @@ class Capstan(TestKind):
         on = np.clip((np.arange(n - 1) + 0.5) * d - 0.5 * ((n - 1) * d - g["wrap_length"]), 0.0, g["wrap_length"])
         tension = hold * np.exp(mu * on / g["rho"])
         elastic = float((tension / spec.bond_prop["kn_area"]).sum())
-        stick = mu * hold * d / g["rho"] / ks
+        lo, hi = PACE_FRICTION
+        stick = min(max(mu, lo), hi) * hold * d / g["rho"] / ks
         travel = float(scn.test.slide_distance) if scn.test.slide_distance is not None else \
             max(TRAVEL_OVER_ELASTIC * elastic, MIN_TRAVEL_STICKS * stick)
         solver, v_real = scn.solver, float(scn.test.pull_velocity)
@@ -255,6 +264,18 @@ class Capstan(TestKind):
         control = Control(dt=dt, damping=solver.damping, max_steps=max_steps, record_every=record_every,
                           tdir=tdir, energy_check=False, watch=Watch("extension", above=True, level=travel))
         return Loading(control, expected_steps, record_every, max_steps, v_real, v_sim, speedup, travel)
+
+    def refuse(self, plan, scn, source: str) -> None:
+        from ..errors import ScenarioError
+
+        solver = scn.solver
+        if plan.expected_steps < solver.min_steps and not solver.force_speedup:
+            field, fix = ("solver.speedup", "lower it") if solver.speedup != "auto" else \
+                ("test.pull_velocity", "at the real pull velocity already: lower it, or raise test.hold_force")
+            raise ScenarioError(source, field,
+                                f"the pulled end's travel of {display(plan.expected_extension_m, 'length'):.4g} mm takes "
+                                f"{plan.expected_steps:,} steps, fewer than solver.min_steps ({solver.min_steps:,}): too "
+                                f"fast to be quasi-static ({fix}), or pass --force-speedup to run it anyway")
 
     def slower(self, scn, plan):
         if plan.speedup <= 1.0:
@@ -285,8 +306,8 @@ class Capstan(TestKind):
             moving = float(np.mean(kinetic[window]) / (0.5 * mass * v * v))
         balls = batch.balls(f)
         held = float(np.linalg.norm(balls.pos[3] - spec.pos[3]))
-        sliding = pull is not None and spread <= STEADY_SPREAD and moving >= 1.0 - STEADY_KINETIC \
-            and held >= STEADY_WINDOW * travel
+        lo, hi = STEADY_KINETIC
+        sliding = pull is not None and spread <= STEADY_SPREAD and lo <= moving <= hi and held >= STEADY_WINDOW * travel
         touching = batch.contacts(f)
         on_drum = int(((touching.pairs < 3).sum(axis=1) == 1).sum())
         ratio = pull / hold if sliding else None

@@ -300,8 +300,38 @@ def tension_ratio_figure(result, measured: dict | None = None):
     return fig
 
 
+@_styled
+def friction_figure(result, measured: dict | None = None):
+    """A crossing test: the pull on fibre B against its slide along A, with the friction limit mu N of
+    the contact and the sliding friction measured at the end. ``measured``: unused."""
+    import numpy as np
+
+    c, x = result.curve, result.extra
+    limit = x["theory_friction_coefficient"] * x["theory_normal_force_N"]
+    fig = _new("single")
+    ax = fig.subplots()
+    ax.plot(c.extension_mm * 1e3, c.force_N, color=style.OURS, lw=1.4, zorder=3,
+            label="pull on fibre B (rising: past μN its excess accelerates B)")
+    ax.axhline(limit, color=style.PAPER, ls="--", lw=1.1,
+               label=f"friction limit μN = {style.number(limit, 4)} N (μ = {style.number(x['theory_friction_coefficient'])})")
+    if x.get("friction_force_N") is not None and len(c.extension_mm):
+        ax.plot([c.extension_mm[-1] * 1e3], [x["friction_force_N"]], "o", color="0.2", ms=6, zorder=4,
+                label=f"the contact's friction force at the end, {style.number(x['friction_force_N'], 4)} N")
+    top = max([limit, *(c.force_N if len(c.force_N) else [0.0])])
+    ax.set_ylim(0.0, 1.2 * top if top > 0 else 1.0)
+    ax.set_xlim(0.0, float(np.nanmax(c.extension_mm)) * 1e3 * 1.02 if len(c.extension_mm) else 1.0)
+    ax.set_xlabel("slide of fibre B along A [µm]")
+    ax.set_ylabel("tangential force [N]")
+    title = f"{result.name}: crossing test, normal load {style.quantity_text(x['theory_normal_force_N'], 'N')}"
+    if result.status != "done":
+        title += f"\n{style.STATUS.get(result.status, result.status)}"
+    ax.set_title(title)
+    _legend_below(fig, ax, ncols=1)
+    return fig
+
+
 # The figure of one run (curve.png), by the kind's ``figure``
-RUN_FIGURES = {"load_extension": curve_figure, "tension_ratio": tension_ratio_figure}
+RUN_FIGURES = {"load_extension": curve_figure, "tension_ratio": tension_ratio_figure, "friction": friction_figure}
 
 
 def load_extension(result, path: Path, band: tuple[float, float] | None = None, measured: dict | None = None,

@@ -1,1 +1,1 @@
-"""Benchmarks of taichi-fibre: `python -m benchmarks` (see README)."""
+"""Benchmarks of taichi-fibre: `python -m benchmarks` (see docs/benchmarks.md)."""

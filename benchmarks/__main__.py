@@ -1,9 +1,9 @@
 """`python -m benchmarks`: taichi-fibre against LAMMPS BPM and this machine's limit, every target
 of the performance targets measured in one run.
 
-Prints the tables, writes benchmarks/results/latest.json and, with ``--readme``, the targets'
-table into README.md between ``<!-- benchmarks:begin -->`` and ``<!-- benchmarks:end -->``
-(``--readme-only``: from the last latest.json, measuring nothing). Every figure is measured in
+Prints the tables, writes benchmarks/results/latest.json and, with ``--docs``, the targets'
+table into docs/benchmarks.md between ``<!-- benchmarks:begin -->`` and ``<!-- benchmarks:end -->``
+(``--docs-only``: from the last latest.json, measuring nothing). Every figure is measured in
 this run on this machine; LAMMPS parts are skipped with a note when `lmp` is not installed
 (pip install -e ".[bench]"), and their targets show "-". Step counts, stages and speeds are
 read from the code's own plans and results, never assumed.
@@ -24,7 +24,7 @@ from . import table
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = Path(__file__).with_name("results") / "latest.json"
-README = ROOT / "README.md"
+PAGE = ROOT / "docs" / "benchmarks.md"  # the targets' table, between its markers
 UNRETTED = ROOT / "scenarios" / "unretted.yaml"
 POPULATION = ROOT / "scenarios" / "population_unretted.yaml"
 POPULATION_COUNT = 100_000
@@ -178,16 +178,16 @@ def main() -> None:
                          f"{POPULATION_COUNT:,} a quarter as many too, its time at {POPULATION_COUNT:,} from the "
                          f"line through the two)")
     ap.add_argument("--pairs", type=int, default=7, help="paired runs of the whole-process comparisons (at least 5)")
-    ap.add_argument("--readme", action="store_true", help="write the targets' table into README.md between its markers")
-    ap.add_argument("--readme-only", action="store_true",
-                    help="only write the table of results/latest.json into README.md (measures nothing)")
+    ap.add_argument("--docs", action="store_true", help="write the targets' table into docs/benchmarks.md between its markers")
+    ap.add_argument("--docs-only", action="store_true",
+                    help="only write the table of results/latest.json into docs/benchmarks.md (measures nothing)")
     ap.add_argument("--yarn", type=int, metavar="ROUNDS", default=0,
                     help="only the yarn against LAMMPS, ROUNDS rounds taking turns (prints; writes results/yarn.json)")
     args = ap.parse_args()
-    if args.readme_only:
+    if args.docs_only:
         report = json.loads(OUT.read_text())
-        table.write_between(README, readme_body(report))
-        print(f"wrote the targets of {OUT.relative_to(ROOT)} into README.md")
+        table.write_between(PAGE, table_body(report))
+        print(f"wrote the targets of {OUT.relative_to(ROOT)} into {PAGE.relative_to(ROOT)}")
         return
     if args.pairs < 5:
         ap.error("--pairs must be at least 5")
@@ -209,9 +209,9 @@ def main() -> None:
             print(f"note: {n}")
         print(f"\nwrote {path.relative_to(ROOT)}")
         return
-    # the README table is written at the end: refuse now, not after a quarter of an hour, if it cannot be
-    if args.readme:
-        table.replace_between(README.read_text(), "", README.name)
+    # the docs table is written at the end: refuse now, not after a quarter of an hour, if it cannot be
+    if args.docs:
+        table.replace_between(PAGE.read_text(), "", PAGE.name)
 
     t_run = time.perf_counter()
     report: dict = {"machine": machine(cores), "quick": args.quick, "load": [load()], "engine": [], "minimal": [],
@@ -289,9 +289,9 @@ def main() -> None:
     OUT.write_text(json.dumps(report, indent=2, default=float) + "\n")
     print_tables(report)
     print(f"\nwrote {OUT.relative_to(ROOT)} ({report['duration_s']:.0f} s)")
-    if args.readme:
-        table.write_between(README, readme_body(report))
-        print("wrote the targets into README.md")
+    if args.docs:
+        table.write_between(PAGE, table_body(report))
+        print(f"wrote the targets into {PAGE.relative_to(ROOT)}")
 
 
 def machine(cores: int) -> dict:
@@ -592,7 +592,7 @@ def targets(report: dict) -> list[dict]:
                   get(w, "cold_first_s"), "s", "< 2",
                   note=("" if second is None else f"second run {second:.3g} s, third {get(w, 'cold_third_s'):.3g} s; ")
                   + "the alternative the targets allow is what is built: the first run compiles on Taichi's front end and "
-                    "the module is built in the background after it (README, Kernel cache and start-up)"))
+                    "the module is built in the background after it (docs/guide/kernel-cache.md)"))
     # 4. 1024 tests to their answers against LAMMPS 1024 fibres on 2 ranks
     l1024 = lmp_row(1024, 2)
     lsteps = get(a, "lammps", "steps")
@@ -659,7 +659,7 @@ def targets(report: dict) -> list[dict]:
     return rows
 
 
-def readme_body(report: dict) -> str:
+def table_body(report: dict) -> str:
     m = report["machine"]
     loads = [" ".join(x["loadavg"] or []) for x in report.get("load", [])]
     header = (f"Generated by `python -m benchmarks{' --quick' if report.get('quick') else ''}` on {m.get('date')} "

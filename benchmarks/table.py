@@ -1,7 +1,7 @@
-"""The performance targets as rows (value, peer, ratio, bound, met) and the README table they make.
+"""The performance targets as rows (value, peer, ratio, bound, met) and the docs table they make.
 
 Pure logic, no measurement: ``python -m benchmarks`` fills the rows from one run; the tests
-(tests/test_bench_harness.py) check the verdicts and the README writer without running anything.
+(tests/test_bench_harness.py) check the verdicts and the docs writer without running anything.
 """
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def markdown(rows: list[dict], header: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def replace_between(text: str, body: str, source: str = "README.md") -> str:
+def replace_between(text: str, body: str, source: str = "docs/benchmarks.md") -> str:
     """``text`` with what lies between the markers replaced by ``body``; nothing else changes.
     Refuses (ValueError) when a marker is missing, repeated, or the end comes first."""
     for m in (BEGIN, END):

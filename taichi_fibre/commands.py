@@ -783,7 +783,7 @@ def _unfinished(results, what: str) -> Exception | None:
     fast = [r for r in rows if r.get("quasi_static") is False]
     if fast:
         r = fast[0]
-        why = f"ran too fast: {_too_fast(r)} (README, Quasi-static scheme)"
+        why = f"ran too fast: {_too_fast(r)} (docs/theory/quasi-static.md)"
         return Unfinished(f"{len(fast)} of {len(results)} {what} {why}: not quasi-static, so the numbers are "
                           f"outside the model's validity")
     loose = [r for r in rows if r.get("converged") is False]

@@ -36,11 +36,12 @@ def _distribution(kind: str, quantity):
     """A distribution of a quantity: normal truncated at a positive minimum, lognormal, or measured values."""
 
     class Distribution(_Strict):
-        distribution: Literal["normal", "lognormal", "values"]
-        mean: quantity | None = Field(None, gt=0)
-        sd: quantity | None = Field(None, ge=0)
+        distribution: Literal["normal", "lognormal", "values"] = Field(
+            description="normal (truncated at min), lognormal (of this mean and sd) or values (drawn from the list)")
+        mean: quantity | None = Field(None, gt=0, description="normal, lognormal: the mean")
+        sd: quantity | None = Field(None, ge=0, description="normal, lognormal: the standard deviation")
         min: quantity | None = Field(None, gt=0, description="normal: truncation (default mean/10)")
-        values: list[quantity] | None = None
+        values: list[quantity] | None = Field(None, description="values: the measured values, drawn with equal chance")
 
         @model_validator(mode="after")
         def _check(self):
@@ -82,18 +83,18 @@ PressureDistribution = _distribution("pressure", Pressure)
 class Crimp(_Strict):
     """Initial waviness: ball centres on a sine of this amplitude and wavelength in the fibre's plane."""
 
-    amplitude: Length = Field(gt=0)
-    wavelength: Length = Field(gt=0)
+    amplitude: Length = Field(gt=0, description="the crimp's amplitude, at most its wavelength [m]")
+    wavelength: Length = Field(gt=0, description="the crimp's wavelength, at least fibre.length / 1000 [m]")
 
 
 class Interface(_Strict):
     """Bonds joining neighbouring strands of a bundle, ball to ball across."""
 
-    modulus: Pressure = Field(gt=0)
-    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3)
-    tensile_strength: Pressure = Field(gt=0)
-    shear_strength: Pressure = Field(gt=0)
-    radius_multiplier: Number = Field(0.5, ge=1e-3, le=1)
+    modulus: Pressure = Field(gt=0, description="the interface bonds' modulus E_bar [Pa]")
+    stiffness_ratio: Number = Field(1.0, ge=1e-3, le=1e3, description="kn_bar / ks_bar of the interface bonds")
+    tensile_strength: Pressure = Field(gt=0, description="the interface bonds' tensile strength [Pa]")
+    shear_strength: Pressure = Field(gt=0, description="the interface bonds' shear strength [Pa]")
+    radius_multiplier: Number = Field(0.5, ge=1e-3, le=1, description="the interface bond's radius over the ball's")
 
 
 class Fibre(_Strict):
@@ -105,13 +106,13 @@ class Fibre(_Strict):
     strands: Integer = Field(1, ge=1, le=61, description="parallel strands of a technical fibre (bundle)")
     packing: Literal["clear", "compact"] = Field(
         "clear", description="a twisted yarn's rings: 'clear' (where the strands' helices clear each other) or "
-                             "'compact' (each ring on the one inside; README, Twisted yarns)")
+                             "'compact' (each ring on the one inside; docs/theory/yarns.md)")
     twist: Annotated[Any, QuantityKind("twist")] = Field(
         None, description="a twisted yarn: turns per metre ('200 turns/m') or the outer strands' helix angle ('10 deg')")
     diameter_profile: list[Length] | None = Field(
         None, description="diameters measured at equally spaced points from the fixed grip to the pulled grip: each "
                           "ball's diameter is interpolated linearly at its centre (fibre.diameter stays the nominal "
-                          "diameter of the stress and modulus; README, A diameter that varies along the fibre)")
+                          "diameter of the stress and modulus; docs/howto/crimp-bundles.md, A diameter that varies along the fibre)")
 
     @field_validator("diameter")
     @classmethod
@@ -297,7 +298,8 @@ def _test_model():
         return self
 
     return create_model("Test", __base__=_Strict, __validators__={"_check": model_validator(mode="after")(check)},
-                        kind=(Literal[kinds.names()], "tensile"), **fields)
+                        kind=(Literal[kinds.names()], Field("tensile", description="the test: " + ", ".join(kinds.names()))),
+                        **fields)
 
 
 Test = _test_model()
@@ -349,15 +351,16 @@ class Measured(_Strict):
 class Calibrate(_Strict):
     """What to calibrate and against which measurement (paper section 3.2.2)."""
 
-    parameter: str = "bond.modulus"
+    parameter: str = Field("bond.modulus", description="the dotted path of the parameter calibrated")
     targets: Literal["elongation", "stress_and_elongation"] = Field(
         "elongation", description="elongation: one parameter at the measured stress; stress_and_elongation: "
                                   "bond.modulus and bond.tensile_strength with real breakage")
     measured: Measured
     grid: list[Union[Number, str]] | None = Field(None, description="candidate values (grid mode)")
-    bracket: tuple[Union[Number, str], Union[Number, str]] | None = None
+    bracket: tuple[Union[Number, str], Union[Number, str]] | None = Field(
+        None, description="solve mode: the range searched, two values with their units")
     tolerance_percent: Number = Field(0.1, gt=0, description="solve mode: relative error to reach [%]")
-    candidates_per_round: Integer = Field(4, ge=1, le=64)
+    candidates_per_round: Integer = Field(4, ge=1, le=64, description="solve mode: candidates run in one batch a round")
 
 
 class PopulationMix(_Strict):
@@ -380,8 +383,9 @@ class Scenario(_Strict):
     """A validated scenario: the fibre, its materials, the test and the solver settings (SI inside)."""
 
     name: str = Field(max_length=200, description="a file-name-safe slug: results/<name>/")
-    description: str = ""
-    seed: Integer = Field(0, ge=0, le=MAX_SEED)
+    description: str = Field("", description="a line on what the scenario is, shown in tables and the gallery")
+    seed: Integer = Field(0, ge=0, le=MAX_SEED, description="the seed of every random draw (Weibull strengths, a "
+                                                           "population): the same seed, the same numbers")
     fibre: Fibre
     ball: Ball = Ball()
     bond: Bond
@@ -389,7 +393,8 @@ class Scenario(_Strict):
     solver: Solver = Solver()
     interface: Interface | Literal["none"] | None = None  # "none": strands held by friction (contacts) only
     calibrate: Calibrate | None = None
-    sweep: dict[str, Any] | None = None
+    sweep: dict[str, Any] | None = Field(None, description="a sweep: {vary: {PATH: [values]}, zip: bool, outputs: "
+                                                          "[result keys]} (fibre sweep)")
     population: PopulationMix | None = None
 
     @field_validator("name")
@@ -434,7 +439,7 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _profiled(self):
-        """What a diameter profile does not support, refused naming the field (README, A diameter that varies)."""
+        """What a diameter profile does not support, refused naming the field (docs/howto/crimp-bundles.md, A diameter that varies)."""
         if self.fibre.diameter_profile is None:
             return self
         if self.test.kind not in PROFILE_KINDS:

@@ -23,7 +23,7 @@ strand crosses another):
   / L0 with L0 each bond's own rest length (as for a crimp).
 
 The theory (``strand_stiffness``, ``theory``) is the linear elasticity of a
-helical rod clamped at both ends, and is derived in the README (Twisted yarns).
+helical rod clamped at both ends, and is derived in the docs (docs/theory/yarns.md).
 """
 from __future__ import annotations
 
@@ -549,7 +549,7 @@ def uniform_helix_stiffness(rod: RodStiffness, radius: float, angle: float, gaug
     """The long-yarn limit of ``strand_stiffness`` (no shear): a helix deformed into a helix,
     its ends neither turning about the axis nor spinning about it; the clamps' end layers
     neglected. 1/k_s = 1/EA + r^2 / (cos^2 a (EI cos^2 a + GJ sin^2 a)) per length along the
-    strand, and the axial stiffness k_s / (cos a) / gauge (README)."""
+    strand, and the axial stiffness k_s / (cos a) / gauge (docs/theory/yarns.md)."""
     if angle == 0.0:
         return rod.axial / gauge
     c2, s2 = math.cos(angle) ** 2, math.sin(angle) ** 2

@@ -1,5 +1,5 @@
 """The benchmark harness's own logic, without measuring anything or running LAMMPS: the targets'
-verdicts (met, not met, a missing figure) and the README writer (only between its markers,
+verdicts (met, not met, a missing figure) and the docs writer (only between its markers,
 atomically, refusing when the markers are not right)."""
 import json
 import os
@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from benchmarks import lammps, table
-from benchmarks.__main__ import differences, readme_body, targets
+from benchmarks.__main__ import differences, table_body, targets
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
 
 
 @pytest.mark.parametrize("x, bound, met", [
@@ -142,17 +142,17 @@ def test_the_writer_refuses_without_the_markers(tmp_path, text):
     assert [p.name for p in tmp_path.iterdir()] == ["README.md"]
 
 
-def test_the_readme_has_the_markers_once():
-    text = README.read_text()
+def test_the_benchmarks_page_has_the_markers_once():
+    text = PAGE.read_text()
     assert text.count(table.BEGIN) == 1 and text.count(table.END) == 1
     assert text.index(table.BEGIN) < text.index(table.END)
-    assert text.index("## Benchmarks") < text.index(table.BEGIN)
+    assert text.index("# Benchmarks") < text.index(table.BEGIN)
 
 
 def test_a_written_report_makes_a_table():
     r = report()
     r["targets"] = targets(r)
-    body = readme_body(json.loads(json.dumps(r)))  # as read back from latest.json
+    body = table_body(json.loads(json.dumps(r)))  # as read back from latest.json
     assert "abc1234" in body and "| target | ours |" in body
     assert "not built in this phase" in body
 

@@ -151,7 +151,7 @@ def test_cli_population(tmp_path):
 
 @pytest.mark.slow
 def test_fitted_population_is_the_readme_table(tmp_path):
-    """fibre population on the shipped fit (150 fibres, about four minutes): the README's Table 1 fit,
+    """fibre population on the shipped fit (150 fibres, about four minutes): the docs' Table 1 fit (docs/howto/populations.md),
     the targets it meets within 5 % (curve types within 5 points) and those it misses."""
     from taichi_fibre.population import table1_targets
 
@@ -166,7 +166,7 @@ def test_fitted_population_is_the_readme_table(tmp_path):
         assert close(st[k]["mean"], mean, rtol=2e-3) and close(st[k]["sd"], sd, rtol=2e-3), (k, st[k])
     err = {k: {q: abs(st[k][q] / t1[k][q] - 1) * 100 for q in ("mean", "sd")} for k in t1}
     assert err["max_force_N"]["sd"] <= 5 and err["max_stress_MPa"]["sd"] <= 5 and err["modulus_cN_per_tex"]["mean"] <= 5
-    assert err["elongation_mm"]["mean"] > 5  # linear bonds: see the README, The modulus
+    assert err["elongation_mm"]["mean"] > 5  # linear bonds: see docs/howto/populations.md
     assert abs(doc["curve_types"]["gradual"] - 0.20) <= 0.05 and doc["bundles"]["count"] == 27
 
 

@@ -132,7 +132,7 @@ def test_theory_straight_strands_are_the_parallel_sum():
 
 
 def test_theory_long_helix_meets_the_uniform_helix():
-    """Far from its clamps a long helix deforms into a helix (the closed form of the README):
+    """Far from its clamps a long helix deforms into a helix (the closed form of docs/theory/yarns.md):
     the clamped rod's stiffness tends to it as the ends' share falls."""
     rod = yarn.rod_stiffness(yarn_scenario("0 deg"))
     rod = yarn.RodStiffness(rod.axial, rod.shear * 1e6, rod.bending, rod.torsion)  # Kirchhoff: no shear strain
@@ -317,7 +317,7 @@ def test_friction_only_yarn_strength_falls_with_twist():
     (its angle falls by about sin theta cos theta e) everywhere else, so the ring bends where it
     leaves the grip (the classic jaw break of a yarn test), which the theory, without ends,
     leaves out. Hence the lower tolerance: 10 % below the theory (measured 0.954 at 10 deg and
-    0.950 at 20 deg; 0.91 to 0.98 from 5 to 25 deg in the sweep of the README)."""
+    0.950 at 20 deg; 0.91 to 0.98 from 5 to 25 deg in the sweep of docs/theory/yarns.md)."""
     from taichi_fibre.runner import run_batch
 
     stop = {"stop": "load_drop", "load_drop": 0.5}

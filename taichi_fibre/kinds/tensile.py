@@ -283,7 +283,10 @@ class Tensile(TestKind):
     title = "tensile test"
     fields = {
         "pull_velocity": (Velocity, Field(2.0e-3 / 60.0, gt=0, description="grip velocity [m/s]")),
-        "stop": (Literal["first_break", "target_stress", "load_drop"], "first_break"),
+        "stop": (Literal["first_break", "target_stress", "load_drop"], Field(
+            "first_break", description="first_break (the curve ends at the break), target_stress (at "
+                                       "test.target_stress: the paper's calibration mode) or load_drop (when the "
+                                       "force falls test.load_drop below its peak once a bond broke)")),
         "target_stress": (Pressure | None, Field(None, gt=0, description="stress that ends a target_stress test [Pa]")),
         "load_drop": (Number, Field(0.1, gt=0, lt=1, description="relative drop from the peak that ends a load_drop test")),
     }

@@ -591,8 +591,8 @@ def targets(report: dict) -> list[dict]:
     rows.append(T("cold", "first `fibre run` with empty caches (fresh TI_OFFLINE_CACHE_FILE_PATH, TAICHI_FIBRE_CACHE)",
                   get(w, "cold_first_s"), "s", "< 2",
                   note=("" if second is None else f"second run {second:.3g} s, third {get(w, 'cold_third_s'):.3g} s; ")
-                  + "the alternative the targets allow is what is built: the first run compiles on Taichi's front end and "
-                    "the module is built in the background after it (docs/guide/kernel-cache.md)"))
+                  + "the first run compiles on Taichi's front end and the kernel module is built in the background "
+                    "after it (docs/guide/kernel-cache.md)"))
     # 4. 1024 tests to their answers against LAMMPS 1024 fibres on 2 ranks
     l1024 = lmp_row(1024, 2)
     lsteps = get(a, "lammps", "steps")
@@ -626,8 +626,8 @@ def targets(report: dict) -> list[dict]:
                       f"through them" if "smaller_count" in pop else ", scaled linearly"))))
     # 7. not built
     rows.append(T("yarn_threads", "one 100 000-ball yarn on all cores (split by ball ranges) / one thread", None, "",
-                  ">= 1.5", on="ratio", note="not built in this phase: one fibre runs on one thread"))
-    # 8. steps and accuracy, and today's rows
+                  ">= 1.5", on="ratio", note="not built: one fibre runs on one thread"))
+    # 8. steps and accuracy, and the throughput rows
     steps = get(acc, "ours", "steps")
     rows.append(T("steps", "steps for one unretted test to its answer", None if steps is None else float(steps), "",
                   "<= 1000"))

@@ -324,7 +324,7 @@ def population(
 def init(
     path: Annotated[Optional[Path], typer.Argument(help="scenario file to write", show_default="scenarios/<name>.yaml")] = None,
     defaults: Annotated[bool, typer.Option("--defaults", help="no prompts: the unretted fibre of the paper")] = False,
-    force: ForceOpt = False,
+    force: Annotated[bool, typer.Option("--force", help="replace a scenario file an earlier fibre init wrote at PATH")] = False,
 ):
     """Write a scenario file, asking for the fibre and the test (Table 2 values as defaults).
 

@@ -63,8 +63,8 @@ def _default(info, kind: str | None) -> str:
         value = info.default_factory()
     if value is None:
         return "none"
-    if kind in units.KINDS and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return units.format_si(float(value), units.KINDS[kind][0])
+    if kind in units.SHOWN and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f"{units.display(float(value), kind):.6g} {units.SHOWN[kind][0]}"
     if hasattr(value, "model_dump"):
         return "(section)"
     return str(value)
@@ -136,7 +136,7 @@ def commands() -> dict[str, dict]:
 
     group = typer.main.get_command(app)
     out = {"fibre": {"help": "The global options, before or without a command.", "params": _params(group)}}
-    for name, cmd in sorted(group.commands.items()):
+    for name, cmd in group.commands.items():  # in the order --help lists them
         out[name] = {"help": cmd.help or "", "params": _params(cmd)}
     return out
 
@@ -148,16 +148,24 @@ def _params(cmd) -> list[dict]:
             continue
         is_option = type(p).__name__.endswith("Option")
         names = ", ".join([*p.opts, *p.secondary_opts]) if is_option else p.name.upper()
-        default = p.default if is_option and p.default not in (None, False, ()) else ""
-        rows.append({"name": p.name, "opts": names, "default": "" if callable(default) else str(default),
-                     "help": getattr(p, "help", "") or "", "argument": not is_option})
+        shown = getattr(p, "show_default", None)
+        if isinstance(shown, str):  # the default the help names in words ("the scenario's seed")
+            default = shown
+        elif p.default is None or p.default is False or p.default == () or callable(p.default):
+            default = ""
+        else:
+            default = str(p.default)
+        low, high = getattr(p, "min", None), getattr(p, "max", None)
+        span = f" ({low if low is not None else ''}..{high if high is not None else ''})" if (low, high) != (None, None) else ""
+        rows.append({"name": p.name, "opts": names, "default": default, "help": (getattr(p, "help", "") or "") + span,
+                     "argument": not is_option})
     return rows
 
 
 def commands_page() -> str:
     lines = ["# Commands", "",
              "Every command and option of `fibre`, generated from the Typer app (`fibre COMMAND --help` "
-             "prints the same).", ""]
+             "prints each command's); an integer option's range in brackets.", ""]
     for name, c in commands().items():
         lines += [f"## `{name if name == 'fibre' else 'fibre ' + name}`", "", c["help"].strip(), "",
                   "| argument or option | default | what it does |", "|---|---|---|"]
@@ -167,12 +175,16 @@ def commands_page() -> str:
 
 
 # ---------------------------------------------------------------- result keys
+CURVE_NAMES = {"strain_percent": ("strain over the fibre length", "%")}  # a column is no maximum
+
+
 def result_keys() -> list[tuple[str, str, str]]:
-    """(key, display name, unit) of every result key and every curve column."""
+    """(key, display name, unit) of every result key, then of every curve column."""
     from taichi_fibre import style
     from taichi_fibre.results import CURVE_COLUMNS, result_keys as keys
 
-    return [(k, *style.quantity(k)) for k in [*keys(), *CURVE_COLUMNS]]
+    return [(k, *style.quantity(k)) for k in keys()] + [(k, *CURVE_NAMES.get(k, style.quantity(k)))
+                                                         for k in CURVE_COLUMNS]
 
 
 def results_page() -> str:
@@ -184,11 +196,12 @@ def results_page() -> str:
              "(`taichi_fibre.results`, the display names of `taichi_fibre.style`). A key names its unit "
              "(`max_force_N`, `elongation_mm`); a test kind's own keys are null for the other kinds.", "",
              "| key | quantity | unit |", "|---|---|---|"]
-    curve = set(CURVE_COLUMNS)
     rows = result_keys()
-    lines += [f"| `{k}` | {_cell(n)} | {_cell(u)} |" for k, n, u in rows if k not in curve or k in {"steps"}]
-    lines += ["", "## `curve.csv`", "", "| column | quantity | unit |", "|---|---|---|"]
-    lines += [f"| `{k}` | {_cell(n)} | {_cell(u)} |" for k, n, u in rows[-len(CURVE_COLUMNS):]]
+    keys, columns = rows[:-len(CURVE_COLUMNS)], rows[-len(CURVE_COLUMNS):]
+    lines += [f"| `{k}` | {_cell(n)} | {_cell(u)} |" for k, n, u in keys]
+    lines += ["", "## `curve.csv`", "", "One row per record of the curve.", "",
+              "| column | quantity | unit |", "|---|---|---|"]
+    lines += [f"| `{k}` | {_cell(n)} | {_cell(u)} |" for k, n, u in columns]
     return "\n".join(lines) + "\n"
 
 
@@ -202,11 +215,14 @@ def api_names() -> dict[str, tuple[str, str | None]]:
 def api_page() -> str:
     lines = ["# Python API reference", "",
              "The names `import taichi_fibre as tf` offers, from their docstrings. The guide with a worked "
-             "example is [Python API](python.md).", ""]
+             "example is [Python API by example](python.md); a scenario's fields are in "
+             "[scenario fields](scenario.md).", ""]
     for name, (module, attr) in api_names().items():
         target = module if attr is None else f"{module}.{attr}"
+        members = "false" if attr is None or name == "Scenario" else "true"
         lines += [f"## `tf.{name}`", "", f"::: {target}", "    options:", "      show_root_heading: false",
-                  "      members: false" if attr is None else "      members: true", ""]
+                  "      show_signature: true", "      separate_signature: true", "      show_bases: false",
+                  '      filters: ["!^_"]', f"      members: {members}", ""]
     return "\n".join(lines)
 
 
@@ -234,6 +250,9 @@ def gallery_pages() -> dict[str, str]:
     for path in sorted((ROOT / "scenarios").glob("*.yaml")):
         raw = yaml.safe_load(path.read_text())
         stem = path.stem
+        if not raw.get("description"):  # the file's opening comment says what it is
+            lead = [ln.lstrip("# ").strip() for ln in path.read_text().splitlines()]
+            raw["description"] = " ".join(ln for ln in lead[:lead.index("") if "" in lead else 3] if ln)[:300]
         index.append(f"| [{stem}]({stem}.md) | {_cell(raw.get('description', ''))} |")
         e = entries.get(stem)
         page = [f"# {stem}", "", raw.get("description", ""), "", f"`scenarios/{path.name}`:", "", "```yaml",
@@ -244,7 +263,12 @@ def gallery_pages() -> dict[str, str]:
             page += ["Run with:", "", "```bash", e["command"], "```", "",
                      f"![{stem}: {e['written_as']}]({e['figure']})", "",
                      f"The figure is the command's `{e['written_as']}`."]
-            numbers = {k: v for k, v in e.get("result", {}).items() if not isinstance(v, (dict, list))}
+            numbers = {}
+            for k, v in e.get("result", {}).items():
+                if isinstance(v, dict) and k in ("calibrated",):
+                    numbers.update({f"calibrated {p}": x for p, x in v.items()})
+                elif not isinstance(v, (dict, list)):
+                    numbers[k] = v
             if numbers:
                 page += ["", "| result | value |", "|---|---|"]
                 page += [f"| `{k}` | {_cell(_number(v))} |" for k, v in numbers.items()]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .errors import DivergedError, FibreError, Interrupted, Unfinished, WriteError
+from .errors import DivergedError, FibreError, Interrupted, ScenarioError, Unfinished, WriteError
 
 RESULTS = Path("results")
 DUMP_FILE = "dump.lammpstrj"
@@ -196,6 +196,10 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
     from .scenario import require_units, resolved, validate
 
     scn, src, inputs = _scenario(scenario, overrides)
+    drawn = scn.distributions()
+    if drawn and not population:  # one test a candidate: distributions are a population's (--population)
+        raise ScenarioError(src, next(iter(drawn)), "is a distribution: calibrate one fibre, or fit the population "
+                                                    "with --population")
     if population:
         return _population_fit(scn, src, inputs, count, max_evaluations, reference, measured, group, out, force,
                                arch, threads, display, notify)
@@ -445,7 +449,6 @@ def init(path: Path | str | None = None, *, defaults: bool = False, force: bool 
     import yaml
 
     from . import folders, reference
-    from .errors import ScenarioError
     from .results import atomic_write
     from .scenario import require_units, validate
 

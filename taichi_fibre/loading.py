@@ -121,7 +121,10 @@ def check_memory(balls: int, source: str, field: str, what: str = "") -> None:
 def check_size(scn: Scenario, source: str, memory: bool = True) -> int:
     """Refuse, before allocating anything, a specimen that cannot fit in memory (unless not ``memory``:
     only a section of it is laid out); its balls (all of them: a kind may add some to the scenario's
-    fibre, as the crossing's second fibre)."""
+    fibre, as the crossing's second fibre). A scenario with distributions is a population's, not one test's."""
+    drawn = scn.distributions()
+    if drawn:
+        raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
     n = ball_count(scn.fibre.length, scn.fibre.diameter) * scn.fibre.strands
     field = "fibre.length"
     if scn.fibre.diameter_profile is not None:  # its balls, estimated from the profile before laying them
@@ -289,9 +292,6 @@ class Laid:
 def lay_out(scn: Scenario, source: str, build: bool, count_contacts: bool | None) -> Laid:
     """``prepare``'s first half: refusals of the input, the specimen (or a section), and whether its time
     step must count the contacts (``specimen.step_contacts``, unless ``count_contacts`` says)."""
-    drawn = scn.distributions()
-    if drawn:
-        raise ScenarioError(source, next(iter(drawn)), "is a distribution: run the scenario with 'fibre population'")
     profiled = scn.fibre.diameter_profile is not None
     build = build or profiled or kinds.get(scn.test.kind).whole
     n_total = check_size(scn, source, memory=build)

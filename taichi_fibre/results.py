@@ -204,11 +204,16 @@ def calibration_summary(cal) -> str:
         "  .rows: every candidate; .best: the chosen one"])
 
 
+# Keys the runner adds to any kind's result: a rerun with every contact counted, a convergence check
+RUN_KEYS = ("timestep_rerun", "convergence_percent", "convergence_force_percent", "convergence_elongation_percent",
+            "convergence_speedup", "converged")
+
+
 def result_keys() -> list[str]:
     """Every key of ``Result.as_dict()`` any test kind can give."""
     from . import kinds
 
-    extra = dict.fromkeys(k for kind in kinds.KINDS.values() for k in kind.extra_keys)
+    extra = dict.fromkeys(k for kind in kinds.KINDS.values() for k in (*kind.extra_keys, *RUN_KEYS))
     return [f.name for f in fields(Result) if f.name not in ("curve", "extra")] + list(extra)
 
 

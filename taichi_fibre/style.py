@@ -62,10 +62,11 @@ QUANTITIES: dict[str, tuple[str, str]] = {
     "pull_velocity_mm_per_min": ("pull velocity", "mm/min"),
     "simulated_pull_velocity_m_per_s": ("simulated pull velocity", "m/s"),
     "quasi_static_imbalance": ("quasi-static imbalance at peak", ""),
+    "quasi_static": ("quasi-static (every indicator within its bound)", ""),
     "wall_time_s": ("wall time", "s"),
     "theory_elongation_mm": ("elongation, closed form", "mm"),
     "tip_deflection_mm": ("tip deflection", "mm"),
-    "theory_tip_deflection_mm": ("tip deflection, Euler-Bernoulli", "mm"),
+    "theory_tip_deflection_mm": ("tip deflection, closed form of the chain (bending and shear)", "mm"),
     "twist_rad": ("twist", "rad"),
     "theory_twist_rad": ("twist, closed form", "rad"),
     # curve columns
@@ -83,7 +84,7 @@ QUANTITIES: dict[str, tuple[str, str]] = {
 # Units a key may end with, longest first (for keys not listed above).
 _SUFFIXES = (("_cN_per_tex", "cN/tex"), ("_mm_per_min", "mm/min"), ("_m_per_s", "m/s"), ("_percent", "%"),
              ("_MPa", "MPa"), ("_GPa", "GPa"), ("_Pa", "Pa"), ("_mJ", "mJ"), ("_J", "J"), ("_mm", "mm"),
-             ("_tex", "tex"), ("_rad", "rad"), ("_N", "N"), ("_s", "s"), ("_m", "m"))
+             ("_tex", "tex"), ("_rad", "rad"), ("_N_m", "N m"), ("_N", "N"), ("_s", "s"), ("_m", "m"))
 
 # Scenario parameters (dotted paths): display name, unit and the factor from SI to that unit.
 PARAMETERS: dict[str, tuple[str, str, float]] = {

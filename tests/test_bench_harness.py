@@ -154,7 +154,7 @@ def test_a_written_report_makes_a_table():
     r["targets"] = targets(r)
     body = table_body(json.loads(json.dumps(r)))  # as read back from latest.json
     assert "abc1234" in body and "| target | ours |" in body
-    assert "not built in this phase" in body
+    assert "not built: one fibre runs on one thread" in body
 
 
 def test_the_stages_file(tmp_path):

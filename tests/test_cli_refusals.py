@@ -131,3 +131,14 @@ def test_a_warning_is_one_line_once():
 def test_a_twist_too_small_for_a_float_is_no_noise(env, twist):
     out = fibre(env, "show", SCENARIOS / "sweep_twist.yaml", "--set", f"fibre.twist={twist}", "--json")
     assert out.returncode == 0 and not out.stderr, out.stderr
+
+
+@pytest.mark.parametrize("args", [["run"], ["show"], ["sweep", "--vary", "fibre.length=10mm,20mm"], ["animate"],
+                                  ["calibrate", "--measured-stress", "300 MPa", "--measured-elongation", "0.5 mm"]])
+def test_a_population_scenario_given_to_a_one_test_command_is_refused_in_one_line(env, tmp_path, args):
+    """A scenario with a distribution is a population's: every command of single tests says so, naming the
+    drawn field (a plain `fibre run` of it was a TypeError traceback)."""
+    out_args = ["--out", str(tmp_path / ("a.gif" if args[0] == "animate" else "out"))] if args[0] != "show" else []
+    out = fibre(env, args[0], SCENARIOS / "population_unretted.yaml", *args[1:], *out_args)
+    assert_one_line(out, 2, "fibre.diameter", "is a distribution")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "a.gif").exists()

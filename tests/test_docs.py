@@ -196,6 +196,6 @@ def test_the_gallery_is_as_fresh_as_the_scenarios_and_the_code_that_draws_it():
 def test_the_docs_speak_of_the_product():
     """No issue numbers or diaries of how the work was organised in the README, the docs or the contributor pages."""
     texts = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", ROOT / "ARCHITECTURE.md", *DOCS.rglob("*.md")]
-    bad = re.compile(r"\bissue \d+|\bissue #?\d+|(?<![\w&])#\d{1,3}\b|this stop|Targets of issue", re.I)
+    bad = re.compile(r"\bissue #?\d+|(?<![\w&])#\d{1,3}\b|this stop|this phase|Targets of issue|Earlier measurements", re.I)
     found = [f"{p.relative_to(ROOT)}: {m.group(0)}" for p in texts for m in bad.finditer(p.read_text())]
     assert not found, found

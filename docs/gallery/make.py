@@ -56,7 +56,9 @@ def command(path: Path) -> list[str]:
         return ["sweep", rel]
     if raw.get("calibrate"):
         return ["calibrate", rel]
-    if raw.get("population"):
+    from taichi_fibre.scenario import load_scenario
+
+    if raw.get("population") or load_scenario(path).distributions():
         return ["population", rel, "--count", str(POPULATION_COUNT)]
     return ["run", rel]
 

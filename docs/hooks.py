@@ -25,17 +25,12 @@ GALLERY = ROOT / "docs" / "gallery"
 
 
 # ---------------------------------------------------------------- scenario fields
-def _models():
-    from pydantic import BaseModel
-
-    return BaseModel
-
-
 def _section_models(annotation) -> list:
     """The pydantic models an annotation holds (``Fibre``, ``Interface | Literal['none'] | None``)."""
     import typing
 
-    BaseModel = _models()
+    from pydantic import BaseModel
+
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return [annotation]
     return [a for arg in typing.get_args(annotation) for a in _section_models(arg)]

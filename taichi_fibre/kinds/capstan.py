@@ -52,6 +52,7 @@ from ..quantities import Force, Length, Number
 from ..units import display
 from .base import Loading, Outcome, Setup, TestKind
 
+DRUM_BALLS = 3              # the drum: a fixed row of this many balls, laid before the fibre's
 MAX_WRAP_DEG = 720.0        # two turns
 PLANAR_UP_TO = math.pi      # a wrap up to half a turn lies in one plane; a longer one as a helix ...
 TURN_CLEARANCE = 1.2        # ... its turns and its two tails this many fibre diameters apart along the drum's axis
@@ -169,7 +170,7 @@ class Capstan(TestKind):
 
     # ---- scenario checks ----------------------------------------------
     def specimen_balls(self, fibre_balls: int) -> int:
-        return fibre_balls + 3  # and the drum's three balls
+        return fibre_balls + DRUM_BALLS
 
     def check(self, test) -> None:
         theta = test.wrap_angle_deg
@@ -230,12 +231,12 @@ class Capstan(TestKind):
         axis, tdir = spec.axis, setup.tdir
         frame = np.stack([axis, tdir, np.cross(axis, tdir)])  # local (u, w, z) -> the specimen's axes
         rc = scn.test.drum_diameter / 2.0
-        drum = np.array([[0.0, 0.0, -2.0 * rc], [0.0, 0.0, 0.0], [0.0, 0.0, 2.0 * rc]]) @ frame
+        along = (np.arange(DRUM_BALLS) - (DRUM_BALLS - 1) / 2.0) * 2.0 * rc  # touching, the middle one at z = 0
+        drum = np.column_stack([np.zeros(DRUM_BALLS), np.zeros(DRUM_BALLS), along]) @ frame
         _prepend_drum(scn, spec, local @ frame, drum, rc)
-        spec.clamp(slice(0, 3))
+        spec.clamp(slice(0, DRUM_BALLS))
         hold = float(scn.test.hold_force)
-        spec.force[3] = hold * (hold_dir @ frame)
-        th = theory(scn, spec, d)
+        spec.force[DRUM_BALLS] = hold * (hold_dir @ frame)
         _, ks, mu = drum_pair(scn, d)
         # the grip's travel to the sliding tension profile (T_hold on the held tail, T_hold exp(mu phi) on
         # the wrap, the pull on the pulled tail; each bond stretched by its tension over its stiffness), and
@@ -282,9 +283,6 @@ class Capstan(TestKind):
             return None
         return scn.with_overrides({"solver.speedup": max(1.0, plan.speedup / 2.0)})
 
-    def theory(self, scn, plan) -> dict[str, float]:
-        return {}
-
     def record_capacity(self, scn, plan) -> int:
         return int(min(plan.max_steps // plan.record_every + 2, 2 * RECORDS + 16))
 
@@ -297,7 +295,7 @@ class Capstan(TestKind):
         ext, force, kinetic = records["extension"], records["force"], records["kinetic"]
         travel = float(ext[-1]) if len(ext) else 0.0
         window = ext >= (1.0 - STEADY_WINDOW) * travel
-        mass = float(spec.mass[3:].sum())
+        mass = float(spec.mass[DRUM_BALLS:].sum())
         v = plan.simulated_pull_velocity_m_per_s
         pull = spread = moving = None
         if reading.status == "done" and window.sum() >= 3 and travel > 0.0:
@@ -305,11 +303,11 @@ class Capstan(TestKind):
             spread = float(np.ptp(force[window]) / pull) if pull > 0.0 else math.inf
             moving = float(np.mean(kinetic[window]) / (0.5 * mass * v * v))
         balls = batch.balls(f)
-        held = float(np.linalg.norm(balls.pos[3] - spec.pos[3]))
+        held = float(np.linalg.norm(balls.pos[DRUM_BALLS] - spec.pos[DRUM_BALLS]))
         lo, hi = STEADY_KINETIC
         sliding = pull is not None and spread <= STEADY_SPREAD and lo <= moving <= hi and held >= STEADY_WINDOW * travel
         touching = batch.contacts(f)
-        on_drum = int(((touching.pairs < 3).sum(axis=1) == 1).sum())
+        on_drum = int(((touching.pairs < DRUM_BALLS).sum(axis=1) == 1).sum())
         ratio = pull / hold if sliding else None
         theta = math.radians(scn.test.wrap_angle_deg)
         extra = {

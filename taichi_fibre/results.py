@@ -213,7 +213,7 @@ def result_keys() -> list[str]:
     """Every key of ``Result.as_dict()`` any test kind can give."""
     from . import kinds
 
-    extra = dict.fromkeys(k for kind in kinds.KINDS.values() for k in (*kind.extra_keys, *RUN_KEYS))
+    extra = dict.fromkeys([*(k for kind in kinds.KINDS.values() for k in kind.extra_keys), *RUN_KEYS])
     return [f.name for f in fields(Result) if f.name not in ("curve", "extra")] + list(extra)
 
 

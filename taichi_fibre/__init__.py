@@ -53,6 +53,11 @@ def scenario_from_dict(data: dict, source: str = "<python>"):
     return validate(data, source)
 
 
+def __dir__() -> list[str]:
+    """The public API with the module's own names (tab completion in a notebook)."""
+    return sorted({*globals(), *_API})
+
+
 def __getattr__(name: str):
     if name in _API:
         import importlib

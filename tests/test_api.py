@@ -25,6 +25,18 @@ def test_lazy_api_names():
         tf.no_such_function  # noqa: B018
 
 
+def test_the_api_is_listed_and_python_m_runs_the_command_line():
+    import subprocess
+    import sys
+
+    import taichi_fibre as tf
+
+    assert {"run", "load_scenario", "run_batch", "Result", "commands"} <= set(dir(tf))
+    out = subprocess.run([sys.executable, "-m", "taichi_fibre", "--version"], capture_output=True, text=True,
+                         cwd=ROOT, timeout=120)
+    assert out.returncode == 0 and tf.__version__ in out.stdout, (out.stdout, out.stderr)
+
+
 # ------------------------------------------------------------------ the commands from Python
 def _written(folder):
     return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())

@@ -182,6 +182,6 @@ def _preload(args: list[str]) -> None:
         arch = args[k].split("=", 1)[1] if "=" in args[k] else (args[k + 1:k + 2] or [""])[0]
         if arch != "cpu":
             return
-    from taichi_fibre import commands
+    from taichi_fibre import preload
 
-    commands.preload_kernels()
+    preload.start()

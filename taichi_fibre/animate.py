@@ -10,6 +10,7 @@ import numpy as np
 
 from .errors import FibreError
 from .units import display
+from .specimen import perpendicular
 
 
 @dataclass
@@ -42,8 +43,6 @@ def render(frames: Frames, axis: np.ndarray, strength: float, path: Path, magnif
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
-
-    from .specimen import perpendicular
 
     path = Path(path)
     if path.suffix not in (".gif", ".mp4"):

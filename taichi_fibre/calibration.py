@@ -18,6 +18,13 @@ import numpy as np
 
 from .errors import FibreError, ScenarioError, Unfinished
 from .scenario import Scenario, get_path
+from . import kinds, plots, units
+from .errors import Interrupted
+from .executor import execute
+from .output import Saved, provenance, read_saved as read, write_resolved
+from .results import UNFINISHED, atomic_write, calibration_summary, csv_text, to_json
+from .runner import derive_plans
+from .scenario import quantity_kind
 
 
 def relative_error(measured: float, simulated: float) -> float:
@@ -59,14 +66,11 @@ class Calibration:
         return dict(self.best.values)
 
     def __repr__(self) -> str:
-        from .results import calibration_summary
-
         return calibration_summary(self)
 
 
 def _tensile(base: Scenario, **test) -> Scenario:
     """The scenario's fibre in a tensile test (what a calibration measures), whatever its own test."""
-    from . import kinds
 
     return base.with_overrides({**kinds.as_kind(base.test, "tensile"), **{f"test.{k}": v for k, v in test.items()}})
 
@@ -96,8 +100,6 @@ class Evaluator:
     def __call__(self, candidates: Sequence[dict[str, float]]) -> list[Row]:
         """The rows of ``candidates``; Ctrl-C raises ``errors.Interrupted`` with every row evaluated so far
         as ``partial``."""
-        from .errors import Interrupted
-        from .executor import execute
 
         todo = [c for c in candidates if _key(c) not in self.cache]
         try:
@@ -120,8 +122,6 @@ class Evaluator:
             if r is None:
                 continue
             if r.status != "done":
-                from .results import UNFINISHED
-
                 raise Unfinished(f"{self.source}: the candidate {values} {UNFINISHED.get(r.status, r.status)} "
                                  f"(status {r.status}): it cannot be calibrated")
             e_s = r.elongation_mm * 1e-3
@@ -171,7 +171,6 @@ def _reachable(scn: Scenario, parameter: str, lo: float, hi: float, e_m: float, 
     of them, each end held where the next would not be a valid scenario or its expected strain at the
     target stress would exceed MAX_STRAIN. Refuses (exit 2, before any run) a measured elongation
     ``e_m`` that the widest is not expected to reach (``REACH_MARGIN``)."""
-    from .runner import derive_plans
 
     def expected(v: float) -> float | None:
         try:
@@ -326,8 +325,6 @@ def solve_two(base: Scenario, measured_elongation: float, measured_max_stress: f
 def from_spec(base: Scenario, spec, grid_values: Sequence[Any] | None = None, force_solve: bool = False,
               progress=None, source: str = "<calibrate>", cache=None, scheduler=None) -> Calibration:
     """Run the calibration a scenario's ``calibrate:`` block (or the CLI) asks for."""
-    from . import units
-    from .scenario import quantity_kind
 
     if spec.targets == "stress_and_elongation":
         return solve_two(base, spec.measured.elongation, spec.measured.max_stress, spec.tolerance_percent,
@@ -401,9 +398,6 @@ def calibration_doc(cal: Calibration) -> dict[str, Any]:
 
 def write_calibration(out: Path, cal: Calibration, scn: Scenario) -> None:
     """calibration.json, calibration.csv and calibration.png (simulated elongation against the parameter)."""
-    from . import plots
-    from .output import provenance, write_resolved
-    from .results import atomic_write, csv_text, to_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -424,8 +418,6 @@ def write_calibration(out: Path, cal: Calibration, scn: Scenario) -> None:
 
 def write_partial_calibration(out: Path, rows: Sequence[Row], scn: Scenario) -> None:
     """An interrupted calibration: every candidate evaluated so far, for --resume."""
-    from .output import provenance, write_resolved
-    from .results import atomic_write, to_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -436,8 +428,6 @@ def write_partial_calibration(out: Path, rows: Sequence[Row], scn: Scenario) -> 
 
 def read_saved(path: Path) -> dict[tuple, Row]:
     """The candidates a calibration.json (complete or partial) holds, checked, as an Evaluator cache."""
-    from .output import Saved
-    from .output import read_saved as read
 
     class SavedRow(Saved):
         values: dict[str, float]

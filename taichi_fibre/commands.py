@@ -26,6 +26,21 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .errors import DivergedError, FibreError, Interrupted, ScenarioError, Unfinished, WriteError
+from . import folders, output, reference, units
+from .animate import Frames, render as render_animation, written_by_animate
+from .dump import LammpsDump
+from .engine import runtime
+from .kinds.tensile import IMBALANCE_LIMIT, KINETIC_LIMIT
+from .lab import (CurveFormat, load_summary, measure as measure_samples, population_targets, samples_rows,
+    targets_from_summary, write_measurement)
+from .loading import SECTION_ABOVE_BALLS, check_memory, check_size, memory_limit_bytes, refuse_unfinishable
+from .population import (TARGET_PERCENT, TARGET_POINTS, fit_doc, fit_parameters, fit_population, reference_for,
+    table1_curve_targets, table1_targets, write_fit, write_partial_population, write_population)
+from .reproduction import write_reproduction
+from .results import UNFINISHED, atomic_write
+from .runner import check_wall_time, derive_plans, plan_of, prepare_all, run_batch
+from .scenario import Scenario, get_path, load_scenario, require_units, resolved, validate
+from .vtk import VtkSeries
 
 RESULTS = Path("results")
 DUMP_FILE = "dump.lammpstrj"
@@ -76,10 +91,6 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
     the same test at half the speed-up in the same batch (``convergence_percent``; a result
     that is not ``converged`` is unfinished, exit 4).
     """
-    from . import folders, output
-    from .loading import SECTION_ABOVE_BALLS, check_size
-    from .runner import derive_plans, prepare_all, run_batch
-    from .scenario import resolved
 
     scn, source, inputs = _scenario(scenario, overrides)
     if force_speedup:
@@ -109,12 +120,8 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         restore = output.read_checkpoint(saved) if saved else None
         series, trajectory, chunk = None, None, checkpoint_every  # None: the runner's default launch size
         if vtk:
-            from .vtk import VtkSeries
-
             series = VtkSeries(tmp / "vtk")
         if dump:
-            from .dump import LammpsDump
-
             trajectory = LammpsDump(tmp / DUMP_FILE)
         if frames:
             chunk = min(frames.values())
@@ -165,9 +172,6 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
 def show(scenario, *, overrides: Sequence[str] = ()) -> Outcome:
     """The resolved scenario and its plan, derived without running (``fibre show``): an Outcome whose
     ``result`` is the Plan; a plan that cannot reach its stop rule is its ``problem``."""
-    from .loading import check_size, refuse_unfinishable
-    from .runner import plan_of
-    from .scenario import resolved
 
     scn, source, _ = _scenario(scenario, overrides)
     plan = plan_of(scn, source, refuse=False)
@@ -191,9 +195,7 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
     summary.json of ``fibre measure`` for ``group``), a Calibration; with ``population`` a fit of a
     population of ``count`` fibres to Table 1 (``reference``) or to the summary, a PopulationFit.
     With ``out``: calibration.json, .csv, .png (and ``resume`` from a partial one)."""
-    from . import folders
     from .calibration import FILE, calibration_doc, from_spec, read_saved, write_calibration, write_partial_calibration
-    from .scenario import require_units, resolved, validate
 
     scn, src, inputs = _scenario(scenario, overrides)
     drawn = scn.distributions()
@@ -209,8 +211,6 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
             raw_spec[key] = value
     targets = dict(raw_spec.get("measured") or {})
     if measured is not None:
-        from .lab import load_summary, targets_from_summary
-
         if group is None:
             raise FibreError("--measured needs --group (e.g. --group unretted)")
         targets.update(targets_from_summary(load_summary(measured), group, str(measured)))
@@ -247,17 +247,11 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
 def _population_fit(scn, src, inputs, count, max_evaluations, reference, measured, group, out, force, arch, threads,
                     display, notify):
     """``fibre calibrate --population``: see ``calibrate``."""
-    from . import folders
-    from .population import fit_doc, fit_parameters, fit_population, reference_for, table1_curve_targets
-    from .population import table1_targets, write_fit
-    from .scenario import resolved
 
     fit_parameters(scn, src)  # refuses what cannot be fitted before any work
     curve_targets = None
 
     if measured is not None:
-        from .lab import load_summary, population_targets
-
         if group is None:
             raise FibreError("--measured needs --group (e.g. --group unretted)")
         targets = population_targets(load_summary(measured), group, str(measured))
@@ -274,7 +268,6 @@ def _population_fit(scn, src, inputs, count, max_evaluations, reference, measure
 
     def missed(result):  # exit 4: the fit ran, but its population is not Table 1's
         from .errors import Unfinished
-        from .population import TARGET_PERCENT, TARGET_POINTS
 
         if not result.missed:
             return None
@@ -305,9 +298,6 @@ def sweep(scenario, *, overrides: Sequence[str] = (), vary: Sequence | None = No
     pairs; None: the scenario's ``sweep:`` block), their product or with ``zip_`` their pairing, the
     result keys ``outputs`` fitted; a SweepResult. With ``out``: sweep.csv, sweep.json and the plots
     (and ``resume`` from a partial sweep.json)."""
-    from . import folders
-    from .runner import derive_plans
-    from .scenario import get_path, resolved
     from .sweep import (FILE, check_outputs, expand, parse_vary, read_saved, run_sweep, spec_from_scenario,
                         sweep_doc, write_sweep)
 
@@ -348,13 +338,7 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     """A population of ``count`` fibres drawn from the scenario's distributions with ``seed`` (None: the
     scenario's), described like Table 1 of ``reference`` (``fibre population``); a Population. With
     ``out``: population.csv, population.json and the figures (and ``resume`` from a partial one)."""
-    from . import folders
-    from .loading import memory_limit_bytes
     from .population import BYTES_PER_FIBRE, FILE, draw, population_doc, read_saved, run_population, sources_of
-    from .population import write_partial_population
-    from .population import write_population
-    from .runner import derive_plans
-    from .scenario import resolved
 
     scn, src, inputs = _scenario(scenario, overrides)
     if reference not in (None, "unretted", "retted"):
@@ -388,9 +372,7 @@ def reproduce(progress: Callable | None = None, *, out=None, force: bool = False
               threads: int | None = None, display=None, notify=None):
     """The paper's Table 3 and Figure 8 in one batch (``fibre reproduce``): a Reproduction; with ``out``
     (True: results/reproduce) report.md, reproduce.json and the figures, and an Outcome."""
-    from . import folders
     from .reproduction import reproduce as compute
-    from .reproduction import write_reproduction
 
     path = _out(out, RESULTS / "reproduce", force)
     if path is None:
@@ -413,8 +395,6 @@ def measure(samples: Path | str, curves: Sequence[Path | str] = (), gauge_length
     """Table 1 from lab files (``fibre measure``): every sample of the table measured from its curve
     file (read as ``fmt``, a CurveFormat, or as the column options say), a Measurement; with ``out``
     (True: results/measure) samples.csv, summary.json, summary.csv and curves.png, and an Outcome."""
-    from . import folders
-    from .lab import CurveFormat, samples_rows, write_measurement
     from .lab import measure as compute
 
     gl = _quantity("--gauge-length", gauge_length, "length", "25 mm")
@@ -447,10 +427,6 @@ def init(path: Path | str | None = None, *, defaults: bool = False, force: bool 
     import copy
 
     import yaml
-
-    from . import folders, reference
-    from .results import atomic_write
-    from .scenario import require_units, validate
 
     ask_user = prompt if not defaults else None
     presets = {}
@@ -545,10 +521,6 @@ def animate(scenario, *, overrides: Sequence[str] = (), out: Path | str = Path("
     """The test rendered frame by frame into ``out`` (.gif, or .mp4 with ffmpeg), about ``frames``
     frames, displacements magnified ``magnify`` times (``fibre animate``). ``force`` replaces only an
     animation that ``animate`` wrote. The Outcome's ``result`` is the test's Result."""
-    from . import folders
-    from .animate import Frames, written_by_animate
-    from .animate import render as render_animation
-    from .runner import prepare_all, run_batch
 
     scn, source, _ = _scenario(scenario, overrides)
     out = Path(out)
@@ -574,19 +546,6 @@ def animate(scenario, *, overrides: Sequence[str] = (), out: Path | str = Path("
     return Outcome(result, files=[str(out)], scenario=scn, frames=len(shots.positions))
 
 
-# ------------------------------------------------------------------ the engine's start, for the command line
-def preload_kernels() -> None:
-    """Start loading the engine's saved kernels in the background (while the command line is read).
-
-    An optimisation only: a preload that cannot even start is left to the command's own init to report.
-    """
-    try:
-        from .engine import runtime
-
-        runtime.preload()
-    except Exception:
-        return
-
 
 def wait_for_preload() -> None:
     """Wait for a kernel preload the command did not use (its thread is not a daemon)."""
@@ -602,7 +561,6 @@ def wait_for_preload() -> None:
 def _scenario(scenario, overrides) -> tuple[Any, str, list]:
     """The Scenario, the source its messages name and the input files: a Scenario (``overrides`` a dict
     of dotted paths), or a scenario file read with ``overrides`` (``--set`` texts)."""
-    from .scenario import Scenario, load_scenario
 
     if isinstance(scenario, Scenario):
         return (scenario.with_overrides(dict(overrides), scenario.name) if overrides else scenario), scenario.name, []
@@ -622,7 +580,6 @@ def _out(out, default: Path, *asks) -> Path | None:
 def _init(arch: str | None, threads: int | None) -> None:
     """The one Taichi init of a command: the backend asked for (refused if missing); with neither
     ``arch`` nor ``threads`` the current runtime, or the default one."""
-    from .engine import runtime
 
     if arch is not None or threads is not None:
         runtime.init(arch="cpu" if arch is None else arch, threads=threads)
@@ -690,7 +647,6 @@ def _outcome(folder, result, doc, scn=None, problem=None) -> Outcome:
 def _quantity(option: str, value, kind: str, example: str) -> float:
     """A positive quantity: a number (SI), or a text with its unit (a bare number in a text is refused,
     never assumed)."""
-    from . import units
 
     if isinstance(value, str):
         try:
@@ -724,8 +680,6 @@ def run_named(files: Sequence[str]) -> list[str]:
 def _check_plans(plans, max_time, source: str, threads: int | None, copies: int = 1, at_once: int = 1) -> None:
     """Refuse, before anything is built, what would run longer than ``max_time`` (None: no limit) or
     not fit in memory, ``at_once`` copies of ``plans`` in one batch."""
-    from .loading import check_memory
-    from .runner import check_wall_time
 
     check_memory(at_once * sum(p.n_balls for p in plans), source, "fibre.length",
                  f" ({len(plans) * at_once} fibres in one batch)" if len(plans) * at_once > 1 else "")
@@ -748,7 +702,6 @@ def _frame_steps(plan, vtk: bool, vtk_every: int | None, dump: bool, dump_every:
 
 def _measured_curves(samples: Path, group: str | None) -> dict:
     """The curves of a ``fibre measure`` sample table (those of ``group``), to overlay on curve.png."""
-    from .lab import measure as measure_samples
 
     m = measure_samples(samples)
     keep = {r.id for r in m.samples if group is None or r.group == group}
@@ -764,7 +717,6 @@ def _plain(value):
 
 def _too_fast(row: dict) -> str:
     """Which of a result's quasi-static indicators failed, each with its value and limit."""
-    from .kinds.tensile import IMBALANCE_LIMIT, KINETIC_LIMIT
 
     imbalance, kinetic = row.get("quasi_static_max_imbalance"), row.get("kinetic_energy_fraction_at_peak")
     failed = []
@@ -780,7 +732,6 @@ def _too_fast(row: dict) -> str:
 
 def _unfinished(results, what: str) -> Exception | None:
     """Exit 4 (3 when one diverged) when a test did not reach its stop rule: its numbers are no result."""
-    from .results import UNFINISHED
 
     rows = [r if isinstance(r, dict) else r.as_dict() for r in results]
     fast = [r for r in rows if r.get("quasi_static") is False]

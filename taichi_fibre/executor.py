@@ -12,6 +12,9 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 from .errors import FibreError, Interrupted
+from .engine import runtime
+from . import runner
+from .scenario import validate
 
 
 def execute(scenarios: Sequence, sources: Sequence[str], *, progress: Callable | None = None,
@@ -49,10 +52,9 @@ def execute(scenarios: Sequence, sources: Sequence[str], *, progress: Callable |
 
 def _here(batches: list, progress: Callable | None, raise_on_divergence: bool):
     """Each batch's results, in order, computed in this process."""
-    from .runner import run_batch
 
     for scenarios, sources in batches:
-        yield run_batch(scenarios, sources, progress=progress, raise_on_divergence=raise_on_divergence)
+        yield runner.run_batch(scenarios, sources, progress=progress, raise_on_divergence=raise_on_divergence)
 
 
 def _on_cluster(scheduler: str, batches: list, raise_on_divergence: bool):
@@ -76,10 +78,7 @@ def _on_cluster(scheduler: str, batches: list, raise_on_divergence: bool):
 
 def _run_on_worker(raws: list[dict], sources: list[str], raise_on_divergence: bool) -> list:
     """Runs on a Dask worker: validate, init Taichi once per worker process, run one batch."""
-    from .engine import runtime
-    from .runner import run_batch
-    from .scenario import validate
 
     if runtime.current() is None:
         runtime.init()
-    return run_batch([validate(r, s) for r, s in zip(raws, sources)], sources, raise_on_divergence=raise_on_divergence)
+    return runner.run_batch([validate(r, s) for r, s in zip(raws, sources)], sources, raise_on_divergence=raise_on_divergence)

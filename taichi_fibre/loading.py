@@ -21,6 +21,7 @@ from .errors import FibreError, ScenarioError
 from .scenario import Scenario
 from .specimen import (Specimen, ball_count, bond_properties, build_chain, critical_timesteps, perpendicular,
                        strand_extent, weakest_links)
+from .yarn import axial_transit, ball_total
 
 
 @dataclass(frozen=True)
@@ -130,7 +131,6 @@ def check_size(scn: Scenario, source: str, memory: bool = True) -> int:
     if scn.fibre.diameter_profile is not None:  # its balls, estimated from the profile before laying them
         n, field = specimen.profile_ball_estimate(scn), "fibre.diameter_profile"
     if scn.fibre.twist is not None:  # a yarn's strands are helices, longer than the yarn
-        from .yarn import ball_total
 
         n = ball_total(scn)
     n = kinds.get(scn.test.kind).specimen_balls(n)
@@ -197,8 +197,6 @@ def slowest_transit(scn: Scenario, spec: Specimen, n: int, k_axial: float) -> fl
             times.append((n - 1) * math.sqrt(m / row["ks_area"]))
         times.append(BUNDLE_SETTLE * sideways_transit(scn, spec, n))
     if scn.fibre.twist is not None:
-        from .yarn import axial_transit
-
         times.append(axial_transit(scn, spec))
     if scn.fibre.crimp is not None:
         ei = scn.bond.modulus * spec.bond_prop["inertia"][0]

@@ -14,6 +14,9 @@ from . import __version__
 from .errors import FibreError
 from .results import atomic_write, curve_csv, to_json
 from .scenario import Scenario, resolved
+from . import kinds, plots
+from .folders import read_json
+from .results import Result, STATUSES
 
 
 class Saved(BaseModel):
@@ -28,8 +31,6 @@ def saved_result():
     import typing
 
     from pydantic import Field
-
-    from .results import STATUSES, Result
 
     hints = typing.get_type_hints(Result)
     fields = {f.name: (hints[f.name], ... if f.default is dataclasses.MISSING else f.default)
@@ -47,8 +48,6 @@ def read_saved(path: Path, **fields) -> dict[str, Any]:
     the field, never used as it is.
     """
     from pydantic import ValidationError
-
-    from .folders import read_json
 
     path = Path(path)
     doc = read_json(path, "it cannot be resumed from, use --force to start again")
@@ -107,7 +106,7 @@ def provenance(seed: int | None = None) -> dict[str, Any]:
 
     import numpy as np
 
-    from .engine import runtime
+    from .engine import runtime  # here, not above: --version reads git_revision from this module, engine-free
 
     rt = runtime.current()
     threads = None
@@ -238,10 +237,7 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
     atomic_write(out / "result.json", to_json(doc))
     atomic_write(out / "curve.csv", curve_csv(result.curve))
     write_resolved(out, scn)
-    from . import kinds
 
     kind = kinds.get(result.kind)
     if plot and kind.plots_curve:
-        from . import plots
-
         plots.save(plots.RUN_FIGURES[kind.figure](result, measured=measured), out / "curve.png")

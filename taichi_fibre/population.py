@@ -16,6 +16,11 @@ import numpy as np
 
 from .scenario import Scenario, drawn_source, get_path, typical
 from .units import display
+from . import plots, reference
+from .errors import FibreError, Interrupted, ScenarioError
+from .executor import execute
+from .output import provenance, read_saved as read, saved_result, write_resolved
+from .results import _g, atomic_write, csv_text, pandas, to_json
 
 # result key -> Table 1 key of the reference data
 TABLE1_KEYS = {"max_force_N": "max_load_N", "max_stress_MPa": "max_stress_MPa", "strain_percent": "max_strain_percent",
@@ -42,15 +47,12 @@ class Population:
     def to_frame(self):
         """One row per fibre as a pandas DataFrame, the columns of population.csv: the drawn
         parameters (SI, units in the names) then the results (``pip install 'taichi-fibre[pandas]'``)."""
-        from .results import pandas
 
         pd = pandas()
         cols, rows = population_rows(self.drawn, dict(enumerate(self.results)))
         return pd.DataFrame(rows, columns=cols)
 
     def __repr__(self) -> str:
-        from .results import _g
-
         ref = f", Table 1 reference {self.reference}" if self.reference else ""
         lines = [f"Population {self.scenario.name!r}: {self.count} virtual fibres, seed {self.seed}{ref}, "
                  f"{_g(self.wall_time_s, 3)} s wall"]
@@ -186,9 +188,6 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
     whose unfinished fibres are None, without statistics)."""
     import time
 
-    from .errors import Interrupted
-    from .executor import execute
-
     t0 = time.perf_counter()
     scenarios, drawn = draw(scn, count, seed, source)
     rows: dict[int, dict[str, Any]] = dict(done or {})
@@ -231,7 +230,6 @@ def run_population(scn: Scenario, count: int, seed: int, batch_size: int = 2048,
 
 def table1_comparison(pop: Population) -> list[dict[str, Any]]:
     """Rows of ours (mean, SD) beside the paper's Table 1 for the matching fibre."""
-    from . import reference
 
     if pop.reference is None:
         return []
@@ -245,8 +243,6 @@ def table1_comparison(pop: Population) -> list[dict[str, Any]]:
 
 
 def paper_curve_fractions(pop: Population) -> dict[str, float] | None:
-    from . import reference
-
     if pop.reference is None:
         return None
     ct = reference.sadek2014()["table1_measured"][pop.reference]["curve_types"]
@@ -302,8 +298,6 @@ class PopulationFit:
 
 
 def table1_targets(fibre: str) -> dict[str, dict[str, float]]:
-    from . import reference
-
     t1 = reference.sadek2014()["table1_measured"][fibre]
     return {ours: {"mean": t1[theirs]["mean"], "sd": t1[theirs]["sd"]} for ours, theirs in FIT_STATS.items()}
 
@@ -311,7 +305,6 @@ def table1_targets(fibre: str) -> dict[str, dict[str, float]]:
 def table1_curve_targets(fibre: str) -> dict[str, float]:
     """Table 1's curve-type fractions, in the categories it gives (unretted: brittle, linear or
     polynomial together, and gradual; retted: linear-brittle and gradual)."""
-    from . import reference
 
     ct = reference.sadek2014()["table1_measured"][fibre]["curve_types"]
     if fibre == "unretted":
@@ -335,8 +328,6 @@ def fit_parameters(base: Scenario, source: str = "<population fit>") -> dict[str
     if isinstance(mod, float):
         x0["bond.modulus"] = mod
     elif mod.distribution == "values" or not mod.sd > 0:
-        from .errors import ScenarioError
-
         raise ScenarioError(source, "bond.modulus", "a population fit needs a plain value or a normal or lognormal "
                                                     "distribution with a positive sd, not "
                                                     + ("measured values" if mod.distribution == "values" else "sd 0"))
@@ -471,9 +462,6 @@ def population_rows(drawn, rows: dict[int, dict]) -> tuple[list[str], list[list[
 def write_population(out: Path, pop: Population) -> None:
     """population.csv (one row per fibre, drawn parameters and results), population.json, histograms.png
     (Table 1's properties), weibull.png (Weibull plot of the strengths), curves.png (curve types, Figure 4)."""
-    from . import plots
-    from .output import provenance, write_resolved
-    from .results import atomic_write, csv_text, to_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -489,8 +477,6 @@ def write_population(out: Path, pop: Population) -> None:
 def write_partial_population(out: Path, pop: Population) -> None:
     """An interrupted population (``pop.results`` None for the unfinished fibres): the finished fibres,
     for --resume."""
-    from .output import provenance, write_resolved
-    from .results import atomic_write, csv_text, to_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -505,9 +491,6 @@ def write_partial_population(out: Path, pop: Population) -> None:
 
 def read_saved(path: Path) -> dict[int, dict[str, Any]]:
     """The finished fibres a population.json (complete or partial) holds, checked, by fibre index."""
-    from .errors import FibreError
-    from .output import read_saved as read
-    from .output import saved_result
 
     doc = read(path, count=(int, ...), seed=(int, ...), done=(dict[int, saved_result()], {}))
     if any(not 0 <= i < doc["count"] for i in doc["done"]):
@@ -530,8 +513,6 @@ def fit_doc(fit: PopulationFit) -> dict[str, Any]:
 
 def write_fit(out: Path, fit: PopulationFit, scn: Scenario) -> None:
     """calibration.json and the resolved scenario of a population fit."""
-    from .output import provenance, write_resolved
-    from .results import atomic_write, to_json
 
     atomic_write(Path(out) / "calibration.json", to_json({**fit_doc(fit), "provenance": provenance(scn.seed)}))
     write_resolved(out, scn)

@@ -15,6 +15,11 @@ from . import reference
 from .calibration import relative_error
 from .scenario import validate
 from .sweep import linear_fit
+from . import __version__, plots
+from .output import provenance, provenance_markdown
+from .results import atomic_write, to_json
+from .runner import run_batch
+from .style import spread_percent
 
 
 @dataclass
@@ -44,7 +49,6 @@ def _row(label: dict[str, Any], paper: float | None, ours: float) -> dict[str, A
 def reproduce(progress=None) -> Reproduction:
     """The paper's results from the physics: Table 3 calibration, the length and diameter sweeps,
     each beside the paper's values (``progress(batch)`` between kernel launches)."""
-    from .runner import run_batch
 
     ref = reference.sadek2014()
     t3 = ref["table3_calibration"]
@@ -155,15 +159,11 @@ def _md_value(v) -> str:
 
 def write_reproduction(out: Path, rep: Reproduction) -> None:
     """report.md (tables: paper, ours, difference; figures) and reproduce.json."""
-    from . import __version__, plots
-    from .output import provenance, provenance_markdown
-    from .results import atomic_write, to_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     prov = provenance()
     atomic_write(out / "reproduce.json", to_json({**rep.as_dict(), "provenance": prov}))
-    from .style import spread_percent
 
     for fibre in ("unretted", "retted"):
         plots.save(plots.table3_figure(fibre, rep.series[f"table3_{fibre}"]), out / f"table3_{fibre}.png")

@@ -11,6 +11,8 @@ from .errors import DivergedError, Interrupted
 from .loading import SECTION_ABOVE_BALLS, Plan, check_size, prepare, prepare_many, theory
 from .results import Result, extract
 from .scenario import Scenario
+from .engine import runtime
+from .errors import FibreError
 
 
 @dataclass
@@ -60,7 +62,6 @@ def estimated_wall_time_s(plans: Sequence[Plan], threads: int | None = None, cop
 def check_wall_time(plans: Sequence[Plan], max_time_s: float, source: str, threads: int | None = None,
                     copies: int = 1) -> float:
     """Refuse, before any work, a batch (of ``copies`` times ``plans``) estimated to run longer than ``max_time_s``."""
-    from .errors import FibreError
 
     estimate = estimated_wall_time_s(plans, threads, copies)
     if estimate > max_time_s:
@@ -185,7 +186,6 @@ def run_batch(
     import warnings
 
     chunk_steps = chunk_steps or (2_000 if progress is not None else 20_000)
-    from .engine import runtime
 
     if runtime.current() is None:
         runtime.init()
@@ -209,8 +209,6 @@ def run_batch(
         try:
             batch.restore(restore)
         except (ValueError, KeyError) as exc:
-            from .errors import FibreError
-
             raise FibreError(f"the checkpoint does not fit this scenario ({exc}); use --force to start again") from None
     t0 = time.perf_counter()
     rerun: dict[int, tuple[Batch, int, Prepared]] = {}  # fibres run again with every contact counted

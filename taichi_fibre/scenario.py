@@ -30,6 +30,7 @@ from .errors import ScenarioError
 
 from .quantities import (MAX_SEED, MAX_STEPS, RANGES, _NAME, Density, Force, Integer, Length, Number,  # noqa: F401
                          Pressure, QuantityKind, Time, Torque, Velocity, _quantity, _Strict)
+from . import kinds, yarn
 
 
 def _distribution(kind: str, quantity):
@@ -143,7 +144,6 @@ class Fibre(_Strict):
         """Turns per metre [1/m]; a helix angle becomes the twist that lays the outer ring at it."""
         if twist is None:
             return None
-        from . import yarn
 
         d, k = info.data.get("diameter"), info.data.get("strands")
         if d is None or k is None:
@@ -268,8 +268,6 @@ def _test_model():
     the choices only others have.
     """
     from pydantic import create_model
-
-    from . import kinds
 
     declared: dict[str, dict[str, tuple]] = {}
     owners: dict[str, list[str]] = {}
@@ -413,14 +411,11 @@ class Scenario(_Strict):
         if self.fibre.packing == "compact" and self.fibre.twist is None:
             raise ValueError("fibre.packing: compact lays a twisted yarn's rings; it needs fibre.twist (0 deg for straight)")
         if self.fibre.twist is not None and isinstance(self.interface, Interface):
-            from . import yarn
-
             try:
                 yarn.check(self.fibre.strands, typical(self.fibre.diameter), self.fibre.twist, bonded=True, crimped=False,
                            compact=self.fibre.packing == "compact", length=self.fibre.length)
             except ValueError as exc:
                 raise ValueError(f"fibre.twist: {exc}") from None
-        from . import kinds
 
         if self.fibre.strands > 1 and not kinds.get(self.test.kind).bundles:
             bundled = [k.name for k in kinds.KINDS.values() if k.bundles]

@@ -13,6 +13,12 @@ import numpy as np
 
 from .errors import FibreError, ScenarioError
 from .scenario import Scenario, get_path, parse_override, quantity_kind, require_units
+from . import kinds, plots, yarn
+from .errors import Interrupted
+from .executor import execute
+from .output import provenance, read_saved as read, saved_result, write_resolved
+from .results import Result, atomic_write, csv_text, result_keys, sweep_summary, to_json
+from .style import name as display_name, parameter
 
 # The unit each kind is shown in at the boundary (tables, CSV, fits).
 DISPLAY_UNITS = {"length": ("mm", 1e3), "pressure": ("MPa", 1e-6), "velocity": ("mm/min", 6e4),
@@ -75,8 +81,6 @@ class SweepResult:
         return out
 
     def __repr__(self) -> str:
-        from .results import sweep_summary
-
         return sweep_summary(self)
 
 
@@ -155,7 +159,6 @@ def linear_fit(x: np.ndarray, y: np.ndarray) -> Fit | None:
 
 def check_outputs(outputs: Sequence[str] | None, source: str) -> None:
     """Refuse, before any work, an output that no result has."""
-    from .results import result_keys
 
     keys = result_keys()
     for name in outputs or ():
@@ -172,8 +175,6 @@ def run_sweep(base: Scenario, vary: Sequence[tuple[str, list[Any]]], zip_: bool 
     on the Dask cluster at ``scheduler``), fit when one number varies.
 
     Ctrl-C raises ``errors.Interrupted`` with the finished points as ``partial`` (a SweepResult)."""
-    from .errors import Interrupted
-    from .executor import execute
 
     points = expand(base, vary, zip_, source)
     check_outputs(outputs, source)
@@ -255,9 +256,6 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
     With ``missing`` (an interrupted sweep) the files hold the completed points
     and sweep.json says ``partial: true`` and which points are missing.
     """
-    from . import plots
-    from .output import provenance, write_resolved
-    from .results import atomic_write, csv_text, to_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -269,8 +267,6 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
     write_resolved(out, scn)
     if missing or not rows:
         return
-    from .style import name as display_name
-    from .style import parameter
 
     numeric = [p for p in sweep.paths if all(p in pt.params for pt in sweep.points)]
     plotted = [o for o in sweep.outputs  # text outputs (failure_mode, curve_type) are tabulated only
@@ -279,7 +275,6 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
     if len(sweep.paths) == 1 and numeric:
         path = sweep.paths[0]
         x = [pt.params[path] for pt in sweep.points]
-        from . import kinds, yarn
 
         # a yarn of one diameter: its theory, and the helix angle above; else the kind's closed forms
         twisted = path == "fibre.twist" and scn.fibre.strands > 1 and isinstance(scn.fibre.diameter, float)
@@ -308,9 +303,6 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
 
 def read_saved(path: Path) -> dict[str, Any]:
     """The points a sweep.json (complete or partial) holds, checked, as results by point name."""
-    from .output import read_saved as read
-    from .output import saved_result
-    from .results import Result
 
     points = read(path, points=(list[saved_result()], ...))["points"]
     return {p["name"]: Result.from_dict({k: v for k, v in p.items() if k != "parameters"}) for p in points}

@@ -33,7 +33,9 @@ def check_capstan_law(cases):
         assert abs(x["tension_ratio"] / law - 1.0) < 0.05, (mu, theta, x["tension_ratio"], law)
         # ... and within 1 % of the model's own closed form, the fibre's finite thickness
         assert abs(x["tension_ratio"] / x["theory_tension_ratio"] - 1.0) < 0.01, (mu, theta, x)
-        assert x["friction_coefficient"] == pytest.approx(math.log(x["tension_ratio"]) / math.radians(theta))
+        # the coefficient a lab would infer, ln(ratio) / theta: mu D_d / (D_d + D) to the ratio's 1 % over theta
+        thin = scn.test.drum_diameter / (scn.test.drum_diameter + scn.fibre.diameter)
+        assert abs(x["friction_coefficient"] - mu * thin) < 0.01 / math.radians(theta), (mu, theta, x)
         assert x["bending_share"] < 0.01  # a flexible fibre
         rho = (scn.test.drum_diameter + scn.fibre.diameter) / 2.0
         assert x["drum_contacts"] >= 0.95 * math.radians(theta) * rho / scn.fibre.diameter  # the whole wrap on the drum

@@ -121,9 +121,9 @@ def test_the_kernels_preload_for_engine_commands_only(monkeypatch, args, preload
     """An engine command on the CPU with all cores (whatever global option comes first) starts
     loading the kernels before Typer is imported; others load nothing."""
     import taichi_fibre_cli as cli_main
-    from taichi_fibre import commands
+    from taichi_fibre import preload
 
     started = []
-    monkeypatch.setattr(commands, "preload_kernels", lambda: started.append(True))
+    monkeypatch.setattr(preload, "start", lambda: started.append(True))
     cli_main._preload(args)
     assert bool(started) == preloaded

@@ -46,6 +46,8 @@ from ..engine.state import Control
 from ..quantities import Force, Torque
 from ..units import display
 from .base import Loading, Outcome, Setup, TestKind
+from ..results import _g
+from .. import specimen
 
 RECORDS_PER_PERIOD = 20    # curve records per (bounded) slowest period
 SETTLE_PERIODS = 20        # a static load is expected at rest within this many periods after its ramp
@@ -294,10 +296,9 @@ class Cantilever(Beam):
         and the failure load of uniform strengths: min(sigma_c I / (R_b (n - 3/2) D), tau_c A), the
         clamp's bond (its contact point the farthest from the load, (n - 3/2) D) breaking in bending,
         unless tau_c A is lower (then every bond at once in shear)."""
-        from ..specimen import bond_section
 
         r = plan.diameter_m / 2.0
-        sec = bond_section(scn.bond.radius_multiplier, r, r)
+        sec = specimen.bond_section(scn.bond.radius_multiplier, r, r)
         m, d = plan.n_balls - 1, plan.diameter_m
         compliance = float(cantilever_compliance(m, d, plan.bond_kn_bar_Pa_per_m * sec.inertia,
                                                  plan.bond_ks_bar_Pa_per_m * sec.area))
@@ -341,8 +342,6 @@ class Cantilever(Beam):
         return rows
 
     def summary_lines(self, r) -> list[str]:
-        from ..results import _g
-
         if r.extra.get("failure_tip_force_N") is not None:
             return [f"  failure     {_g(r.extra.get('failure_tip_force_N'))} N tip force, bond {r.failed_bond} "
                     f"(theory {_g(r.extra.get('theory_failure_tip_force_N'))} N)"]
@@ -393,10 +392,9 @@ class Torsion(Beam):
     def theory(self, scn, plan) -> dict[str, float]:
         """Twist T l / (G J), G = ks_bar L (exact for the discrete straight chain: each of its n - 1
         bonds twists T / (ks_bar J)); failure torque tau_c J / R_b of uniform strengths."""
-        from ..specimen import bond_section
 
         r = plan.diameter_m / 2.0
-        sec = bond_section(scn.bond.radius_multiplier, r, r)
+        sec = specimen.bond_section(scn.bond.radius_multiplier, r, r)
         shear_modulus = plan.bond_ks_bar_Pa_per_m * plan.diameter_m
         out = {"failure_load": scn.bond.shear_strength * sec.polar / sec.radius}
         if scn.test.end_torque is not None:
@@ -425,8 +423,6 @@ class Torsion(Beam):
         return rows
 
     def summary_lines(self, r) -> list[str]:
-        from ..results import _g
-
         if r.extra.get("failure_end_torque_N_m") is not None:
             return [f"  failure     {_g(r.extra.get('failure_end_torque_N_m'))} N m end torque, bond "
                     f"{r.failed_bond} (theory {_g(r.extra.get('theory_failure_end_torque_N_m'))} N m)"]

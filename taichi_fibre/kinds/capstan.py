@@ -51,6 +51,9 @@ from ..engine.state import Control, Watch
 from ..quantities import Force, Length, Number
 from ..units import display
 from .base import Loading, Outcome, Setup, TestKind
+from ..engine.state import pair_contacts
+from ..errors import ScenarioError
+from .. import specimen
 
 DRUM_BALLS = 3              # the drum: a fixed row of this many balls, laid before the fibre's
 MAX_WRAP_DEG = 720.0        # two turns
@@ -76,7 +79,6 @@ FLEXIBLE_SHARE = 0.01       # stiff against the drum: EI / rho^2 above this shar
 def drum_pair(scn, d: float) -> tuple[float, float, float]:
     """The fibre-on-drum contact's kn, ks [N/m] and friction (``engine.state.pair_contacts`` of a fibre
     ball and a drum ball)."""
-    from ..engine.state import pair_contacts
 
     radius = np.array([d / 2.0, scn.test.drum_diameter / 2.0])
     pc = pair_contacts(contact_inputs(scn, radius, drum=1), radius, np.array([[0, 1]]))
@@ -88,9 +90,8 @@ def contact_inputs(scn, radius: np.ndarray, drum: int) -> dict[str, np.ndarray]:
     material (``specimen.contact_properties``); with ``test.drum_friction`` the drum's balls take it
     and the fibre's at least it (a pair's friction is its balls' smaller one: the fibre on the drum
     then has the drum's, the fibre on itself the larger of the two)."""
-    from ..specimen import contact_properties
 
-    prop = contact_properties(scn, radius)
+    prop = specimen.contact_properties(scn, radius)
     mu = scn.test.drum_friction
     if mu is not None:
         prop["friction"][:drum] = mu
@@ -267,8 +268,6 @@ class Capstan(TestKind):
         return Loading(control, expected_steps, record_every, max_steps, v_real, v_sim, speedup, travel)
 
     def refuse(self, plan, scn, source: str) -> None:
-        from ..errors import ScenarioError
-
         solver = scn.solver
         if plan.expected_steps < solver.min_steps and not solver.force_speedup:
             field, fix = ("solver.speedup", "lower it") if solver.speedup != "auto" else \

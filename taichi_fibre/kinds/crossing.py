@@ -36,6 +36,9 @@ from ..engine.state import Control, Watch
 from ..quantities import Force, Length, Number
 from ..units import display
 from .base import Loading, Outcome, Setup, TestKind
+from ..engine.state import pair_contacts
+from ..errors import ScenarioError
+from .. import specimen
 
 ANGLE_RANGE_DEG = (10.0, 170.0)  # a crossing: the neighbours of the two middle balls keep clear of each other
 PULL_OVER_FRICTION = 2.0         # the pull rises to this many times the friction limit mu N ...
@@ -50,11 +53,9 @@ MAX_DROP = 0.01                  # a slide s lowers B over A's round ball by s^2
 
 def pair_stiffness(scn, r: float) -> tuple[float, float, float]:
     """The A-B contact's kn, ks [N/m] and friction (``engine.state.pair_contacts`` of two scenario balls)."""
-    from ..engine.state import pair_contacts
-    from ..specimen import contact_properties
 
     radius = np.array([r, r])
-    pc = pair_contacts(contact_properties(scn, radius), radius, np.array([[0, 1]]))
+    pc = pair_contacts(specimen.contact_properties(scn, radius), radius, np.array([[0, 1]]))
     return float(pc["kn"][0]), float(pc["ks"][0]), float(pc["friction"][0])
 
 
@@ -97,8 +98,6 @@ class Crossing(TestKind):
             raise ValueError("slide_distance must be positive")
 
     def refuse(self, plan, scn, source: str) -> None:
-        from ..errors import ScenarioError
-
         d = plan.diameter_m
         if scn.fibre.strands != 1:
             raise ScenarioError(source, "fibre.strands", "a crossing test is of two single-strand fibres")

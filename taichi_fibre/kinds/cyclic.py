@@ -21,6 +21,8 @@ from ..quantities import Length
 from ..units import display
 from .base import Loading, Outcome, Setup, finite_or_none
 from .tensile import Tensile, static_start
+from ..lab import initial_slope
+from .. import specimen
 
 BRANCH_FIT = (0.2, 0.8)
 BRANCH_RECORDS = 50      # records at least over the shortest branch  # the part of a branch fitted for its slope, as fractions of the cycle's peak force
@@ -128,9 +130,6 @@ class Cyclic(Tensile):
         return out
 
     def outcome(self, batch, f: int, prepared, reading, records, curve) -> Outcome:
-        from ..lab import initial_slope
-        from ..specimen import fibre_area
-
         scn, plan = prepared.scenario, prepared.plan
         cycles = self.cycles(records)
         extra: dict = {"cycles": cycles, "cycles_completed": len(cycles)}
@@ -139,7 +138,7 @@ class Cyclic(Tensile):
         first = self.branches(records["extension"])[0] if len(records["extension"]) > 1 else slice(0, 0)
         force = records["force"][first]
         strain = records["extension"][first] / plan.length_m
-        modulus = initial_slope(strain, force / fibre_area(plan.diameter_m, plan.strands), force) if len(force) else None
+        modulus = initial_slope(strain, force / specimen.fibre_area(plan.diameter_m, plan.strands), force) if len(force) else None
         runs = self.branches(records["extension"]) if len(records["extension"]) > 1 else []
         rise = np.zeros(len(records["step"]), dtype=bool)
         if runs:  # the last pull, to the break: its shape gives the curve type

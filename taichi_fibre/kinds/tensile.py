@@ -39,6 +39,11 @@ from ..engine.state import Control, Watch
 from ..quantities import Number, Pressure, Velocity
 from ..units import display
 from .base import Loading, Outcome, Setup, TestKind, finite_or_none
+from ..errors import ScenarioError
+from ..lab import initial_slope, rise_shape
+from ..results import _g
+from .. import specimen
+from ..yarn import softness, static_velocities, travel
 
 
 def series_profile(spec, v: float) -> np.ndarray:
@@ -267,7 +272,6 @@ def grip_speed(schedule: Schedule | None, plan, records, step: int) -> float:
 
 def quasi_static_line(r) -> str:
     """A result's quasi-static measures in one summary line."""
-    from ..results import _g
 
     verdict = {True: "yes", False: "no", None: "-"}[r.extra.get("quasi_static")]
     fraction = r.extra.get("kinetic_energy_fraction_at_peak")
@@ -316,13 +320,12 @@ class Tensile(TestKind):
         """(strands, bonds per strand) each bond's tensile strength [Pa] (with Weibull strengths, its own
         draw; from a short section of a Weibull fibre, a derived plan, the expected weakest of the whole
         strand's draws, ``weakest_links``)."""
-        from ..specimen import weakest_links
 
         scn, spec = setup.scenario, setup.specimen
         bonds = strand_bonds(spec)
         strength = spec.bond_prop["tensile_strength"][bonds]
         if scn.bond.weibull_modulus and not cls._full(setup):
-            strength = np.broadcast_to(weakest_links(scn, spec, setup.balls_per_strand)[:, None], bonds.shape)
+            strength = np.broadcast_to(specimen.weakest_links(scn, spec, setup.balls_per_strand)[:, None], bonds.shape)
         return strength
 
     @classmethod
@@ -366,10 +369,9 @@ class Tensile(TestKind):
     def breaking_stresses(cls, setup: Setup) -> np.ndarray:
         """(strands,) each strand's expected axial stress at its first break [Pa]: ``breaking_forces``
         over the strand's least bond area (a yarn: its strands' weakest bonds, ``weakest_links``)."""
-        from ..specimen import weakest_links
 
         if setup.scenario.fibre.twist is not None:
-            return weakest_links(setup.scenario, setup.specimen, setup.balls_per_strand)
+            return specimen.weakest_links(setup.scenario, setup.specimen, setup.balls_per_strand)
         return cls.breaking_forces(setup) / setup.specimen.bond_prop["area"][strand_bonds(setup.specimen)].min(axis=1)
 
     def travel(self, setup: Setup, last: bool = False) -> float:
@@ -383,7 +385,6 @@ class Tensile(TestKind):
         scn = setup.scenario
         target = scn.test.stop == "target_stress" and not last
         if scn.fibre.twist is not None:  # a twisted yarn (no crimp)
-            from ..yarn import travel
 
             stress = scn.test.target_stress if target else float(self.breaking_stresses(setup).min())
             return travel(scn, stress, yarn_stress=target)
@@ -443,7 +444,6 @@ class Tensile(TestKind):
         spec.fix_rotation[-k:] = True
         spec.velocity[-k:] = v * spec.axis
         if scn.solver.affine_start and scn.fibre.twist is not None:  # a yarn: its helices' static response
-            from ..yarn import static_velocities
 
             spec.vel0[:], spec.spin0[:] = static_velocities(scn, spec, v)
         elif scn.solver.affine_start:
@@ -465,7 +465,6 @@ class Tensile(TestKind):
 
     def max_steps(self, setup: Setup, expected_steps: int) -> int:
         if setup.scenario.fibre.twist is not None:  # a yarn may be softer than its pacing assumed
-            from ..yarn import softness
 
             expected_steps = math.ceil(expected_steps * softness(setup.scenario))
         return min(setup.scenario.solver.max_steps,
@@ -506,7 +505,6 @@ class Tensile(TestKind):
         the exact static path, so no wave is launched), and the test's own stop rule takes over (a
         target stress's watch; the first break). Read from the batch and the plan, so a resumed
         checkpoint carries on."""
-        from ..specimen import fibre_area
 
         scn, spec, plan = prepared.scenario, prepared.specimen, prepared.plan
         schedule = Schedule.of_plan(scn, plan)
@@ -514,7 +512,7 @@ class Tensile(TestKind):
         if schedule is None or watch is None or watch.quantity != "extension":
             batch.finish(f)
             return
-        target = scn.test.target_stress * fibre_area(plan.diameter_m, plan.strands) \
+        target = scn.test.target_stress * specimen.fibre_area(plan.diameter_m, plan.strands) \
             if scn.test.stop == "target_stress" else None
         batch.set_watch(f, None if target is None else Watch("force", above=True, level=target))
         batch.set_grip_velocity(f, schedule.slow * spec.axis)
@@ -522,8 +520,6 @@ class Tensile(TestKind):
         batch.resume(f)
 
     def refuse(self, plan, scn, source: str) -> None:
-        from ..errors import ScenarioError
-
         solver = scn.solver
         if solver.speedup != "auto" and plan.expected_steps < solver.min_steps and not solver.force_speedup:
             raise ScenarioError(source, "solver.speedup",
@@ -537,10 +533,9 @@ class Tensile(TestKind):
         (one tensile strength; for any straight single strand the result gives F_break sum_j 1/k_j of its
         own bonds: ``closed_form_elongation``)."""
         if plan.chain_axial_stiffness_N_per_m is not None:  # a diameter profile
-            from ..specimen import bond_section
 
             r_min = plan.ball_diameter_min_m / 2.0
-            area_min = bond_section(scn.bond.radius_multiplier, r_min, r_min).area
+            area_min = specimen.bond_section(scn.bond.radius_multiplier, r_min, r_min).area
             return {"elongation_m": scn.bond.tensile_strength * area_min / plan.chain_axial_stiffness_N_per_m}
         return {"elongation_m": plan.gauge_length_m * scn.bond.tensile_strength / scn.bond.modulus}
 
@@ -562,9 +557,6 @@ class Tensile(TestKind):
 
     # ---- results -----------------------------------------------------
     def outcome(self, batch, f: int, prepared, reading, records, curve) -> Outcome:
-        from ..lab import initial_slope
-        from ..specimen import fibre_area
-
         scn, plan = prepared.scenario, prepared.plan
         extra: dict = {}
         elong = reading.extension_at_peak_m
@@ -576,7 +568,7 @@ class Tensile(TestKind):
                 status = "broken_before_target"
         rise = records["step"] <= reading.peak_step  # the curve up to the maximum force
         force = records["force"]
-        strain, stress = records["extension"] / plan.length_m, force / fibre_area(plan.diameter_m, plan.strands)
+        strain, stress = records["extension"] / plan.length_m, force / specimen.fibre_area(plan.diameter_m, plan.strands)
         modulus = initial_slope(strain[rise], stress[rise], force[rise])
         extra["curve_type"] = self.curve_type(batch, f, prepared, reading, records, curve, rise) \
             if len(curve.step) > 2 else None
@@ -634,7 +626,6 @@ class Tensile(TestKind):
         aftermath reached the grip decide, rather than the first records after
         it: there local damping acts on fragments in motion.
         """
-        from ..lab import rise_shape
 
         stopped_at_break = reading.break_step is not None and reading.steps <= reading.break_step
         survives = self.load_path_survives_first_break(batch, f, reading) if stopped_at_break \
@@ -680,8 +671,6 @@ class Tensile(TestKind):
         ]
 
     def summary_lines(self, r) -> list[str]:
-        from ..results import _g
-
         failure = "no bond broke" if r.failed_bond is None else \
             f"{r.failure_mode} failure of bond {r.failed_bond} (0 at the fixed end), {r.broken_bonds} broken"
         return [f"  maximum     {_g(r.max_force_N)} N, {_g(r.max_stress_MPa)} MPa",

@@ -25,22 +25,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .errors import DivergedError, FibreError, Interrupted, ScenarioError, Unfinished, WriteError
 from . import folders, output, reference, units
-from .animate import Frames, render as render_animation, written_by_animate
-from .dump import LammpsDump
+from .errors import DivergedError, FibreError, Interrupted, ScenarioError, Unfinished, WriteError
 from .engine import runtime
 from .kinds.tensile import IMBALANCE_LIMIT, KINETIC_LIMIT
-from .lab import (CurveFormat, load_summary, measure as measure_samples, population_targets, samples_rows,
-    targets_from_summary, write_measurement)
 from .loading import SECTION_ABOVE_BALLS, check_memory, check_size, memory_limit_bytes, refuse_unfinishable
-from .population import (TARGET_PERCENT, TARGET_POINTS, fit_doc, fit_parameters, fit_population, reference_for,
-    table1_curve_targets, table1_targets, write_fit, write_partial_population, write_population)
-from .reproduction import write_reproduction
 from .results import UNFINISHED, atomic_write
 from .runner import check_wall_time, derive_plans, plan_of, prepare_all, run_batch
 from .scenario import Scenario, get_path, load_scenario, require_units, resolved, validate
-from .vtk import VtkSeries
 
 RESULTS = Path("results")
 DUMP_FILE = "dump.lammpstrj"
@@ -120,8 +112,12 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
         restore = output.read_checkpoint(saved) if saved else None
         series, trajectory, chunk = None, None, checkpoint_every  # None: the runner's default launch size
         if vtk:
+            from .vtk import VtkSeries
+
             series = VtkSeries(tmp / "vtk")
         if dump:
+            from .dump import LammpsDump
+
             trajectory = LammpsDump(tmp / DUMP_FILE)
         if frames:
             chunk = min(frames.values())
@@ -211,6 +207,8 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
             raw_spec[key] = value
     targets = dict(raw_spec.get("measured") or {})
     if measured is not None:
+        from .lab import load_summary, targets_from_summary
+
         if group is None:
             raise FibreError("--measured needs --group (e.g. --group unretted)")
         targets.update(targets_from_summary(load_summary(measured), group, str(measured)))
@@ -247,11 +245,15 @@ def calibrate(scenario, *, overrides: Sequence[str] = (), parameter: str | None 
 def _population_fit(scn, src, inputs, count, max_evaluations, reference, measured, group, out, force, arch, threads,
                     display, notify):
     """``fibre calibrate --population``: see ``calibrate``."""
+    from .population import fit_doc, fit_parameters, fit_population, reference_for, table1_curve_targets
+    from .population import table1_targets, write_fit
 
     fit_parameters(scn, src)  # refuses what cannot be fitted before any work
     curve_targets = None
 
     if measured is not None:
+        from .lab import load_summary, population_targets
+
         if group is None:
             raise FibreError("--measured needs --group (e.g. --group unretted)")
         targets = population_targets(load_summary(measured), group, str(measured))
@@ -268,6 +270,7 @@ def _population_fit(scn, src, inputs, count, max_evaluations, reference, measure
 
     def missed(result):  # exit 4: the fit ran, but its population is not Table 1's
         from .errors import Unfinished
+        from .population import TARGET_PERCENT, TARGET_POINTS
 
         if not result.missed:
             return None
@@ -339,6 +342,8 @@ def population(scenario, *, overrides: Sequence[str] = (), count: int = 1000, se
     scenario's), described like Table 1 of ``reference`` (``fibre population``); a Population. With
     ``out``: population.csv, population.json and the figures (and ``resume`` from a partial one)."""
     from .population import BYTES_PER_FIBRE, FILE, draw, population_doc, read_saved, run_population, sources_of
+    from .population import write_partial_population
+    from .population import write_population
 
     scn, src, inputs = _scenario(scenario, overrides)
     if reference not in (None, "unretted", "retted"):
@@ -373,6 +378,7 @@ def reproduce(progress: Callable | None = None, *, out=None, force: bool = False
     """The paper's Table 3 and Figure 8 in one batch (``fibre reproduce``): a Reproduction; with ``out``
     (True: results/reproduce) report.md, reproduce.json and the figures, and an Outcome."""
     from .reproduction import reproduce as compute
+    from .reproduction import write_reproduction
 
     path = _out(out, RESULTS / "reproduce", force)
     if path is None:
@@ -395,6 +401,7 @@ def measure(samples: Path | str, curves: Sequence[Path | str] = (), gauge_length
     """Table 1 from lab files (``fibre measure``): every sample of the table measured from its curve
     file (read as ``fmt``, a CurveFormat, or as the column options say), a Measurement; with ``out``
     (True: results/measure) samples.csv, summary.json, summary.csv and curves.png, and an Outcome."""
+    from .lab import CurveFormat, samples_rows, write_measurement
     from .lab import measure as compute
 
     gl = _quantity("--gauge-length", gauge_length, "length", "25 mm")
@@ -521,6 +528,8 @@ def animate(scenario, *, overrides: Sequence[str] = (), out: Path | str = Path("
     """The test rendered frame by frame into ``out`` (.gif, or .mp4 with ffmpeg), about ``frames``
     frames, displacements magnified ``magnify`` times (``fibre animate``). ``force`` replaces only an
     animation that ``animate`` wrote. The Outcome's ``result`` is the test's Result."""
+    from .animate import Frames, written_by_animate
+    from .animate import render as render_animation
 
     scn, source, _ = _scenario(scenario, overrides)
     out = Path(out)
@@ -544,7 +553,6 @@ def animate(scenario, *, overrides: Sequence[str] = (), out: Path | str = Path("
     except OSError as exc:
         raise WriteError(f"{exc.filename or out}: cannot write the animation: {exc.strerror or exc}") from None
     return Outcome(result, files=[str(out)], scenario=scn, frames=len(shots.positions))
-
 
 
 def wait_for_preload() -> None:
@@ -702,6 +710,7 @@ def _frame_steps(plan, vtk: bool, vtk_every: int | None, dump: bool, dump_every:
 
 def _measured_curves(samples: Path, group: str | None) -> dict:
     """The curves of a ``fibre measure`` sample table (those of ``group``), to overlay on curve.png."""
+    from .lab import measure as measure_samples
 
     m = measure_samples(samples)
     keep = {r.id for r in m.samples if group is None or r.group == group}

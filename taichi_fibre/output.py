@@ -14,7 +14,7 @@ from . import __version__
 from .errors import FibreError
 from .results import atomic_write, curve_csv, to_json
 from .scenario import Scenario, resolved
-from . import kinds, plots
+from . import kinds
 from .folders import read_json
 from .results import Result, STATUSES
 
@@ -240,4 +240,6 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
 
     kind = kinds.get(result.kind)
     if plot and kind.plots_curve:
+        from . import plots  # only a run that draws imports the figures' module (and matplotlib)
+
         plots.save(plots.RUN_FIGURES[kind.figure](result, measured=measured), out / "curve.png")

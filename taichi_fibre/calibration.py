@@ -23,6 +23,7 @@ from .errors import Interrupted
 from .executor import execute
 from .output import Saved, provenance, read_saved as read, write_resolved
 from .results import UNFINISHED, atomic_write, calibration_summary, csv_text, to_json
+from .loading import MAX_STRAIN  # a candidate whose expected strain at the measured stress exceeds it: not widened to
 from .runner import derive_plans
 from .scenario import quantity_kind
 
@@ -155,9 +156,6 @@ def grid(base: Scenario, parameter: str, values: Sequence[float], measured_elong
 
 # The widest bracket an automatic search tries: [v/2, 2v] widened WIDENINGS - 1 times by 2 each way.
 WIDENINGS = 14
-# A candidate whose expected strain at the measured stress exceeds this is outside the model (its
-# bonds, linear springs, stretched past their own length): the search does not widen to it.
-MAX_STRAIN = 1.0
 # A target is refused before the search when it lies beyond what the bracket is expected to reach (each
 # end's plan: its closed-form elongation at the target stress) by more than this factor: 1 % for one
 # straight strand, whose closed form is exact; half as much again where it is an estimate (a crimp's
@@ -413,7 +411,7 @@ def write_calibration(out: Path, cal: Calibration, scn: Scenario) -> None:
                          *row.shown_values, row.relative_error_percent])
     atomic_write(out / "calibration.csv", csv_text(cols, rows))
     write_resolved(out, scn)
-    plots.save(plots.calibration_figure(cal, scn.name), out / "calibration.png")
+    plots.draw(out / "calibration.png", lambda: plots.calibration_figure(cal, scn.name))
 
 
 def write_partial_calibration(out: Path, rows: Sequence[Row], scn: Scenario) -> None:

@@ -18,7 +18,8 @@ import numpy as np
 
 from . import kinds, specimen
 from .errors import FibreError, ScenarioError
-from .scenario import Scenario
+from .scenario import Interface, Scenario, typical
+from .units import display
 from .specimen import (Specimen, ball_count, bond_properties, build_chain, critical_timesteps, perpendicular,
                        strand_extent, weakest_links)
 from .yarn import axial_transit, ball_total
@@ -220,8 +221,23 @@ def section(scn: Scenario) -> Scenario:
     return scn.with_overrides({"fibre.length": min(scn.fibre.length, keep)}) if keep < scn.fibre.length else scn
 
 
+# A bond stretched past its own length is outside the model (linear springs, small strains): a bond whose
+# tensile strength over its modulus exceeds this never breaks within it.
+MAX_STRAIN = 1.0
+
+
 def refuse_unfinishable(plan: "Plan", scn: Scenario, source: str) -> None:
-    """A test whose plan cannot reach its stop rule, or that its kind cannot run as a valid test, is no test."""
+    """A test whose plan cannot reach its stop rule, whose bonds break only past the model's range of
+    strain (``MAX_STRAIN``), or that its kind cannot run as a valid test, is no test."""
+    for name, bond in (("bond", scn.bond), ("interface", scn.interface if isinstance(scn.interface, Interface) else None)):
+        if bond is None:
+            continue
+        strength, modulus = typical(bond.tensile_strength), typical(bond.modulus)
+        if strength > MAX_STRAIN * modulus:
+            raise ScenarioError(source, f"{name}.tensile_strength",
+                                f"{display(strength, 'pressure'):.4g} MPa over {name}.modulus {display(modulus, 'pressure'):.4g} "
+                                f"MPa is a strain at break of {100 * strength / modulus:.4g} %: the bonds would stretch past "
+                                f"{100 * MAX_STRAIN:g} % of their length before breaking, beyond the linear parallel bond's range")
     solver = scn.solver
     if plan.expected_steps > solver.max_steps:
         raise ScenarioError(source, "solver.max_steps",
@@ -295,6 +311,9 @@ def lay_out(scn: Scenario, source: str, build: bool, count_contacts: bool | None
     n_total = check_size(scn, source, memory=build)
     if build and n_total > SECTION_ABOVE_BALLS and not profiled:
         prepare(scn, source, build=False)  # refuses before the full arrays exist
+    fold = specimen.crimp_fold(scn) if scn.fibre.crimp is not None else None
+    if fold:
+        raise ScenarioError(source, "fibre.crimp", fold)
     spec = build_chain(scn if build else section(scn))
     k = spec.strands
     if build:

@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
+from .units import display
+
 if TYPE_CHECKING:
     from .scenario import Scenario
 
@@ -173,14 +175,84 @@ def strand_offsets(k: int, spacing: float) -> np.ndarray:
 
 
 def axial_positions(scn: Scenario, d: float) -> np.ndarray:
-    """(n, 2) ball centres along the axis and across it (in the crimp plane), spaced d along the line."""
+    """(n, 2) ball centres along the axis and across it (in the crimp plane), each d from the next:
+    neighbours touch, on the axis or on the crimp's curve (``crimp_centres``)."""
     if scn.fibre.crimp is None:
         n = ball_count(scn.fibre.length, d)
         return np.column_stack([np.arange(n) * d, np.zeros(n)])
+    return crimp_centres(scn, d)
+
+
+CHORD_TOLERANCE = 1e-10  # the centres' distance d to this fraction of d (beside the positions' rounding)
+CHORD_ITERATIONS = 50
+
+
+def crimp_centres(scn: Scenario, d: float) -> np.ndarray:
+    """(n, 2) ball centres on the crimp's curve (``crimp_curve``), each at distance d from the next, as
+    many as the curve holds: neighbours touch without overlapping, as a straight fibre's do, so the
+    crimped chain starts at rest, its bonds stress-free and no contact pressed. The arc between
+    neighbours is a little longer than d on a bend; it is found for all balls at once by the fixed
+    point s <- s d / chord(s), from s = d, which converges where the crimp turns little within a
+    ball; else (a crimp about as tight as a ball) ball by ball along the curve (``_walk``)."""
     x, y, arc = crimp_curve(scn)
-    n = ball_count(arc[-1], d)
-    a = np.arange(n) * d
-    return np.column_stack([np.interp(a, arc, x), np.interp(a, arc, y)])
+    n = ball_count(arc[-1], d)  # the most the arc can hold (a chord is no longer than its arc)
+    step = np.full(n - 1, d)
+    for _ in range(CHORD_ITERATIONS):
+        a = np.concatenate([[0.0], np.cumsum(step)])
+        beyond = np.maximum(a - arc[-1], 0.0)  # past its end the curve runs on along the axis
+        line = np.column_stack([np.interp(a, arc, x) + beyond, np.interp(a, arc, y)])
+        chord = np.linalg.norm(np.diff(line, axis=0), axis=1)
+        if np.abs(chord - d).max() <= CHORD_TOLERANCE * d + 8.0 * np.finfo(float).eps * x[-1]:  # and the rounding
+            return line[a <= arc[-1] * (1.0 + 1e-12)]
+        step = step * (d / chord)
+    return _walk(np.column_stack([x, y]), d)
+
+
+def _walk(curve: np.ndarray, d: float) -> np.ndarray:
+    """(n, 2) points on the polyline ``curve`` (m, 2), each the first along it at distance d from the one
+    before, from its first vertex to its end."""
+    out = [curve[0]]
+    centre, j, m = curve[0], 0, len(curve)
+    while True:
+        width, i = 64, None
+        while i is None and j + 1 < m:  # the first vertex after j at least d from the centre
+            ahead = curve[j + 1:j + 1 + width]
+            far = np.flatnonzero(np.einsum("ij,ij->i", ahead - centre, ahead - centre) >= d * d)
+            if len(far):
+                i = j + 1 + int(far[0])
+            elif j + 1 + width >= m:
+                break
+            else:
+                j, width = j + width, 2 * width
+        if i is None:
+            return np.array(out)
+        p, e = curve[i - 1], curve[i] - curve[i - 1]  # |p + t e - centre| = d, p within d: the root in (0, 1]
+        f = p - centre
+        a, b, c = e @ e, 2.0 * (f @ e), f @ f - d * d
+        centre = p + (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a) * e
+        out.append(centre)
+        j = i - 1
+
+
+def crimp_fold(scn: Scenario) -> str | None:
+    """Why a crimp cannot be laid with balls of its fibre's diameter, or None: two balls that are not
+    neighbours would overlap (a crimp tighter than its balls, folding the fibre onto itself)."""
+    from .engine.state import pairs_within
+    from .scenario import typical
+
+    d = typical(scn.fibre.diameter)
+    line = crimp_centres(scn, d)
+    pos = np.column_stack([line, np.zeros(len(line))])
+    pairs = pairs_within(pos, d)
+    pairs = pairs[pairs[:, 1] - pairs[:, 0] >= 2]
+    dist = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
+    if not len(pairs) or dist.min() >= d * (1.0 - 1e-6):
+        return None
+    worst = int(np.argmin(dist))
+    a, b = pairs[worst]
+    return (f"too tight for balls of {display(d, 'length'):g} mm: balls {a} and {b} (not neighbours) would lie "
+            f"{display(dist[worst], 'length'):.3g} mm apart, overlapping; use a longer wavelength or a smaller "
+            f"amplitude")
 
 
 # The crimp at the grips: the fibre runs straight along the axis for this many ball diameters
@@ -277,9 +349,8 @@ def strand_extent(scn: Scenario, d: float) -> tuple[int, float]:
     if scn.fibre.crimp is None:
         n = ball_count(scn.fibre.length, d)
         return n, (n - 1) * d
-    x, _, arc = crimp_curve(scn)
-    n = ball_count(arc[-1], d)
-    return n, float(np.interp((n - 1) * d, arc, x))
+    line = crimp_centres(scn, d)
+    return len(line), float(line[-1, 0])
 
 
 def frame(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -381,8 +452,8 @@ def build_chain(scn: Scenario) -> Specimen:
     """The paper's virtual fibre, and beyond: strands of equal balls, bonded neighbours.
 
     - A strand is n balls of diameter D, n = floor(l/D) + 1 (Eq. 2), along the
-      axis, or along a sine when ``fibre.crimp`` is set (spaced D along the
-      curve, bonds stress-free in the crimped shape).
+      axis, or along a sine when ``fibre.crimp`` is set (neighbours D apart on
+      the curve, bonds stress-free in the crimped shape).
     - ``fibre.strands: k`` lays k touching strands side by side; balls facing
       each other across neighbouring strands are joined by interface bonds.
       Ball index = i k + s, so the first k balls are the fixed end and the
@@ -483,8 +554,8 @@ def step_contacts(spec: Specimen) -> bool:
     on each other, a bundle's strands hit each other after a break; without this both were run
     again after a contact touched), when an unbonded pair lies within the broad phase's reach
     at the start (ra + rb plus its skin: the pairs it lists; a crossing) or a bonded pair
-    overlaps (beyond ``UNCOUNTED_OVERLAP``: a crimped strand, spaced D along its curve); else (a
-    straight single strand) the bonds only, and the engine watches every contact left out: one
+    overlaps (beyond ``UNCOUNTED_OVERLAP``: a strand laid shorter than its balls); else (a
+    single strand, straight or crimped) the bonds only, and the engine watches every contact left out: one
     that touches stops the fibre (``Control.uncounted_contacts``) for a rerun with every contact
     counted."""
     from .engine.state import SKIN_RADII, UNCOUNTED_OVERLAP, near_pairs

@@ -142,6 +142,17 @@ CASES = [
      "fibre.crimp: the amplitude (2 mm) must not exceed the wavelength"),
     ("crimp-wavelength-too-short", variant(setitem("fibre", "crimp", {"amplitude": "1 um", "wavelength": "10 um"})),
      "fibre.crimp: the wavelength (0.01 mm) must be at least a thousandth"),
+    ("crimp-folded", variant(setitem("fibre", "crimp", {"amplitude": "0.6 mm", "wavelength": "0.7 mm"})),
+     "fibre.crimp: too tight for balls of 0.34 mm"),
+    # materials outside the model: bonds that stretch past their length before they break, or break at once
+    ("strain-at-break-over-100-percent", variant(setitem("bond", "modulus", "1e6 Pa")),
+     "bond.tensile_strength: 358 MPa over bond.modulus 1 MPa is a strain at break of 3.58e+04 %"),
+    ("strength-beyond-the-model", variant(setitem("bond", "tensile_strength", "1e15 Pa")),
+     "bond.tensile_strength: 1e+09 MPa over bond.modulus"),
+    ("bonds-without-strength", variant(setitem("bond", "tensile_strength", "1 Pa")),
+     "test.pull_velocity: even at the real pull velocity the test ends after 2 steps"),
+    ("weibull-strengths-near-zero", variant(setitem("bond", "weibull_modulus", 0.1)),
+     "test.pull_velocity: even at the real pull velocity"),
     # plain numbers in range (past them a run divides by zero or overflows)
     ("interface-stiffness-ratio-tiny", variant(lambda r: r.update(fibre={**r["fibre"], "strands": 2}, interface={
         "modulus": "2 GPa", "tensile_strength": "40 MPa", "shear_strength": "40 MPa", "stiffness_ratio": 1e-300})),

@@ -13,6 +13,8 @@ from conftest import SCENARIOS, scenario
 from taichi_fibre import specimen
 from taichi_fibre.kinds.tensile import KINETIC_LIMIT
 from taichi_fibre.runner import CONVERGENCE_LIMIT_PERCENT, ConvergenceWarning, prepare_all, run, run_batch
+from taichi_fibre.engine.state import Batch
+from taichi_fibre.errors import ScenarioError
 from taichi_fibre.scenario import load_scenario
 
 E_BAR, SIGMA_C = 1.02e10, 358e6
@@ -117,12 +119,51 @@ def test_a_crimped_fibre_converges():
 def test_the_auto_pace_makes_any_crimp_quasi_static(amplitude, wavelength):
     """Any crimp a scenario accepts (its amplitude at most its wavelength, which may be shorter than a
     ball) is paced for the earliest force at which it can break and outlasts its start's axial ringing:
-    it reaches its first break (not max_steps) and the verdict is quasi-static. A 3 mm fibre of 9 balls."""
+    it reaches its first break (not max_steps) and the verdict is quasi-static. A 3 mm fibre of 9 balls.
+    A crimp whose balls would overlap (folded onto itself) is refused, naming fibre.crimp."""
     wavelength = max(wavelength, amplitude)
-    r = run(scenario(fibre={"length": "3 mm", "crimp": {"amplitude": f"{amplitude} mm", "wavelength": f"{wavelength} mm"}}))
+    scn = scenario(fibre={"length": "3 mm", "crimp": {"amplitude": f"{amplitude} mm", "wavelength": f"{wavelength} mm"}})
+    if specimen.crimp_fold(scn):
+        with pytest.raises(ScenarioError, match="fibre.crimp: too tight for balls"):
+            run(scn)
+        return
+    r = run(scn)
     assert r.status == "done" and r.broken_bonds >= 1
     assert r.extra["quasi_static"] is True, (r.steps, r.extra["quasi_static_max_imbalance"],
                                              r.extra["kinetic_energy_fraction_at_peak"])
+
+
+@pytest.mark.parametrize("amplitude, wavelength", [("0.2 mm", "1 mm"), ("0.05 mm", "0.3 mm"), ("0.5 mm", "0.7 mm"),
+                                                   ("0.2 mm", "0.4 mm"), ("0.012 mm", "5 mm")])
+def test_a_crimped_chain_is_laid_with_touching_neighbours_and_starts_at_rest(amplitude, wavelength):
+    """Neighbours D apart on the crimp's curve, no other pair closer than D: no bond stretched and no
+    contact pressed at the start, so one pulled slowly moves no ball faster than its grip (with
+    neighbours spaced D along the arc they overlapped, and their contacts threw the balls apart at
+    0.19 m/s, which broke weak or thin bonds and diverged with stiff balls)."""
+    scn = scenario(fibre={"length": "3 mm", "crimp": {"amplitude": amplitude, "wavelength": wavelength}},
+                   solver={"speedup": 1, "max_steps": 2_000_000_000})
+    d = scn.fibre.diameter
+    line = specimen.crimp_centres(scn, d)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(line, axis=0), axis=1), d, rtol=1e-9)
+    apart = np.linalg.norm(line[:, None] - line[None], axis=-1)[np.triu_indices(len(line), 2)]
+    assert apart.min() >= d * (1 - 1e-6) and specimen.crimp_fold(scn) is None
+    p = prepare_all([scn])[0]
+    batch = Batch([p.specimen], [p.loading.control], record_capacity=8)
+    v = p.plan.simulated_pull_velocity_m_per_s
+    batch.advance(20)
+    assert np.abs(batch.vel).max() <= 1.001 * v
+
+
+@pytest.mark.parametrize("material", [{"bond": {"radius_multiplier": 0.05}}, {"ball": {"modulus": "1e11 Pa"}},
+                                      {"bond": {"tensile_strength": "1 MPa", "shear_strength": "1 MPa"}},
+                                      {"bond": {"weibull_modulus": 0.5}}, {"solver": {"damping": 0.99}},
+                                      {"bond": {"modulus": "1e9 Pa"}}])
+def test_a_crimp_with_extreme_materials_is_quasi_static(material):
+    """A 0.2 mm crimp on 1 mm with material values far from hemp's: thin or weak bonds, stiff balls,
+    widely scattered strengths, heavy damping, soft bonds (a strain at break of 36 %). Each diverged or failed its verdict when the
+    crimped chain started with its neighbours overlapping."""
+    r = run(scenario(fibre={"length": "3 mm", "crimp": {"amplitude": "0.2 mm", "wavelength": "1 mm"}}, **material))
+    assert r.status == "done" and r.broken_bonds >= 1 and r.extra["quasi_static"] is True
 
 
 def test_a_crimp_pulled_to_a_load_drop_ends_after_a_break_not_in_its_slack_start():
@@ -132,6 +173,7 @@ def test_a_crimp_pulled_to_a_load_drop_ends_after_a_break_not_in_its_slack_start
                      test={"stop": "load_drop"}))
     assert r.status == "done" and r.broken_bonds >= 1 and r.extra["quasi_static"] is True
     assert r.curve.force_N[-1] < 0.9 * r.max_force_N
+    assert r.extra["curve_type"].endswith("-brittle")  # one strand carries nothing once broken
 
 
 @pytest.mark.slow
@@ -147,6 +189,8 @@ def test_the_auto_pace_makes_a_crimped_25_mm_fibre_quasi_static(amplitude, wavel
     (559 steps, 288 straight): that peak's kinetic energy is read at the break."""
     r = run(scenario(fibre={"crimp": {"amplitude": amplitude, "wavelength": wavelength}}, test={"stop": stop}))
     assert r.status == "done" and r.extra["quasi_static"] is True, r.extra["quasi_static_max_imbalance"]
+    # one strand carries nothing once broken, even where the test ends before the news reaches the grip
+    assert r.extra["curve_type"].endswith("-brittle")
 
 
 BUNDLE = {"seed": 7, "fibre": {"length": "8 mm", "diameter": "0.1 mm", "strands": 3},

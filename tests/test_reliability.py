@@ -334,3 +334,25 @@ def test_a_drawn_fibre_refused_from_its_plan_names_the_file_and_the_values(tmp_p
     assert r.exit_code == 2, r.output
     assert r.stderr.startswith(f"error: {POPULATION} (a fibre drawn with fibre.diameter = 0.001"), r.stderr
     assert "solver.max_steps" in r.stderr and not (tmp_path / "o").exists()
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(ratio=st.floats(0.01, 100.0), which=st.sampled_from(["bond", "interface"]))
+def test_a_bond_that_would_stretch_past_its_length_before_breaking_is_refused(ratio, which):
+    """Refused before any run, naming the section's tensile strength, exactly when strength / modulus (the
+    bond's strain at break) exceeds 100 %, for the strands' bonds and a bundle's interface alike."""
+    from taichi_fibre.errors import ScenarioError
+    from taichi_fibre.loading import MAX_STRAIN, prepare
+
+    interface = {"modulus": "2e9 Pa", "tensile_strength": "40 MPa", "shear_strength": "40 MPa"}
+    section = {"modulus": "1e9 Pa", "tensile_strength": f"{ratio * 1e9} Pa"}
+    scn = scenario(fibre={"length": "3 mm", "diameter": "0.1 mm", "strands": 3}, interface={**interface, **section}) \
+        if which == "interface" else scenario(fibre={"length": "3 mm"}, bond=section)
+    if ratio > MAX_STRAIN:
+        with pytest.raises(ScenarioError, match=f"{which}.tensile_strength: .* is a strain at break of"):
+            prepare(scn, "s.yaml", build=False)
+    else:
+        try:
+            prepare(scn, "s.yaml", build=False)
+        except ScenarioError as exc:
+            assert "strain at break" not in str(exc)

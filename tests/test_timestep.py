@@ -84,9 +84,8 @@ def test_the_bonds_step_is_below_the_engines_stability_limit_and_close_to_it(nam
     """dt_crit (no damping) <= 2 / omega_max of the engine's stiffness, and >= 0.9 of it
     for uniform strands (0.85 for the others: the bound is Gershgorin's, with weights)."""
     spec = CASES[name]()
-    # a crimped strand's bonded neighbours overlap (spaced D along the curve, their chord is shorter);
-    # strands side by side count their contacts
-    assert step_contacts(spec) == ("crimp" in name or "bundle" in name)
+    # strands side by side count their contacts; a crimped strand's neighbours touch as a straight one's
+    assert step_contacts(spec) == ("bundle" in name)
     k, asym = engine_stiffness(spec)
     assert asym < 1e-4  # the linearised laws are symmetric (a check of the finite differences)
     limit = 2.0 / omega_max(spec, k)
@@ -203,18 +202,18 @@ def test_the_step_does_not_depend_on_the_fibres_direction():
     assert critical_timestep(b, 0.7, False) == pytest.approx(critical_timestep(a, 0.7, False), rel=1e-9)
 
 
-@pytest.mark.parametrize("make", [
-    lambda: build_chain(scenario()),
-    lambda: build_chain(scenario(fibre={"direction": [1, 2, 3]})),
-    lambda: build_chain(scenario(fibre={"diameter_profile": ["0.30 mm", "0.38 mm", "0.32 mm"]})),
-    lambda: build_chain(crimped()),
-    lambda: stretched(build_chain(scenario()), 1.0 - 1e-6),
+@pytest.mark.parametrize("make, straight", [
+    (lambda: build_chain(scenario()), True),
+    (lambda: build_chain(scenario(fibre={"direction": [1, 2, 3]})), True),
+    (lambda: build_chain(scenario(fibre={"diameter_profile": ["0.30 mm", "0.38 mm", "0.32 mm"]})), True),
+    (lambda: build_chain(crimped()), False),
+    (lambda: stretched(build_chain(scenario()), 1.0 - 1e-6), True),
 ])
-def test_a_touching_line_needs_no_neighbour_search(make):
-    """``step_contacts``'s short cut (``touching_line``) says exactly what the neighbour search and the
-    overlap check say: a straight line of touching balls has no unbonded pair within the broad phase's
-    reach and no overlapping bond (so its step counts the bonds only); a crimped strand or a compressed
-    one is no such line."""
+def test_a_touching_line_needs_no_neighbour_search(make, straight):
+    """``step_contacts``'s short cut (``touching_line``) says what the neighbour search and the overlap
+    check say: a straight line of touching balls has no unbonded pair within the broad phase's reach
+    and no overlapping bond (so its step counts the bonds only), a compressed one has; a crimped strand
+    is no straight line, so it is searched (and found clear: its neighbours touch, no others)."""
     from taichi_fibre.engine.state import SKIN_RADII, UNCOUNTED_OVERLAP, near_pairs
     from taichi_fibre.specimen import touching_line
 
@@ -225,7 +224,7 @@ def test_a_touching_line_needs_no_neighbour_search(make):
     searched = len(near_pairs(spec.pos, spec.radius, spec.bonds, 1.0 + 0.5 * SKIN_RADII)) > 0 or overlapping
     line = touching_line(spec, UNCOUNTED_OVERLAP)
     assert step_contacts(spec) == searched
-    assert line == (not searched)
+    assert line == (not searched) if straight else not line and not searched
 
 
 @pytest.mark.parametrize("chunk, group", [(None, None), (40, None), (None, 100), (60, 150)])

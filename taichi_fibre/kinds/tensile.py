@@ -177,6 +177,23 @@ def grip_kinetic_energy(spec) -> float:
                  + 0.5 * (spec.inertia[held_w] * (spec.spin[held_w] ** 2).sum(axis=1)).sum())
 
 
+def axial_transit(plan) -> float:
+    """The time an axial wave takes along one strand, (n - 1) sqrt(m / k) [s]."""
+    return (plan.n_balls // plan.strands - 1) * math.sqrt(plan.ball_mass_kg / plan.bond_axial_stiffness_N_per_m)
+
+
+def news_steps(prepared) -> float:
+    """The steps a break's news takes to cross the fibre: its axial transit; a crimp's bending adds
+    compliance a^2 / (2 E I) per length to the axial 1 / (E A), so its transit is sqrt(1 + A a^2 / (2 I))
+    times as long."""
+    scn, plan = prepared.scenario, prepared.plan
+    steps = axial_transit(plan) / plan.timestep_s
+    if scn.fibre.crimp is not None:
+        prop = prepared.specimen.bond_prop
+        steps *= math.sqrt(1.0 + prop["area"][0] * scn.fibre.crimp.amplitude**2 / (2.0 * prop["inertia"][0]))
+    return steps
+
+
 def quasi_static_measures(prepared, reading, records) -> dict:
     """How far from quasi-static the loading was (result keys):
 
@@ -212,8 +229,7 @@ def quasi_static_measures(prepared, reading, records) -> dict:
     scn, plan = prepared.scenario, prepared.plan
     steps, force, reaction = records["step"], records["force"], records["reaction"]
     peak = reading.peak_force_N or 0.0
-    axial = (plan.n_balls // plan.strands - 1) * math.sqrt(plan.ball_mass_kg / plan.bond_axial_stiffness_N_per_m)
-    start = axial / plan.timestep_s
+    start = axial_transit(plan) / plan.timestep_s
     end = reading.peak_step if reading.break_step is None else min(reading.peak_step, reading.break_step)
     loading = (steps >= start) & (steps <= end)
     imbalances = list(np.abs(force[loading] - reaction[loading]))
@@ -224,12 +240,7 @@ def quasi_static_measures(prepared, reading, records) -> dict:
     kinetic = None
     # a peak within one axial transit after the first break is the break's (the grip pulls on until its
     # news arrives): the kinetic energy there would be the broken bond's release, so it is read at the break.
-    # A crimp's bending adds compliance a^2 / (2 E I) per length to the axial 1 / (E A): its transit is
-    # sqrt(1 + A a^2 / (2 I)) times as long.
-    news = start
-    if scn.fibre.crimp is not None:
-        prop = prepared.specimen.bond_prop
-        news *= math.sqrt(1.0 + prop["area"][0] * scn.fibre.crimp.amplitude**2 / (2.0 * prop["inertia"][0]))
+    news = news_steps(prepared)
     peak_at = reading.peak_step
     if reading.break_step is not None and 0 < reading.peak_step - reading.break_step <= news:
         peak_at = reading.break_step
@@ -526,6 +537,14 @@ class Tensile(TestKind):
                                 f"{solver.speedup:g} leaves {plan.expected_steps:,} steps to the expected end of the "
                                 f"test, fewer than solver.min_steps ({solver.min_steps:,}): too fast to be "
                                 f"quasi-static; lower it, or pass --force-speedup to run it anyway")
+        if solver.speedup == "auto" and plan.speedup <= 1.0 and Schedule.of_plan(scn, plan) is None \
+                and plan.expected_steps < solver.min_steps and not solver.force_speedup:
+            raise ScenarioError(source, "test.pull_velocity",
+                                f"even at the real pull velocity the test ends after {plan.expected_steps:,} steps (at a "
+                                f"grip travel of {display(plan.expected_extension_m, 'length'):.3g} mm), fewer than "
+                                f"solver.min_steps ({solver.min_steps:,}): too few to resolve its curve; lower it (its "
+                                f"bonds are nearly without strength: see bond.tensile_strength and bond.weibull_modulus), "
+                                f"or pass --force-speedup to run it anyway")
 
     def theory(self, scn, plan) -> dict[str, float]:
         """Elongation at failure of a straight uniform chain: (n-1) D sigma_c / E_bar; along a diameter
@@ -599,19 +618,22 @@ class Tensile(TestKind):
         _, label = connected_components(g, directed=False)
         return bool(set(label[:k]) & set(label[-k:]))
 
-    @staticmethod
-    def load_carried_after_first_break(prepared, reading, records) -> bool | None:
+    @classmethod
+    def load_carried_after_first_break(cls, batch, f: int, prepared, reading, records) -> bool | None:
         """For a test that ran on past its first break: whether the fibre still carried at least
-        ``GRADUAL_LOAD`` of the peak force one slowest transit after the first break's step (its
-        last record before then, if the test ended sooner), once the break's news had reached the
-        grip: something besides the broken strand held the clamps together."""
+        ``GRADUAL_LOAD`` of the peak force once the break's news had crossed it (the slowest
+        transit, a crimp's slower axial one if longer: ``news_steps``) after the first break's
+        step: something besides the broken strand held the clamps together. A test that ended
+        sooner (its load drop seen at the fixed end while the grip still pulled on the
+        unloading fibre) is judged by its load path instead (``load_path_survives_first_break``)."""
         if reading.break_step is None:
             return None
-        after = reading.break_step + prepared.plan.wave_transit_time_s / prepared.plan.timestep_s
-        steps, force = records["step"], records["force"]
-        later = np.flatnonzero(steps >= after)
-        at = later[0] if len(later) else len(steps) - 1
-        return bool(force[at] >= GRADUAL_LOAD * (reading.peak_force_N or 0.0))
+        plan = prepared.plan
+        after = reading.break_step + max(plan.wave_transit_time_s / plan.timestep_s, news_steps(prepared))
+        later = np.flatnonzero(records["step"] >= after)
+        if not len(later):
+            return cls.load_path_survives_first_break(batch, f, reading)
+        return bool(records["force"][later[0]] >= GRADUAL_LOAD * (reading.peak_force_N or 0.0))
 
     def curve_type(self, batch, f: int, prepared, reading, records, curve, rise: np.ndarray) -> str:
         """The paper's three curve types for a virtual fibre, from what carries load after the first break.
@@ -620,7 +642,8 @@ class Tensile(TestKind):
         break: for a test that stopped there, intact bonds joining the clamps once
         every bond broken in that step is removed (strands that all broke in the
         same step leave none); for a test that ran on (``load_drop``), at least
-        ``GRADUAL_LOAD`` of the peak force one slowest transit after that step.
+        ``GRADUAL_LOAD`` of the peak force once the break's news crossed the fibre
+        (or, if it ended sooner, the load path at its end).
         Else brittle, linear or polynomial by the shape of the rise
         (lab.rise_shape). The load path and the force once the break's
         aftermath reached the grip decide, rather than the first records after
@@ -629,7 +652,7 @@ class Tensile(TestKind):
 
         stopped_at_break = reading.break_step is not None and reading.steps <= reading.break_step
         survives = self.load_path_survives_first_break(batch, f, reading) if stopped_at_break \
-            else self.load_carried_after_first_break(prepared, reading, records)
+            else self.load_carried_after_first_break(batch, f, prepared, reading, records)
         if survives:
             return "gradual"
         return f"{rise_shape(curve.extension_mm[rise], curve.force_N[rise])}-brittle"

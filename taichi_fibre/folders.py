@@ -317,7 +317,9 @@ class Folder:
                 committed = True
         except KeyboardInterrupt:
             if committed:
-                raise Interrupted(message=f"interrupted; the results were written first: {self.path}/") from None
+                undrawn = signals.skipped()
+                raise Interrupted(message=f"interrupted; the results were written first: {self.path}/"
+                                          + (f" (not drawn: {', '.join(undrawn)})" if undrawn else "")) from None
             raise
         except OSError as exc:
             raise WriteError(f"{exc.filename or self.path}: cannot write the results: "

@@ -950,4 +950,4 @@ def write_measurement(out: Path, m: Measurement) -> None:
     atomic_write(out / "summary.csv", csv_text(["group", "property", "mean", "sd", "n", "t", "p", "significant"], srows))
     from . import plots
 
-    plots.save(plots.measured_curves_figure(m), out / "curves.png")
+    plots.draw(out / "curves.png", lambda: plots.measured_curves_figure(m))

@@ -242,4 +242,4 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
     if plot and kind.plots_curve:
         from . import plots  # only a run that draws imports the figures' module (and matplotlib)
 
-        plots.save(plots.RUN_FIGURES[kind.figure](result, measured=measured), out / "curve.png")
+        plots.draw(out / "curve.png", lambda: plots.RUN_FIGURES[kind.figure](result, measured=measured))

@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
-from . import style
+from . import signals, style
 from .units import display, from_display
 
 FORMAT = "png"  # png, svg or pdf: set once by the caller (the CLI's --plot-format)
@@ -68,12 +68,26 @@ def save(fig, path: Path, dpi: float | None = None) -> Path:
 
     path = Path(path).with_suffix(f".{FORMAT}")
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    with matplotlib.rc_context(style.rc()):
-        fig.savefig(tmp, dpi=dpi or style.DPI, format=FORMAT, bbox_inches="tight", pad_inches=0.05)
-    os.replace(tmp, path)
+    try:
+        with matplotlib.rc_context(style.rc()):
+            fig.savefig(tmp, dpi=dpi or style.DPI, format=FORMAT, bbox_inches="tight", pad_inches=0.05)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     for figs in _CAPTURED:
         figs[path.name] = fig
     return path
+
+
+def draw(path: Path, make: Callable[[], Any]) -> Path | None:
+    """``save(make(), path)``: the figure drawn and saved, unless an interruption is waiting or comes
+    while it is drawn (``signals.skippable``): then none, and None (the results are written without it)."""
+    try:
+        with signals.skippable(Path(path).with_suffix(f".{FORMAT}").name):
+            return save(make(), path)
+    except signals.Skipped:
+        return None
 
 
 def _legend_below(fig, ax_or_axes, ncols: int = 2) -> None:

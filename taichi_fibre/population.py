@@ -469,9 +469,9 @@ def write_population(out: Path, pop: Population) -> None:
     atomic_write(out / "population.csv", csv_text(cols, rows))
     atomic_write(out / FILE, to_json({**population_doc(pop), "provenance": provenance(pop.seed)}))
     write_resolved(out, pop.scenario)
-    plots.save(plots.histograms_figure(pop), out / "histograms.png")
-    plots.save(plots.weibull_figure(pop), out / "weibull.png")
-    plots.save(plots.curve_types_figure(pop), out / "curves.png")
+    plots.draw(out / "histograms.png", lambda: plots.histograms_figure(pop))
+    plots.draw(out / "weibull.png", lambda: plots.weibull_figure(pop))
+    plots.draw(out / "curves.png", lambda: plots.curve_types_figure(pop))
 
 
 def write_partial_population(out: Path, pop: Population) -> None:

@@ -166,9 +166,9 @@ def write_reproduction(out: Path, rep: Reproduction) -> None:
     atomic_write(out / "reproduce.json", to_json({**rep.as_dict(), "provenance": prov}))
 
     for fibre in ("unretted", "retted"):
-        plots.save(plots.table3_figure(fibre, rep.series[f"table3_{fibre}"]), out / f"table3_{fibre}.png")
-    plots.save(plots.fig8a_figure(rep.series["fig8a"]), out / "fig8a.png")
-    plots.save(plots.fig8b_figure(rep.series["fig8b"]), out / "fig8b.png")
+        plots.draw(out / f"table3_{fibre}.png", lambda: plots.table3_figure(fibre, rep.series[f"table3_{fibre}"]))
+    plots.draw(out / "fig8a.png", lambda: plots.fig8a_figure(rep.series["fig8a"]))
+    plots.draw(out / "fig8b.png", lambda: plots.fig8b_figure(rep.series["fig8b"]))
     lines = ["# Sadek et al. (2014) reproduced with taichi-fibre", "",
              f"taichi-fibre {__version__}. Paper values from the packaged reference data; ours from the physics.", ""]
     for t in rep.tables:

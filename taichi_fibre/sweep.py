@@ -284,21 +284,18 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
             fit = sweep.fits.get(name)
             theory = yarn.sweep_theory(scn, name, x) if twisted else \
                 kinds.get(scn.test.kind).sweep_theory(scn, path, name, x)
-            fig = plots.sweep_figure(path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
-                                     fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0],
-                                     theory=theory, **top)
-            plots.save(fig, out / f"sweep_{name}.png")
+            plots.draw(out / f"sweep_{name}.png", lambda: plots.sweep_figure(
+                path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
+                fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0], theory=theory, **top))
     elif len(sweep.paths) == 2 and len(numeric) == 2:
         grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]
         xs, ys = {g[0] for g in grid}, {g[1] for g in grid}
         if len(set(grid)) == len(grid) == len(xs) * len(ys):  # a full cartesian grid: one heat map per output
             for name in plotted:
                 values = {g: r.as_dict()[name] for g, r in zip(grid, sweep.results)}
-                fig = plots.heatmap_figure((numeric[0], numeric[1]), [g[0] for g in grid], [g[1] for g in grid],
-                                           values, name,
-                                           f"{scn.name}: {display_name(name)} over {parameter(numeric[0])[0]} "
-                                           f"and {parameter(numeric[1])[0]}")
-                plots.save(fig, out / f"sweep_{name}.png")
+                plots.draw(out / f"sweep_{name}.png", lambda: plots.heatmap_figure(
+                    (numeric[0], numeric[1]), [g[0] for g in grid], [g[1] for g in grid], values, name,
+                    f"{scn.name}: {display_name(name)} over {parameter(numeric[0])[0]} and {parameter(numeric[1])[0]}"))
 
 
 def read_saved(path: Path) -> dict[str, Any]:

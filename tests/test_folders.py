@@ -214,6 +214,36 @@ def test_a_signal_while_writing_waits_for_the_results(tmp_path, monkeypatch):
     assert result_numbers(tmp_path / "o")["elongation_mm"] == pytest.approx(0.871, abs=1e-3)
 
 
+def test_a_signal_while_a_figure_is_drawn_ends_the_command_at_once_without_it(tmp_path, monkeypatch):
+    """The results' data are written and the command ends within a moment; the figure being drawn (any
+    figure: here one that would take 30 s) is left out and named, nothing of it is left on disk."""
+    from taichi_fibre import plots
+
+    sent = []
+
+    def slow_figure(*args, **kwargs):
+        sent.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(30)
+
+    monkeypatch.setitem(plots.RUN_FIGURES, "load_extension", slow_figure)
+    monkeypatch.setitem(signals._STATE, "signal", None)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    signals.install()
+    try:
+        r = invoke("run", UNRETTED, "--out", tmp_path / "o")
+        took = time.monotonic() - sent[0]
+    finally:
+        signal.signal(signal.SIGINT, before[0])
+        signal.signal(signal.SIGTERM, before[1])
+        signals.reset()
+    assert r.exit_code == 130 and "results were written" in r.stderr and "not drawn: curve.png" in r.stderr, r.output
+    assert took < 1.0
+    assert manifest(tmp_path / "o")["state"] == "complete" and "curve.png" not in manifest(tmp_path / "o")["files"]
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(manifest(tmp_path / "o")["files"]
+                                                                        + ["fibre-manifest.json"])
+
+
 def test_interrupted_before_any_result_leaves_nothing(interrupt_after, tmp_path):
     interrupt_after(0)
     r = invoke("run", UNRETTED, "--out", tmp_path / "a" / "b")

@@ -7,6 +7,7 @@ the real command line in a child process.
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -300,6 +301,27 @@ def test_a_background_build_killed_halfway_leaves_no_module_and_the_next_build_c
     assert aot.build_in_background(key, after=None) is not None  # the lock is free again: a new build starts
     wait_built(parent / key)
     assert not [p.name for p in parent.iterdir() if p.name.startswith((aot.BUILD_PREFIX, aot.FAILED_PREFIX))]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_background_build_stopped_by_a_signal_leaves_nothing(tmp_path, monkeypatch, signum):
+    """SIGTERM (or SIGINT) to the detached builder, halfway: its compiler stopped, its folder removed, no
+    failure kept, the lock free, no module."""
+    monkeypatch.setenv("TAICHI_FIBRE_CACHE", str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(ROOT))
+    parent, key = aot.cache_dir(), aot.module_key()
+    proc = aot.build_in_background(key, after=None)
+    assert proc is not None
+    end = time.monotonic() + 300
+    while not list(parent.glob(f"{aot.BUILD_PREFIX}{key}-*")):
+        assert proc.poll() is None and time.monotonic() < end, "the build ended before it could be stopped"
+        time.sleep(0.02)
+    time.sleep(0.5)  # the compiler running
+    os.kill(proc.pid, signum)
+    assert proc.wait(timeout=30) != 0
+    time.sleep(0.5)
+    left = [p.name for p in parent.iterdir() if p.name.startswith((aot.BUILD_PREFIX, aot.FAILED_PREFIX))]
+    assert not left and aot.verify(parent / key)[0] == "missing" and not aot._busy(parent, key)
 
 
 def test_after_a_failed_background_build_the_next_run_builds_in_the_foreground(cache):

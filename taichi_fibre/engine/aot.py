@@ -379,7 +379,10 @@ def build_in_background(key: str | None = None, after: int | None = -1) -> "subp
 
 def _background_build(key: str, after: int | None = None) -> None:
     """The detached builder's work: this key's module, or why not in ``.failed-<key>``; first, the end of
-    its parent ``after`` (it is then no longer this process's parent), AFTER_PARENT_S at most."""
+    its parent ``after`` (it is then no longer this process's parent), AFTER_PARENT_S at most. SIGTERM or
+    SIGINT stops it as they stop a command (``signals``): its compiler is stopped and its build folder
+    removed, and no failure is kept (it was stopped, not failed)."""
+    signals.install()
     end = time.monotonic() + AFTER_PARENT_S
     while after is not None and os.getppid() == after and time.monotonic() < end:
         time.sleep(0.05)
@@ -388,6 +391,8 @@ def _background_build(key: str, after: int | None = None) -> None:
         if module_key() != key:  # the sources changed since the parent looked: theirs is not this module
             return
         ensure_built()
+    except KeyboardInterrupt:
+        raise
     except BaseException as exc:
         with contextlib.suppress(OSError):
             failed.write_text(f"{exc}\n")

@@ -6,6 +6,7 @@ no silent fallback, and the arch actually obtained is reported.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import re
 import sys
@@ -94,7 +95,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         kwargs["cpu_max_num_threads"] = int(threads)
     log = _Log()
     try:
-        with _taichi_log(log), contextlib.redirect_stdout(sys.stderr):  # "[Taichi] Starting on arch=..."
+        with _taichi_log(log), contextlib.redirect_stdout(io.StringIO()) as banner:  # "[Taichi] Starting on arch=..."
             ti.init(
                 arch=archs[arch],
                 default_fp=ti.f64,
@@ -114,6 +115,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
             why = "none of cuda, metal, vulkan works"
         raise BackendError(f"Taichi backend {arch!r} is not available on this machine" + (f" ({why})" if why else ""),
                            option="--arch") from None
+    log.text += banner.getvalue()
     log.replay()
     got = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     if arch != "gpu" and got != ("x64" if arch == "cpu" else arch) and not (arch == "cpu" and got == "arm64"):
@@ -127,9 +129,12 @@ class _Log:
     text = ""
 
     def replay(self) -> None:
-        if self.text:
-            sys.stderr.write(self.text)
-            sys.stderr.flush()
+        """Each line Taichi logged as one line of the tool's (``warning: Taichi: ...``), without its
+        banners ("[Taichi] Starting on arch=x64"), which say nothing the run's output does not."""
+        lines = [_LOG_PREFIX.sub("", ln).strip() for ln in self.text.splitlines()
+                 if ln.strip() and not ln.startswith("[Taichi] ")]
+        for line in lines:
+            print(f"warning: Taichi: {line}", file=sys.stderr)
 
 
 @contextlib.contextmanager

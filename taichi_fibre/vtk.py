@@ -34,6 +34,47 @@ def bond_stresses(bonds) -> dict[str, np.ndarray]:
             "bending_moment": mb}
 
 
+def write_grid(path: Path, pos: np.ndarray, cells: np.ndarray, cell_type: int, cell_data: dict | None = None,
+               point_data: dict | None = None) -> None:
+    """``path``.vtu: an unstructured grid of the points ``pos`` (n, 3) and the cells ``cells`` (k, m), each
+    of m points, of VTK type ``cell_type``, with data per cell and per point (arrays, or tuples of three
+    for vectors). As pyevtk's ``unstructuredGridToVTK`` writes it, but a grid without cells (a frame
+    without contacts) is one too: pyevtk gives that piece no NumberOfCells, and VTK will not read it."""
+    from pyevtk.vtk import VtkFile, VtkUnstructuredGrid
+
+    k, m = cells.shape
+    x, y, z = (np.ascontiguousarray(pos[:, i], dtype=np.float64) for i in range(3))
+    arrays = [("connectivity", np.ascontiguousarray(cells.reshape(-1), dtype=np.int64)),
+              ("offsets", np.arange(m, m * k + 1, m, dtype=np.int64)), ("types", np.full(k, cell_type, dtype=np.uint8))]
+    data = {"Point": point_data or {}, "Cell": cell_data or {}}
+    w = VtkFile(str(path), VtkUnstructuredGrid)
+    w.openGrid()
+    w.openPiece(npoints=len(x), ncells=str(k))  # a string: pyevtk takes a count of 0 for "none given"
+    w.openElement("Points")
+    w.addData("points", (x, y, z))
+    w.closeElement("Points")
+    w.openElement("Cells")
+    for name, a in arrays:
+        w.addData(name, a)
+    w.closeElement("Cells")
+    for where, fields in data.items():
+        if fields:
+            w.openData(where, scalars=next((n for n, a in fields.items() if isinstance(a, np.ndarray)), None),
+                       vectors=next((n for n, a in fields.items() if isinstance(a, tuple)), None))
+            for name, a in fields.items():
+                w.addData(name, a)
+            w.closeData(where)
+    w.closePiece()
+    w.closeGrid()
+    w.appendData((x, y, z))
+    for _, a in arrays:
+        w.appendData(a)
+    for fields in data.values():
+        for a in fields.values():
+            w.appendData(a)
+    w.save()
+
+
 class VtkSeries:
     def __init__(self, folder: Path, fibre: int = 0):
         from pyevtk.vtk import VtkGroup
@@ -47,42 +88,34 @@ class VtkSeries:
         self.count = 0
 
     def snapshot(self, batch) -> None:
-        from pyevtk.hl import unstructuredGridToVTK
         from pyevtk.vtk import VtkLine, VtkVertex
 
         balls, bonds = batch.balls(self.fibre), batch.bonds(self.fibre)
-        x, y, z = (np.ascontiguousarray(balls.pos[:, i]) for i in range(3))
-        n = len(x)
-        vec = lambda a: tuple(np.ascontiguousarray(a[:, i]) for i in range(3))  # noqa: E731
-        name = f"balls_{self.count:05d}"
-        unstructuredGridToVTK(str(self.folder / name), x, y, z, connectivity=np.arange(n), offsets=np.arange(1, n + 1),
-                              cell_types=np.full(n, VtkVertex.tid),
-                              pointData={"velocity": vec(balls.vel), "spin": vec(balls.spin), "force": vec(balls.force),
-                                         "radius": np.ascontiguousarray(balls.radius)})
+        pos = balls.pos
+        column = np.ascontiguousarray
+        vec = lambda a: tuple(column(a[:, i]) for i in range(3))  # noqa: E731
         t = balls.time_s
-        self.balls.addFile(filepath=str(self.folder / f"{name}.vtu"), sim_time=t)
-        pairs = bonds.pairs
-        m = len(pairs)
-        cells = {k: np.ascontiguousarray(v) for k, v in bond_stresses(bonds).items()}
-        cells["broken"] = np.ascontiguousarray(bonds.broken.astype(np.float64))
-        bname = f"bonds_{self.count:05d}"
-        unstructuredGridToVTK(str(self.folder / bname), x, y, z, connectivity=pairs.reshape(-1).astype(np.int64),
-                              offsets=np.arange(2, 2 * m + 1, 2), cell_types=np.full(m, VtkLine.tid),
-                              cellData=cells)
-        self.bonds.addFile(filepath=str(self.folder / f"{bname}.vtu"), sim_time=t)
+        frames = []
+        name = f"balls_{self.count:05d}"
+        write_grid(self.folder / name, pos, np.arange(len(pos)).reshape(-1, 1), VtkVertex.tid,
+                   point_data={"velocity": vec(balls.vel), "spin": vec(balls.spin), "force": vec(balls.force),
+                               "radius": column(balls.radius)})
+        frames.append((self.balls, name))
+        cells = {k: column(v) for k, v in bond_stresses(bonds).items()}
+        cells["broken"] = column(bonds.broken.astype(np.float64))
+        name = f"bonds_{self.count:05d}"
+        write_grid(self.folder / name, pos, bonds.pairs, VtkLine.tid, cell_data=cells)
+        frames.append((self.bonds, name))
         touching = batch.contacts(self.fibre)
-        k = len(touching.pairs)
         fs = touching.shear_force
-        cname = f"contacts_{self.count:05d}"
-        unstructuredGridToVTK(str(self.folder / cname), x, y, z,
-                              connectivity=touching.pairs.reshape(-1).astype(np.int64),
-                              offsets=np.arange(2, 2 * k + 1, 2, dtype=np.int64), cell_types=np.full(k, VtkLine.tid),
-                              cellData={"normal_force": np.ascontiguousarray(touching.normal_force),
-                                        "shear_force": vec(fs),
-                                        "shear_force_magnitude": np.ascontiguousarray(np.linalg.norm(fs, axis=1)),
-                                        "overlap": np.ascontiguousarray(touching.overlap),
-                                        "bonded": np.ascontiguousarray(touching.bonded.astype(np.float64))})
-        self.contacts.addFile(filepath=str(self.folder / f"{cname}.vtu"), sim_time=t)
+        name = f"contacts_{self.count:05d}"
+        write_grid(self.folder / name, pos, touching.pairs.reshape(-1, 2), VtkLine.tid,
+                   cell_data={"normal_force": column(touching.normal_force), "shear_force": vec(fs),
+                              "shear_force_magnitude": column(np.linalg.norm(fs, axis=1)),
+                              "overlap": column(touching.overlap), "bonded": column(touching.bonded.astype(np.float64))})
+        frames.append((self.contacts, name))
+        for group, name in frames:
+            group.addFile(filepath=str(self.folder / f"{name}.vtu"), sim_time=t)
         self.count += 1
 
     def close(self) -> None:

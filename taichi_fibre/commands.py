@@ -674,12 +674,12 @@ def _quantity(option: str, value, kind: str, example: str) -> float:
 
 # What the "wrote" line of ``fibre run`` names, in this order (the figures after the scenario), where written.
 RUN_NAMED = ("result.json", "curve.csv", "scenario.resolved.yaml", "vtk/balls.pvd", "vtk/bonds.pvd",
-             "vtk/contacts.pvd", DUMP_FILE, "dump.contacts.lammpstrj")
+             "vtk/contacts.pvd", DUMP_FILE, "dump.contacts.lammpstrj", "dump.bonds.lammpstrj")
 
 
 def run_named(files: Sequence[str]) -> list[str]:
     """The files of a ``fibre run`` folder (``Outcome.files``) its "wrote" line names: the results,
-    the curve figures, the ParaView series (balls, bonds, contacts) and the dumps (balls, contacts)."""
+    the curve figures, the ParaView series (balls, bonds, contacts) and the dumps (balls, contacts, bonds)."""
     figures = [f for f in files if f.startswith("curve.") and f != "curve.csv"]
     named = [*RUN_NAMED[:3], *figures, *RUN_NAMED[3:]]
     return [f for f in named if f in files]

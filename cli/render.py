@@ -149,17 +149,47 @@ def progress_columns(width: int, label: str, total: int | None) -> list:
     return cols
 
 
+def step_columns(width: int, label: str, steps: int) -> list:
+    """The columns of a single test's bar over its ``steps`` expected steps: the label, the bar, the steps
+    done of those its plan expects, the grip's extension and force now, the elapsed and the remaining time."""
+    from rich.progress import BarColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.table import Column
+
+    count = 2 * len(f"{10 * steps:,}") + len("/ steps")  # room for a run ten times longer than expected
+    fixed = count + len("0.1234 mm, 12.34 N") + 2 * len("0:00:00") + 5
+    room = max(width - 1 - fixed - 8, 4)
+    text = label if len(label) <= room else label[:room - 1] + "…"
+    bar = max(1, min(40, width - 1 - fixed - len(text)))
+    return [TextColumn(escape(text), table_column=Column(no_wrap=True)), BarColumn(bar_width=bar),
+            TextColumn("{task.completed:,}/{task.total:,} steps", table_column=Column(no_wrap=True)),
+            TextColumn("{task.fields[now]}", table_column=Column(no_wrap=True)),
+            TimeElapsedColumn(table_column=Column(no_wrap=True)), TimeRemainingColumn(table_column=Column(no_wrap=True))]
+
+
 @contextmanager
-def progress(enabled: bool, total: int | None, label: str, console: Console | None = None):
+def progress(enabled: bool, total: int | None, label: str, console: Console | None = None, steps: int | None = None):
     """A rich progress display over fibres done, fibre-steps per second and time left; a no-op when
     not on a terminal. ``total`` None: an open count (calibrations, whose rounds are not known).
-    Counts add up over the successive batches of one command. ``console``: err_console."""
+    Counts add up over the successive batches of one command. ``steps``: one test's expected steps
+    (its plan's), shown as a bar over its steps with its extension and force (``step_columns``).
+    ``console``: err_console."""
     console = console or err_console
     if not enabled or not (console.is_terminal if console is not err_console else sys.stderr.isatty()):
         yield None
         return
     from rich.progress import Progress
 
+    if steps is not None:
+        with Progress(*step_columns(console.width, label, int(steps)), console=console, transient=True) as bar:
+            task = bar.add_task(label, total=max(int(steps), 1), now="")
+
+            def update_steps(batch):
+                done, now = int(batch.steps.max()), batch.reading(0)
+                bar.update(task, completed=done, total=max(int(steps), done),
+                           now=f"{now.extension_m * 1e3:.4g} mm, {now.force_N:.4g} N")
+
+            yield update_steps
+        return
     with Progress(*progress_columns(console.width, label, total), console=console, transient=True) as bar:
         task = bar.add_task(label, total=total, rate="")
         start = time.perf_counter()
@@ -179,8 +209,9 @@ def progress(enabled: bool, total: int | None, label: str, console: Console | No
 
 
 def display(enabled: bool):
-    """The progress display the library's commands take: ``display(total, label)`` (see ``progress``)."""
-    return lambda total, label: progress(enabled, total, label)
+    """The progress display the library's commands take: ``display(total, label, steps=None)`` (see
+    ``progress``)."""
+    return lambda total, label, steps=None: progress(enabled, total, label, steps=steps)
 
 
 def note(message: str) -> None:

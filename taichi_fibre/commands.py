@@ -9,10 +9,11 @@ default, ``results/<name>/``) it writes that results folder exactly as the
 command does, under the rules of ``folders`` (manifest, lock, staging,
 ``force``, ``resume``), and returns an ``Outcome``.
 
-The caller shows progress and notices: ``display(total, label)`` is a
-context manager giving a callback that is called with the batch between
+The caller shows progress and notices: ``display(total, label, steps=None)``
+is a context manager giving a callback that is called with the batch between
 kernel launches (or None), ``total`` the fibres to run (None: not known in
-advance); ``notify(message)`` is told what was found in the folder (a lock
+advance), ``steps`` a single test's expected steps (its plan's: a bar over
+steps); ``notify(message)`` is told what was found in the folder (a lock
 taken over, staging removed) when it is found. Ctrl-C keeps the finished
 work of a study in the folder, marked partial, and raises
 ``errors.Interrupted`` saying so.
@@ -101,7 +102,7 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
     path = _out(out, RESULTS / scn.name, vtk, dump, measured, checkpoint_every, resume, force)
     if path is None:
         _init(arch, threads)
-        with _progress(display, 1, scn.name) as update:
+        with _progress(display, 1, scn.name, plan.expected_steps) as update:
             return run_batch([scn], [source], progress=_both(progress, update), check_convergence=check_convergence)[0]
     folder = folders.check(path, "run", {"scenario": resolved(scn)}, force=force, resume=resume,
                            input_files=[*inputs, measured])
@@ -121,7 +122,7 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
             trajectory = LammpsDump(tmp / DUMP_FILE)
         if frames:
             chunk = min(frames.values())
-        with _progress(display, 1, scn.name) as update:
+        with _progress(display, 1, scn.name, plan.expected_steps) as update:
             last_frame = {}  # per series ("vtk", "dump"): the step of its last frame
 
             def due(name, batch):
@@ -625,12 +626,13 @@ def _resumable(folder, notify, file: str, read_saved, compute, write, write_part
 
 
 @contextmanager
-def _progress(display, total: int | None, label: str):
-    """The progress callback of ``display`` (see the module's doc) for ``total`` fibres, or None."""
+def _progress(display, total: int | None, label: str, steps: int | None = None):
+    """The progress callback of ``display`` (see the module's doc) for ``total`` fibres (one test of
+    ``steps`` expected steps), or None."""
     if display is None:
         yield None
         return
-    with display(total, label) as update:
+    with (display(total, label) if steps is None else display(total, label, steps=steps)) as update:
         yield update
 
 

@@ -424,6 +424,62 @@ def test_progress_keeps_its_times_at_any_width(width, label, total):
         assert "steps/s" in line, line
 
 
+class FakeRun(FakeBatch):
+    """One test, ``done`` steps in, its grip at 0.123 mm and 4.56 N."""
+
+    def __init__(self, done):
+        super().__init__(1, 0)
+        self.steps = np.array([done])
+
+    def reading(self, f):
+        return type("Reading", (), {"extension_m": 0.123e-3, "force_N": 4.56})()
+
+
+@pytest.mark.parametrize("width", [60, 80, 120])
+def test_a_single_run_shows_its_steps_extension_and_force(width):
+    """A single test's bar counts its steps against the plan's expected steps (the time left is theirs),
+    beside the extension and force now; a run past its expected steps raises the total, not the bar."""
+    from rich.console import Console
+
+    from taichi_fibre_cli import render
+
+    buf = io.StringIO()
+    console = Console(file=buf, width=width, force_terminal=True, color_system=None)
+    with render.progress(True, 1, "unretted", console=console, steps=451) as update:
+        update(FakeRun(200))
+        update(FakeRun(300))
+    lines = [ln for ln in re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", buf.getvalue()).replace("\r", "\n").split("\n")
+             if "steps" in ln]
+    assert "300/451 steps" in lines[-1] and "0.123 mm, 4.56 N" in lines[-1], lines
+    assert re.search(r"\d:\d\d:\d\d", lines[-1]) and len(lines[-1].rstrip()) < width
+    buf = io.StringIO()
+    with render.progress(True, 1, "unretted", console=Console(file=buf, width=80, force_terminal=True), steps=451) as up:
+        up(FakeRun(600))
+    assert "600/600 steps" in re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", buf.getvalue())
+    with render.progress(True, 1, "unretted", console=Console(file=io.StringIO(), force_terminal=False), steps=451) as up:
+        assert up is None  # no terminal: quiet
+
+
+def test_run_gives_the_display_its_plans_steps_unless_quiet(tmp_path, monkeypatch):
+    from contextlib import contextmanager
+
+    from taichi_fibre_cli import render
+
+    calls = []
+
+    @contextmanager
+    def progress(enabled, total, label, console=None, steps=None):
+        calls.append((enabled, total, steps))
+        yield (lambda batch: None) if enabled else None
+
+    monkeypatch.setattr(render, "progress", progress)
+    for k, extra in enumerate(([], ["--quiet"])):
+        r = invoke("run", SCENARIOS / "unretted.yaml", "--out", tmp_path / f"r{k}", "--no-plot", *extra)
+        assert r.exit_code == 0, r.output
+    steps = json.loads((tmp_path / "r0" / "result.json").read_text())["plan"]["expected_steps"]
+    assert calls == [(True, 1, steps), (False, 1, steps)]
+
+
 def test_show_prints_yaml_that_parses_at_40_columns():
     from taichi_fibre.scenario import load_scenario, resolved
 
@@ -442,7 +498,7 @@ def test_animate_shows_progress_unless_quiet(tmp_path, monkeypatch):
     calls = []
 
     @contextmanager
-    def progress(enabled, total, label, console=None):
+    def progress(enabled, total, label, console=None, steps=None):
         calls.append({"enabled": enabled, "label": label, "updates": 0})
 
         def update(batch):

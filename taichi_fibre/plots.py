@@ -213,24 +213,43 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
     stress = primary == "stress"
     ref = table1_reference(result.name) if (reference and band is None) else None
 
+    turns = [t for t in (result.extra.get("cycles") or []) if t.get("turn_extension_mm") is not None]
     fig = _new("tall")
-    ax = fig.subplots()
+    if turns:  # the cycles in time below: on the load-extension plane they lie on one another
+        ax, when = fig.subplots(2, 1, height_ratios=[3, 1.3])
+    else:
+        ax, when = fig.subplots(), None
     ys = []
     for i, m in enumerate((measured or {}).values()):
         ax.plot(display(m.extension_m, "length"), m.load_N, lw=0.7, color=style.MEASURED, zorder=1,
                 label=f"measured curves ({len(measured)})" if i == 0 else None)
         ys.append(np.nanmax(m.load_N) if len(m.load_N) else 0.0)
     y = c.stress_MPa if stress else c.force_N
-    ax.plot(c.extension_mm, y, color=style.OURS, lw=1.6, zorder=3, label="simulated, at the pulled ball")
-    ax.plot(c.extension_mm, c.reaction_N / k if stress else c.reaction_N, lw=0.9, ls="--", color="C1", zorder=4,
-            label="simulated, reaction at the fixed ball")
-    ys.append(float(np.nanmax(y)) if len(y) else 0.0)
-    turns = [t for t in (result.extra.get("cycles") or []) if t.get("turn_extension_mm") is not None]
-    if turns:  # a cyclic test: where the grip turned round (the unloading runs back down the curve)
+    if turns:  # cycles: one colour each, loading solid, unloading dashed
+        for i, (part, unloading) in enumerate(_cycles(c.extension_mm)):
+            look = dict(ls="--" if unloading else "-", color=f"C{(i // 2) % 10}")
+            ax.plot(c.extension_mm[part], y[part], lw=1.4, zorder=3, **look,
+                    label=f"cycle {i // 2 + 1}" + (" (loading —, unloading – –)" if i == 0 else "")
+                    if not unloading else None)
+            when.plot(c.time_s[part], c.extension_mm[part], lw=1.2, **look)
+        when.set_xlabel(style.label("simulated_time_s"))
+        when.set_ylabel(style.label("extension_mm"))
+        when.set_ylim(bottom=0)
         tx = [t["turn_extension_mm"] for t in turns]
         ty = [t["turn_force_N"] / k if stress else t["turn_force_N"] for t in turns]
-        ax.plot(tx, ty, "^", color=style.OURS, mfc="white", ms=7, zorder=5,
+        ax.plot(tx, ty, "^", color="k", mfc="white", ms=7, zorder=5,
                 label=f"turned round and unloaded to zero force ({len(turns)} cycles)")
+    else:
+        ax.plot(c.extension_mm, y, color=style.OURS, lw=1.6, zorder=3, label="simulated, at the pulled ball")
+        ax.plot(c.extension_mm, c.reaction_N / k if stress else c.reaction_N, lw=0.9, ls="--", color="C1", zorder=4,
+                label="simulated, reaction at the fixed ball")
+    ys.append(float(np.nanmax(y)) if len(y) else 0.0)
+    typed = result.extra.get("curve_type")
+    if result.status == "done" and typed in ("linear-brittle", "polynomial-brittle") and len(y) \
+            and y[-1] > 0.2 * np.nanmax(y):  # stopped at the break: a single strand then carries nothing
+        at = result.extension_at_break_mm if result.extension_at_break_mm is not None else float(c.extension_mm[-1])
+        ax.plot([c.extension_mm[-1], at, at], [y[-1], y[-1], 0.0], ":", color=style.OURS, lw=1.4, zorder=3,
+                label="failure: the load drops to zero (the test stops at its first break)")
     xmax = float(np.nanmax(c.extension_mm)) if len(c.extension_mm) else 1.0
     if band is not None:
         ax.axvspan(band[0], band[1], color=style.REFERENCE_FILL, zorder=0, label="measured elongation range")
@@ -265,13 +284,38 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
                 f"at {style.quantity_text(result.elongation_mm, 'mm')}"
                 + (f" ({style.quantity_text(result.strain_percent, '%')})" if result.strain_percent is not None else ""))
         _mark_maximum(ax, result.elongation_mm, peak, text)
-    title = f"{result.name}: {result.kind} test" + (f" ({result.failure_mode} failure)"
+    title = f"{result.name}: {result.kind} test" + (f", {result.failure_mode} failure of its first bond"
                                                     if result.failure_mode != "none" else "")
+    if typed in style.CURVE_TYPES:
+        letter, words = style.CURVE_TYPES[typed]
+        title += f"\ncurve type ({letter}): {words}"
+        if typed == "gradual" and result.extra.get("break_step") is not None \
+                and result.steps <= result.extra["break_step"]:
+            title += "\n(its intact strands still join the grips: the test stopped at its first break)"
     if result.status != "done":
         title += f"\nunfinished ({style.STATUS.get(result.status, result.status)}): no maximum claimed"
     ax.set_title(title)
     _legend_below(fig, ax, ncols=2 if ref is None else 1)
     return fig
+
+
+def _cycles(extension) -> list[tuple[slice, bool]]:
+    """The loading and unloading runs of a cyclic curve, in order: (slice of its records, unloading),
+    each run sharing its turning record with the next (loading and unloading alternate)."""
+    import numpy as np
+
+    step = np.sign(np.diff(np.asarray(extension, float)))
+    for i in range(1, len(step)):  # a record without motion keeps the run it is in
+        if step[i] == 0:
+            step[i] = step[i - 1]
+    runs, start = [], 0
+    for i in range(1, len(step) + 1):
+        if i == len(step) or step[i] != step[start]:
+            runs.append((slice(start, i + 1), bool(step[start] < 0)))
+            start = i
+    if runs and runs[0][1]:  # an unloading first (never): counted as a run of its own cycle
+        runs.insert(0, (slice(0, 1), False))
+    return runs
 
 
 @_styled
@@ -584,14 +628,21 @@ def _along(v, x, y):
     return out
 
 
+# A sweep's least-squares line is drawn where the points show a linear trend: not on a flat series
+# (style.flat_limits), nor where the line explains less than half of their variance.
+FIT_MIN_R2 = 0.5
+
+
 @_styled
 def sweep_figure(path: str, x_si: Sequence[float], y: Sequence[float | None], output: str, title: str,
                  fit: dict | None = None, fit_factor: float | None = None, theory: Sequence | None = None,
-                 top: tuple | None = None):
+                 top: tuple | None = None, paper: Sequence | None = None):
     """One output against one parameter (its display unit). ``fit``: slope, intercept, r2 of a
-    line fitted against the parameter times ``fit_factor`` (the sweep's display unit).
-    ``theory``: curves (label, x [SI], y [output's unit]) drawn as lines; ``top``: (label, x [SI],
-    the same points in the top axis's unit) for a second, monotone scale of the parameter above."""
+    line fitted against the parameter times ``fit_factor`` (the sweep's display unit), drawn where
+    the points show a trend (``FIT_MIN_R2``, not flat). ``theory``: curves (label, x [SI], y
+    [output's unit]) drawn as lines; ``paper``: the paper's points (label, x [SI], y) where the
+    sweep is one of its figures; ``top``: (label, x [SI], the same points in the top axis's unit)
+    for a second, monotone scale of the parameter above."""
     import numpy as np
 
     pname, punit, factor = style.parameter(path)
@@ -600,16 +651,22 @@ def sweep_figure(path: str, x_si: Sequence[float], y: Sequence[float | None], ou
     fig = _new("single")
     ax = fig.subplots()
     ax.plot(x, yv, "o", color=style.OURS, ms=5, zorder=3, label="simulated")
-    if fit is not None:
+    for label, px, py in paper or ():
+        ax.plot(np.asarray(px, float) * factor, py, "s", color=style.PAPER, mfc="white", ms=7, zorder=2, label=label)
+    for i, (label, tx, ty) in enumerate(theory or ()):
+        ax.plot(np.asarray(tx, float) * factor, ty, ("--", ":", "-.")[i % 3], color="0.2", lw=1.1, label=label)
+    spread = _flat(ax, list(yv) + [v for _, _, ty in theory or () for v in ty]
+                   + [v for _, _, py in paper or () for v in py])
+    if fit is not None and spread is None and fit["r2"] >= FIT_MIN_R2:
         k = (fit_factor or factor) / factor  # slope per display unit of this axis
         xs = np.linspace(np.nanmin(x), np.nanmax(x), 50)
         slope = fit["slope"] * k
         ax.plot(xs, slope * xs + fit["intercept"], "-", color=style.OURS, lw=1.0,
                 label=f"least squares: slope {style.number(slope, 4)} "
                       f"{style.unit(output) or '1'}/{punit or '1'}, R² = {fit['r2']:.4f}")
-    for i, (label, tx, ty) in enumerate(theory or ()):
-        ax.plot(np.asarray(tx, float) * factor, ty, ("--", ":", "-.")[i % 3], color="0.2", lw=1.1, label=label)
-    spread = _flat(ax, list(yv) + [v for _, _, ty in theory or () for v in ty])
+    elif fit is not None and spread is None:
+        ax.text(0.98, 0.02, f"no linear trend (R² = {fit['r2']:.2f}): no line drawn", transform=ax.transAxes,
+                ha="right", fontsize=7)
     if top is not None:
         tlabel, tx, tv = top
         tx = np.asarray(tx, float) * factor

@@ -44,3 +44,27 @@ def measured(fibre: str) -> dict[str, float]:
     return {"max_stress": from_display(t1["max_stress_MPa"]["mean"], "pressure"),
             "elongation": from_display(t1["elongation_mm"]["mean"], "length"),
             "max_load": t1["max_load_N"]["mean"], "diameter": from_display(t1["diameter_mm"]["mean"], "length")}
+
+
+def figure8_points(scn, path: str, output: str) -> list[tuple[str, list[float], list[float]]]:
+    """The paper's points of a sweep that is one of its Figure 8 sweeps, for its figure: (label, x [SI],
+    y [the output's display unit]); none for any other. Figure 8a: elongation against length, the
+    unretted inputs of Table 2 with E_bar = 1.02e10 Pa and D = 0.30 mm; the paper gives its elongation
+    at the shortest and the longest fibre (its R^2 = 0.99 line runs between them)."""
+    ref = sadek2014()
+    t2, sweep = ref["table2_model_inputs"]["unretted"], ref["figure8_sweeps"]["length_sweep"]
+
+    def near(a, b) -> bool:
+        return isinstance(a, (int, float)) and abs(a - b) <= 1e-9 * abs(b)
+
+    inputs = (near(scn.bond.modulus, 1.02e10) and near(scn.bond.tensile_strength, t2["bond_normal_strength_Pa"])
+              and near(scn.test.pull_velocity, from_display(ref["table2_model_inputs"]["pull_velocity_mm_per_min"],
+                                                            "velocity")) and scn.fibre.strands == 1
+              and scn.fibre.crimp is None and scn.fibre.twist is None and not scn.bond.weibull_modulus)
+    if not (inputs and path == "fibre.length" and output == "elongation_mm"
+            and near(scn.fibre.diameter, from_display(sweep["diameter_mm"], "length"))):
+        return []
+    lengths = [from_display(v, "length") for v in (sweep["lengths_mm"][0], sweep["lengths_mm"][-1])]
+    return [(f"Sadek et al. (2014), Figure 8a: {sweep['elongation_range_mm'][0]:g} and "
+             f"{sweep['elongation_range_mm'][1]:g} mm at {sweep['lengths_mm'][0]:g} and {sweep['lengths_mm'][-1]:g} mm",
+             lengths, list(sweep["elongation_range_mm"]))]

@@ -261,6 +261,10 @@ def extract(batch, f: int, prepared, wall_time: float) -> Result:
         simulated_pull_velocity_m_per_s=plan.simulated_pull_velocity_m_per_s,
         quasi_static_imbalance=out.imbalance, wall_time_s=wall_time, extra=extra, curve=curve,
     )
+    measures = prepared.kind.measures
+    for key in DERIVED if measures is not None else ():
+        if key not in measures:
+            setattr(result, key, None)
     return result if result.status == "done" else unfinished(result)
 
 

@@ -19,6 +19,7 @@ from .executor import execute
 from .output import provenance, read_saved as read, saved_result, write_resolved
 from .results import Result, atomic_write, csv_text, result_keys, sweep_summary, to_json
 from .style import name as display_name, parameter
+from .reference import figure8_points
 
 # The unit each kind is shown in at the boundary (tables, CSV, fits).
 DISPLAY_UNITS = {"length": ("mm", 1e3), "pressure": ("MPa", 1e-6), "velocity": ("mm/min", 6e4),
@@ -286,7 +287,8 @@ def write_sweep(out: Path, sweep: SweepResult, scn: Scenario, missing: list[str]
                 kinds.get(scn.test.kind).sweep_theory(scn, path, name, x)
             plots.draw(out / f"sweep_{name}.png", lambda: plots.sweep_figure(
                 path, x, y, name, f"{scn.name}: {display_name(name)} against {parameter(path)[0]}",
-                fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0], theory=theory, **top))
+                fit=fit.__dict__ if fit else None, fit_factor=display(path, 1.0)[0], theory=theory,
+                paper=figure8_points(scn, path, name), **top))
     elif len(sweep.paths) == 2 and len(numeric) == 2:
         grid = [(pt.params[numeric[0]], pt.params[numeric[1]]) for pt in sweep.points]
         xs, ys = {g[0] for g in grid}, {g[1] for g in grid}

@@ -457,3 +457,88 @@ def test_every_saved_figure_is_captured_and_written(unretted_run, tmp_path):
     assert not list(tmp_path.glob(".*tmp*"))
     assert math.isfinite(r.max_force_N)
 
+
+
+# ------------------------------------------------------------------ what each figure carries of the physics
+def test_a_brittle_curve_drops_to_zero_at_its_failure_and_its_title_names_the_type(unretted_run):
+    """Figure 4a / 7: the curve of a test stopped at its first break falls to zero at the break (a single
+    strand carries nothing once broken), after its maximum; the title names the curve type."""
+    _, r, _ = unretted_run
+    fig = plots.curve_figure(r)
+    ax = fig.axes[0]
+    drop = line(ax, "drops to zero")
+    x, y = drop.get_xdata(), drop.get_ydata()
+    assert y[-1] == 0.0 and x[-1] == pytest.approx(r.extension_at_break_mm) and x[-1] >= r.elongation_mm
+    assert y[0] == pytest.approx(r.curve.stress_MPa[-1])
+    assert "curve type (a): linear curve and sudden failure" in ax.get_title()
+
+
+def test_a_gradual_curve_draws_no_drop_and_says_where_it_stopped(unretted_run):
+    _, r, _ = unretted_run
+    r = copy.deepcopy(r)
+    r.extra["curve_type"] = "gradual"
+    fig = plots.curve_figure(r)
+    ax = fig.axes[0]
+    assert not [ln for ln in ax.get_lines() if "drops to zero" in ln.get_label()]
+    assert "curve type (c): gradual failure" in ax.get_title() and "stopped at its first break" in ax.get_title()
+
+
+def test_a_cyclic_curve_shows_each_cycle_in_its_own_colour_and_in_time():
+    scn = load_scenario(SCENARIOS / "cyclic_unretted.yaml", ["fibre.length=5 mm", "test.cycle_extensions=[0.04 mm, 0.08 mm]"])
+    r = run_one(scn)
+    fig = plots.curve_figure(r)
+    ax, when = fig.axes[0], [a for a in fig.axes if a.get_xlabel() == "simulated time [s]"][0]
+    cycles = [ln for ln in ax.get_lines() if ln.get_label().startswith("cycle ")]
+    turns = len(r.extra["cycles"])
+    assert len(cycles) == turns + 1  # the last loading runs to the break
+    runs = [ln for ln in ax.get_lines() if ln.get_linestyle() in ("-", "--") and len(ln.get_xdata()) > 1
+            and "drops" not in ln.get_label()]
+    colours = {ln.get_color() for ln in runs}
+    assert len(colours) == turns + 1
+    assert {ln.get_linestyle() for ln in runs} == {"-", "--"}  # loading and unloading told apart
+    assert len(when.get_lines()) == len(runs) and when.get_ylabel() == "extension [mm]"
+    assert_readable_labels(fig, names=[scn.name])
+
+
+def test_no_fit_line_on_a_flat_sweep_and_the_papers_points_on_figure_8a(tmp_path):
+    from taichi_fibre.sweep import run_sweep
+
+    base = load_scenario(SCENARIOS / "sweep_length.yaml")
+    sw = run_sweep(base, [("fibre.length", ["20 mm", "30 mm", "40 mm"])], outputs=["elongation_mm", "max_force_N"])
+    with plots.capture() as figs:
+        sweep_module.write_sweep(tmp_path / "s", sw, base)
+    ax = figs["sweep_elongation_mm.png"].axes[0]
+    paper = line(ax, "Figure 8a")
+    ls_ = REF["figure8_sweeps"]["length_sweep"]
+    assert list(paper.get_xdata()) == [ls_["lengths_mm"][0], ls_["lengths_mm"][-1]]
+    assert list(paper.get_ydata()) == ls_["elongation_range_mm"]
+    assert line(ax, "least squares")
+    flat = figs["sweep_max_force_N.png"].axes[0]
+    assert "flat within" in flat.get_title()
+    assert not [ln for ln in flat.get_lines() if "least squares" in ln.get_label()]
+    assert not [ln for ln in flat.get_lines() if "Figure 8a" in ln.get_label()]  # no paper points for the load
+    other = base.with_overrides({"fibre.diameter": "0.34 mm"})  # not the paper's sweep: no paper points
+    sw2 = run_sweep(other, [("fibre.length", ["20 mm", "30 mm"])], outputs=["elongation_mm"])
+    with plots.capture() as figs:
+        sweep_module.write_sweep(tmp_path / "t", sw2, other)
+    assert not [ln for ln in figs["sweep_elongation_mm.png"].axes[0].get_lines() if "Figure 8a" in ln.get_label()]
+
+
+def test_a_sweep_without_a_linear_trend_gets_no_line():
+    fig = plots.sweep_figure("fibre.length", [0.01, 0.02, 0.03, 0.04], [1.0, 1.5, 1.0, 1.5], "elongation_mm", "t",
+                             fit={"slope": 5.0, "intercept": 1.0, "r2": 0.2}, fit_factor=1e3)
+    ax = fig.axes[0]
+    assert not [ln for ln in ax.get_lines() if "least squares" in ln.get_label()]
+    assert any("no linear trend" in t.get_text() for t in ax.texts)
+
+
+def test_a_crossing_reports_no_tensile_measures_and_draws_force_against_slip(tmp_path):
+    r = run_one(load_scenario(SCENARIOS / "crossing.yaml"))
+    d = r.as_dict()
+    for key in ("max_stress_MPa", "elongation_mm", "strain_percent", "work_of_rupture_mJ", "max_force_N"):
+        assert d[key] is None, key
+    fig = plots.RUN_FIGURES["friction"](r)
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "tangential force [N]" and "slide" in ax.get_xlabel()
+    mu_n = [ln for ln in ax.get_lines() if "μN" in ln.get_label() and "limit" in ln.get_label()][0]
+    assert mu_n.get_ydata()[0] == pytest.approx(r.extra["theory_friction_coefficient"] * r.extra["theory_normal_force_N"])

@@ -80,6 +80,9 @@ class TestKind:
     uses: ClassVar[tuple[str, ...]] = ()  # every test: field it reads (its own and shared ones)
     bundles: ClassVar[bool] = False       # supports fibre.strands > 1
     extra_keys: ClassVar[tuple[str, ...]] = ()  # the keys it adds to a result
+    # the tensile measures of a result (results.DERIVED) this kind reports: None, all of them; the
+    # others are None in its results (a friction test has no maximum stress, no elongation)
+    measures: ClassVar[tuple[str, ...] | None] = None
     plots_curve: ClassVar[bool] = False   # a curve worth a figure (curve.png) ...
     figure: ClassVar[str] = "load_extension"  # ... drawn by this figure of ``plots.RUN_FIGURES``
     paced: ClassVar[bool] = False         # loaded at a pace (a speed-up) that ``slower`` can halve

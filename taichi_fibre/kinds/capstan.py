@@ -160,6 +160,7 @@ class Capstan(TestKind):
             None, ge=0, le=100, description="capstan: the fibre-on-drum friction coefficient (default ball.friction)")),
     }
     uses = ("pull_velocity", "wrap_angle_deg", "drum_diameter", "hold_force", "drum_friction", "slide_distance")
+    measures = ()  # a friction test: no tensile measures (its forces are in its own keys)
     extra_keys = ("tension_ratio", "log_tension_ratio", "friction_coefficient", "sliding", "capstan_ratio",
                   "theory_tension_ratio", "theory_friction_coefficient", "hold_force_N", "pull_force_N",
                   "pull_spread_percent", "sliding_kinetic_ratio", "held_end_travel_mm", "bending_tension_N",

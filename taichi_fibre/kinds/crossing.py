@@ -74,6 +74,7 @@ class Crossing(TestKind):
     uses = ("crossing_angle_deg", "normal_load", "slide_distance")
     plots_curve = True
     figure = "friction"  # the pull against the slide, with mu N
+    measures = ()  # a friction test: no tensile measures (its forces are in its own keys)
     extra_keys = ("normal_force_N", "theory_normal_force_N", "overlap_mm", "theory_overlap_mm", "friction_force_N",
                   "friction_coefficient", "theory_friction_coefficient", "crossing_contacts")
 

@@ -380,6 +380,11 @@ DRAWN = {"fibre.diameter": "length", "bond.modulus": "pressure", "bond.tensile_s
 class Scenario(_Strict):
     """A validated scenario: the fibre, its materials, the test and the solver settings (SI inside)."""
 
+    def __repr__(self) -> str:
+        """Its values in their display units, as a scenario file would give them (unset ones left out)."""
+        return "Scenario\n" + yaml.safe_dump(resolved(self, shown=True), sort_keys=False, allow_unicode=True,
+                                              default_flow_style=None).rstrip()
+
     name: str = Field(max_length=200, description="a file-name-safe slug: results/<name>/")
     description: str = Field("", description="a line on what the scenario is, shown in tables and the gallery")
     seed: Integer = Field(0, ge=0, le=MAX_SEED, description="the seed of every random draw (Weibull strengths, a "
@@ -792,8 +797,14 @@ def load_scenario(path: str | Path, overrides: list[str] | dict[str, Any] | None
     return validate(raw, source)
 
 
-def resolved(scn: Scenario) -> dict[str, Any]:
-    """Every value after defaults and overrides, quantities with SI units."""
+def resolved(scn: Scenario, shown: bool = False) -> dict[str, Any]:
+    """Every value after defaults and overrides, quantities with SI units (``shown``: in their display
+    units, ``units.SHOWN``, and without the values left unset)."""
+
+    def text(value: float, kind: str) -> str:
+        if shown:
+            return f"{float(units.display(value, kind)):.12g} {units.SHOWN[kind][0]}"  # rounding noise off
+        return units.format_si(value, units.KINDS[kind][0])
 
     def walk(model: BaseModel) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -803,12 +814,12 @@ def resolved(scn: Scenario) -> dict[str, Any]:
             if isinstance(value, BaseModel):
                 out[key] = walk(value)
             elif kind is not None and isinstance(value, float):
-                out[key] = units.format_si(value, units.KINDS[kind][0])
+                out[key] = text(value, kind)
             elif isinstance(value, (list, tuple)) and _element_kind(info) is not None:  # a list of quantities
-                out[key] = [units.format_si(v, units.KINDS[_element_kind(info)][0]) for v in value]
+                out[key] = [text(v, _element_kind(info)) for v in value]
             elif isinstance(value, tuple):
                 out[key] = list(value)
-            else:
+            elif value is not None or not shown:
                 out[key] = value
         return out
 

@@ -3,7 +3,9 @@
 import os
 import re
 
-from conftest import ROOT
+import pytest
+
+from conftest import ROOT, SCENARIOS
 
 
 def test_lazy_api_names():
@@ -137,3 +139,19 @@ def test_one_executor_keeps_what_finished_on_ctrl_c(monkeypatch):
     with pytest.raises(Interrupted) as got:
         execute(list("abc"), ["src"] * 3, batch_size=1)
     assert got.value.results == ["r-a", None, None]
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_a_scenario_shows_its_values_with_their_units(path):
+    """repr(scenario) in a notebook: its values in display units as a scenario file gives them, which
+    read back as a scenario showing the same values."""
+    import yaml
+
+    from taichi_fibre.scenario import load_scenario, resolved, validate
+
+    scn = load_scenario(path)
+    text = repr(scn)
+    assert text.startswith("Scenario\n") and "length: " in text and " mm" in text
+    raw = yaml.safe_load(text.split("\n", 1)[1])
+    assert raw["fibre"]["length"].endswith(" mm") and raw["test"]["kind"] == scn.test.kind
+    assert resolved(validate(raw, "repr"), shown=True) == resolved(scn, shown=True)

@@ -47,6 +47,7 @@ def _run(args: list[str]) -> int:
     """
     import errno
 
+    args = _globals_first(args)
     _preload(args)
     import typer
 
@@ -93,6 +94,27 @@ def _run(args: list[str]) -> int:
         sys.stdout = utils.PacifyFlushWrapper(sys.stdout)
         sys.stderr = utils.PacifyFlushWrapper(sys.stderr)
         return 1
+
+
+# The options of ``fibre`` itself (before the command): accepted after the command's name too.
+GLOBAL_OPTIONS = ("--plot-format",)
+
+
+def _globals_first(args: list[str]) -> list[str]:
+    """``args`` with ``fibre``'s own options (``GLOBAL_OPTIONS``, with their values) moved before the
+    command wherever they stand before a ``--`` (``fibre run s.yaml --plot-format svg``)."""
+    end = args.index("--") if "--" in args else len(args)
+    front, rest, i = [], [], 0
+    while i < end:
+        name = args[i].split("=", 1)[0]
+        if name in GLOBAL_OPTIONS:
+            take = 1 if "=" in args[i] else 2
+            front += args[i:i + take]
+            i += take
+        else:
+            rest.append(args[i])
+            i += 1
+    return front + rest + args[end:]
 
 
 def _app_for(args: list[str]):

@@ -524,3 +524,22 @@ def test_provenance_threads_follow_the_runtime(monkeypatch):
         monkeypatch.setattr(runtime, "current", lambda rt=rt: rt)
         p = provenance()
         assert p["threads"] == threads and p["backend"] == (rt.arch if rt else None)
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["run", "s.yaml", "--plot-format", "svg"], ["--plot-format", "svg", "run", "s.yaml"]),
+    (["run", "s.yaml", "--plot-format=pdf", "--quiet"], ["--plot-format=pdf", "run", "s.yaml", "--quiet"]),
+    (["--plot-format", "svg", "sweep", "s.yaml"], ["--plot-format", "svg", "sweep", "s.yaml"]),
+    (["run", "s.yaml", "--", "--plot-format"], ["run", "s.yaml", "--", "--plot-format"]),
+])
+def test_global_options_are_taken_after_the_command_too(args, expected):
+    from taichi_fibre_cli import _globals_first
+
+    assert _globals_first(args) == expected
+
+
+def test_plot_format_after_the_command(tmp_path):
+    r = fibre("run", SCENARIOS / "unretted.yaml", "--set", "fibre.length=3 mm", "--out", tmp_path / "o", "--quiet",
+              "--plot-format", "svg")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "o" / "curve.svg").is_file() and not (tmp_path / "o" / "curve.png").exists()

@@ -162,8 +162,8 @@ def run(scenario, progress: Callable | None = None, *, overrides: Sequence[str] 
             series.close()
         if trajectory is not None:
             trajectory.close()
-        output.write_run(tmp, result, scn, plan, plot=plot, measured=overlay)
-    return _outcome(folder, result, result.as_dict(), scn, _unfinished([result], "test"))
+        doc = output.write_run(tmp, result, scn, plan, plot=plot, measured=overlay)
+    return _outcome(folder, result, doc, scn, _unfinished([result], "test"))
 
 
 def show(scenario, *, overrides: Sequence[str] = ()) -> Outcome:

@@ -229,11 +229,17 @@ def write_resolved(out: Path, scn: Scenario, name: str = "scenario.resolved.yaml
     atomic_write(Path(out) / name, yaml.safe_dump(doc, sort_keys=False))
 
 
-def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measured: dict | None = None) -> None:
-    """result.json, curve.csv, curve.png (``measured`` curves overlaid) and scenario.resolved.yaml in ``out``."""
+def run_doc(result, scn: Scenario, plan) -> dict:
+    """A run's result.json (what ``fibre run --json`` prints): the result, its plan, its provenance."""
+    return {"result": result.as_dict(), "plan": plan.as_dict(), "provenance": provenance(scn.seed)}
+
+
+def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measured: dict | None = None) -> dict:
+    """result.json, curve.csv, curve.png (``measured`` curves overlaid) and scenario.resolved.yaml in ``out``;
+    the document result.json holds (``run_doc``)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    doc = {"result": result.as_dict(), "plan": plan.as_dict(), "provenance": provenance(scn.seed)}
+    doc = run_doc(result, scn, plan)
     atomic_write(out / "result.json", to_json(doc))
     atomic_write(out / "curve.csv", curve_csv(result.curve))
     write_resolved(out, scn)
@@ -243,3 +249,4 @@ def write_run(out: Path, result, scn: Scenario, plan, plot: bool = True, measure
         from . import plots  # only a run that draws imports the figures' module (and matplotlib)
 
         plots.draw(out / "curve.png", lambda: plots.RUN_FIGURES[kind.figure](result, measured=measured))
+    return doc

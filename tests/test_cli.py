@@ -36,17 +36,19 @@ def test_run_writes_outputs_and_prints_table(tmp_path):
 def test_run_json_prints_only_json(tmp_path):
     r = invoke("run", SCENARIOS / "unretted.yaml", "--out", tmp_path / "o", "--json")
     assert r.exit_code == 0
-    doc = json.loads(r.stdout)
+    doc = json.loads(r.stdout)["result"]
     for key in ("n_balls", "gauge_length_mm", "max_force_N", "max_stress_MPa", "elongation_mm", "strain_percent",
                 "work_of_rupture_mJ", "modulus_GPa", "failure_mode", "failed_bond", "steps", "wall_time_s"):
         assert key in doc
     assert doc["n_balls"] == 74
+    # the shape of result.json: the same document
+    assert json.loads(r.stdout) == json.loads((tmp_path / "o" / "result.json").read_text())
 
 
 def test_set_overrides_by_dotted_path(tmp_path):
     r = invoke("run", SCENARIOS / "unretted.yaml", "--out", tmp_path / "o", "--json",
                "--set", "bond.modulus=1.05e10 Pa", "--set", "fibre.length=30 mm")
-    doc = json.loads(r.stdout)
+    doc = json.loads(r.stdout)["result"]
     assert doc["n_balls"] == 89
     assert abs(doc["elongation_mm"] - 88 * 0.34 * 358e6 / 1.05e10) < 2e-3
 
@@ -82,7 +84,7 @@ def test_every_scenario_file_runs(path, tmp_path):
     short = ["--set", "fibre.length=5 mm"] if path.name == "bundle_retted.yaml" else []
     r = invoke("run", path, "--out", tmp_path / "o", "--json", "--no-plot", *short)
     assert r.exit_code == 0, r.output
-    assert json.loads(r.stdout)["status"] == "done"
+    assert json.loads(r.stdout)["result"]["status"] == "done"
 
 
 def test_init_defaults_writes_a_valid_scenario(tmp_path):
@@ -197,7 +199,7 @@ def test_check_convergence_from_the_command_line(tmp_path):
     r = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--set", "fibre.length=5 mm", "--check-convergence",
                             "--json", "--quiet", "--out", str(tmp_path / "o")])
     assert r.exit_code == 0, r.output
-    out = json.loads(r.stdout)
+    out = json.loads(r.stdout)["result"]
     assert out["converged"] is True and out["convergence_percent"] < 1.0
     # the twin at half the pace: travel / (n + 2) per fast step becomes travel / (2n + 2) (tests/test_schedule.py)
     from taichi_fibre.kinds.tensile import SWITCH_STEPS

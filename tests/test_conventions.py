@@ -186,7 +186,7 @@ def test_run_dump_is_a_lammps_text_dump_in_si(tmp_path):
     r = invoke("run", RETTED, "--out", out, "--no-plot", "--dump", "--dump-every", "500", "--json",
                "--set", "solver.grip_schedule=false")
     assert r.exit_code == 0, r.output
-    res = json.loads(r.stdout)
+    res = json.loads(r.stdout)["result"]
     frames = parse_dump(out / "dump.lammpstrj")
     steps = [f["step"] for f in frames]
     assert steps[:-1] == list(range(500, 500 * len(steps[:-1]) + 1, 500)) and steps[-1] == res["steps"]

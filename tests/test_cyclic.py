@@ -96,7 +96,7 @@ def test_the_shipped_cyclic_scenario_runs_from_the_cli(tmp_path):
     r = CliRunner().invoke(app, ["run", str(SCENARIOS / "cyclic_unretted.yaml"), "--out", str(tmp_path / "o"),
                                  "--json", "--quiet"])
     assert r.exit_code == 0, r.output
-    out = json.loads(r.stdout)
+    out = json.loads(r.stdout)["result"]
     assert out["kind"] == "cyclic" and out["cycles_completed"] == 3
     assert (tmp_path / "o" / "curve.png").exists()
 

@@ -399,7 +399,7 @@ def test_a_speedup_too_fast_to_be_quasi_static_needs_force_speedup(tmp_path):
     assert r.exit_code == 2 and "solver.min_steps" in r.stderr and "--force-speedup" in r.stderr
     r = invoke("run", UNRETTED, "--out", tmp_path / "o", "--set", "solver.speedup=1e7", "--force-speedup", "--json")
     assert r.exit_code == 4 and "not quasi-static" in r.stderr, r.output  # run as asked, and said so
-    doc = json.loads(r.stdout)
+    doc = json.loads(r.stdout)["result"]
     assert doc["steps"] < 2000 and doc["quasi_static"] is False
 
 
@@ -524,7 +524,7 @@ def test_a_beam_that_breaks_is_no_result(tmp_path):
     r = invoke("run", UNRETTED, "--set", "fibre.length=3 mm", "--set", "test.kind=cantilever",
                "--set", "test.tip_force=1 N", "--out", tmp_path / "c", "--json")
     assert r.exit_code == 4 and "broke" in r.stderr, r.output
-    doc = json.loads(r.stdout)
+    doc = json.loads(r.stdout)["result"]
     assert doc["status"] == "broken" and doc["tip_deflection_mm"] is None and doc["broken_bonds"] >= 1
 
 
@@ -532,7 +532,7 @@ def test_a_target_stress_above_the_strength_is_never_reached(tmp_path):
     r = invoke("run", UNRETTED, "--set", "test.stop=target_stress", "--set", "test.target_stress=1000 MPa",
                "--out", tmp_path / "t", "--json")
     assert r.exit_code == 4 and "target stress" in r.stderr, r.output
-    doc = json.loads(r.stdout)
+    doc = json.loads(r.stdout)["result"]
     assert doc["status"] == "broken_before_target" and doc["elongation_mm"] is None
 
 

@@ -207,7 +207,7 @@ def test_short_runs_over_the_whole_schema(doc, tmp_path_factory):
                       catch_exceptions=True)
     out = check_outcome(r)
     if out is not None:
-        assert out["status"] in ("done", "max_steps")
+        assert out["result"]["status"] in ("done", "max_steps")
         assert (tmp / "o" / "result.json").is_file()
     elif r.exit_code == 2:
         assert not (tmp / "o").exists()

@@ -62,7 +62,7 @@ def _options(
 
 
 def _fail(message: str, code: int) -> None:
-    render.err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    render.err_console.print(f"[bold red]error:[/] {render.escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
 
 
@@ -280,14 +280,17 @@ def measure(
     out: Annotated[Optional[Path], typer.Option("--out", help="results folder", show_default="results/measure/")] = None,
     as_json: JsonOpt = False,
     force: ForceOpt = False,
+    keep_going: Annotated[bool, typer.Option("--keep-going", help="exit 0 even if a sample could not be measured")] = False,
 ):
     """Table 1 from lab files: per-sample properties, group means and SDs, Student's t-tests."""
     from taichi_fibre import commands
 
     outcome = commands.measure(samples, curves or [], gauge_length=gauge_length, density=density,
                                extension_column=extension_column, load_column=load_column, delimiter=delimiter,
-                               skip_rows=skip_rows, out=out or True, force=force, notify=render.note)
+                               skip_rows=skip_rows, out=out or True, force=force, keep_going=keep_going,
+                               notify=render.note)
     render.measurement(outcome, as_json)
+    _finish(outcome)
 
 
 @app.command()
@@ -335,7 +338,7 @@ def init(
     from taichi_fibre import commands
 
     outcome = commands.init(path, defaults=defaults, force=force, prompt=_prompt, refused=render.try_again)
-    render.console.print(f"wrote {outcome.result}; run it with: fibre run {outcome.result}", highlight=False)
+    render.console.print(render.escape(f"wrote {outcome.result}; run it with: fibre run {outcome.result}"), highlight=False)
 
 
 def _prompt(text: str, default: str) -> str:
@@ -367,8 +370,8 @@ def animate(
     outcome = commands.animate(scenario, overrides=set_ or [], out=out, frames=frames, magnify=magnify, force=force,
                                arch=arch, threads=threads, display=render.display(not quiet))
     r = outcome.result
-    render.console.print(f"wrote {out} ({outcome.frames} frames; {r.failure_mode} failure at "
-                         f"{r.elongation_mm:.4g} mm)", highlight=False)
+    render.console.print(render.escape(f"wrote {out} ({outcome.frames} frames; {r.failure_mode} failure at "
+                                       f"{r.elongation_mm:.4g} mm)"), highlight=False)
 
 
 if __name__ == "__main__":

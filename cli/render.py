@@ -216,7 +216,7 @@ def display(enabled: bool):
 
 def note(message: str) -> None:
     """What a command found in its results folder (a lock taken over, staging removed)."""
-    err_console.print(f"note: {message}", highlight=False, soft_wrap=True)
+    err_console.print(f"note: {escape(message)}", highlight=False, soft_wrap=True)
 
 
 def try_again(why: str) -> None:
@@ -232,7 +232,7 @@ def emit_json(doc) -> None:
 
 
 def wrote(folder, what: str) -> None:
-    console.print(f"wrote {folder}/{what}", highlight=False)
+    console.print(escape(f"wrote {folder}/{what}"), highlight=False)
 
 
 def run(outcome) -> None:
@@ -243,19 +243,45 @@ def run(outcome) -> None:
     wrote(outcome.folder, f" ({', '.join(run_named(outcome.files))})")
 
 
+def parameter_name(path: str) -> str:
+    """A scenario parameter as the tables name it, in the display unit of ``units``: 'bond.modulus [MPa]'."""
+    from taichi_fibre.sweep import display as shown
+
+    unit = shown(path, 0.0)[1]
+    return f"{path} [{unit}]" if unit else path
+
+
+def parameter_value(path: str, si_value) -> str:
+    """A parameter's value with its display unit: '1.02e+04 MPa'."""
+    from taichi_fibre.sweep import display as shown
+
+    value, unit = shown(path, si_value)
+    return f"{value:.6g} {unit}".rstrip()
+
+
+def key_name(key: str) -> str:
+    """A result key as the tables name it (``style``'s display name and unit): 'maximum load [N]'."""
+    from taichi_fibre import style
+
+    return style.label(key)
+
+
 def calibration(outcome) -> None:
     """``fibre calibrate``: every candidate, the best highlighted."""
+    from taichi_fibre.sweep import display as shown
+
     cal, name = outcome.result, outcome.scenario.name
     p = cal.parameters
-    rows = [[*(r.values[k] for k in p), cal.measured_elongation_m * 1e3, r.simulated_elongation_m * 1e3,
+    rows = [[*(shown(k, r.values[k])[0] for k in p), cal.measured_elongation_m * 1e3, r.simulated_elongation_m * 1e3,
              r.simulated_max_stress_Pa * 1e-6, r.relative_error_percent] for r in cal.rows]
-    cols = [*p, "measured elongation [mm]", "simulated elongation [mm]", "max stress [MPa]", "RE [%]"]
+    cols = [*map(parameter_name, p), "measured elongation [mm]", "simulated elongation [mm]", "maximum stress [MPa]",
+            "relative error [%]"]
     title = f"{name}: {cal.mode} calibration of {', '.join(p)}"
     if cal.mode == "solve":
         title += f" ({len(cal.rounds)} rounds, {len(cal.rows)} runs)"
     console.print(rows_table(title, cols, rows, highlight=cal.rows.index(cal.best)))
-    values = ", ".join(f"{k} = {v:.6g}" for k, v in cal.calibrated.items())
-    console.print(f"calibrated: {values}; RE = {cal.best.relative_error_percent:.3g} %", highlight=False)
+    values = ", ".join(f"{k} = {parameter_value(k, v)}" for k, v in cal.calibrated.items())
+    console.print(f"calibrated: {values}; relative error {cal.best.relative_error_percent:.3g} %", highlight=False)
     wrote(outcome.folder, " (calibration.json, calibration.csv, calibration.png)")
 
 
@@ -265,8 +291,8 @@ def population_fit(outcome) -> None:
 
     fit = outcome.result
     met = fit.targets_met
-    rows = [[k, q, fit.targets[k][q], fit.simulated[k][q], fit.errors_percent[k][q], "yes" if met[k][q] else "no"]
-            for k in FIT_STATS for q in ("mean", "sd")]
+    rows = [[key_name(k), q, fit.targets[k][q], fit.simulated[k][q], fit.errors_percent[k][q],
+             "yes" if met[k][q] else "no"] for k in FIT_STATS for q in ("mean", "sd")]
     rows += [[f"curve type {t}", "fraction", f, fit.curve_simulated[t], f"{fit.curve_errors_points[t]:+.3g} points",
               "yes" if met["curve_types"][t] else "no"] for t, f in fit.curve_targets.items()]
     console.print(rows_table(f"{outcome.scenario.name}: population fit ({fit.evaluations} populations of {fit.count})",
@@ -275,7 +301,8 @@ def population_fit(outcome) -> None:
         b = fit.bundles
         console.print(f"bundles of {b['strands']} strands: {b['gradual_share_of_bundles']:.0%} of {b['sample']} fail "
                       f"gradually; bundle fraction {b['bundle_fraction']:.3g}", highlight=False)
-    console.print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in fit.parameters.items()), highlight=False)
+    console.print("calibrated: " + ", ".join(f"{k} = {parameter_value(k, v)}" for k, v in fit.parameters.items()),
+                  highlight=False)
     wrote(outcome.folder, "calibration.json")
 
 
@@ -284,28 +311,27 @@ def sweep(outcome) -> None:
     from taichi_fibre.sweep import display as unit_value
 
     sw = outcome.result
-    cols = [f"{p} [{unit_value(p, 0.0)[1]}]" for p in sw.paths] + sw.outputs
+    cols = [parameter_name(p) for p in sw.paths] + [key_name(o) for o in sw.outputs]
     rows = [[unit_value(p, pt.params[p])[0] if p in pt.params else pt.scenario for p in sw.paths]
             + [r.as_dict()[o] for o in sw.outputs] for pt, r in zip(sw.points, sw.results)]
     console.print(rows_table(f"{outcome.scenario.name}: {len(rows)} points", cols, rows))
     if sw.fits:
-        fit_rows = [[name, f.slope, f.intercept, f.r2] for name, f in sw.fits.items()]
-        unit = unit_value(sw.paths[0], 0.0)[1]
-        console.print(rows_table(f"least-squares lines against {sw.paths[0]} [{unit}]",
-                                 ["output", "slope", "intercept", "R^2"], fit_rows))
+        fit_rows = [[key_name(name), f.slope, f.intercept, f.r2] for name, f in sw.fits.items()]
+        console.print(rows_table(f"least-squares lines against {parameter_name(sw.paths[0])}",
+                                 ["output", "slope", "intercept", "R²"], fit_rows))
     wrote(outcome.folder, " (sweep.csv, sweep.json, plots)")
 
 
 def population(outcome) -> None:
     """``fibre population``: the statistics, beside Table 1 and the paper's curve types when it has them."""
     pop, doc = outcome.result, outcome.doc
-    rows = [[k, v["mean"], v["sd"], v["p5"], v["p50"], v["p95"]] for k, v in pop.stats.items()]
+    rows = [[key_name(k), v["mean"], v["sd"], v["p5"], v["p50"], v["p95"]] for k, v in pop.stats.items()]
     console.print(rows_table(f"{outcome.scenario.name}: {pop.count} virtual fibres (seed {pop.seed})",
                              ["property", "mean", "SD", "p5", "p50", "p95"], rows))
     if doc["table1"]:
         console.print(rows_table(f"beside Table 1 of the paper ({pop.reference})",
                                  ["property", "ours mean", "ours SD", "paper mean", "paper SD"],
-                                 [[r["property"], r["ours_mean"], r["ours_sd"], r["paper_mean"], r["paper_sd"]]
+                                 [[key_name(r["property"]), r["ours_mean"], r["ours_sd"], r["paper_mean"], r["paper_sd"]]
                                   for r in doc["table1"]]))
     frac = [[t, f"{v:.0%}"] for t, v in pop.curve_fractions.items()]
     paper = doc["paper_curve_types"]
@@ -325,9 +351,9 @@ def reproduction(outcome) -> None:
     rep = outcome.result
     for t in rep.tables:
         cols = [*t.columns, "paper", "ours", "difference"]
-        console.print(rows_table(t.title, cols, [[row.get(c) for c in cols] for row in t.rows]))
+        console.print(rows_table(t.title, [key_name(c) for c in cols], [[row.get(c) for c in cols] for row in t.rows]))
         for n in t.notes:
-            console.print(f"  {n}", style="dim", highlight=False)
+            console.print(escape(f"  {n}"), style="dim", highlight=False)
     checks = [[k, "pass" if v else "FAIL"] for k, v in rep.checks.items()]
     console.print(rows_table("checks", ["check", "result"], checks))
     wrote(outcome.folder, "report.md")
@@ -338,20 +364,20 @@ def measurement(outcome, as_json: bool) -> None:
     measured."""
     m = outcome.result
     for w in m.warnings:
-        err_console.print(f"[yellow]note:[/] {w}", highlight=False, soft_wrap=True)
+        err_console.print(f"[yellow]note:[/] {escape(w)}", highlight=False, soft_wrap=True)
     if as_json:
         emit_json(outcome.doc)
         return
     cols = ["group", "property", "mean", "SD", "n"]
-    rows = [[g, p, v["mean"], v["sd"], v["n"]] for g, props in m.groups.items() for p, v in props.items()]
+    rows = [[g, key_name(p), v["mean"], v["sd"], v["n"]] for g, props in m.groups.items() for p, v in props.items()]
     console.print(rows_table("measured properties (Table 1)", cols, rows))
     if m.ttests:
-        trows = [[p, t["t"], t["p"], "yes" if t["significant"] else "no"] for p, t in m.ttests.items()]
+        trows = [[key_name(p), t["t"], t["p"], "yes" if t["significant"] else "no"] for p, t in m.ttests.items()]
         g = next(iter(m.ttests.values()))["groups"]
         console.print(rows_table(f"Student's t-test, {g[0]} vs {g[1]} (p = 0.05)",
                                  ["property", "t", "p", "significant"], trows))
     types = [[g, *(f"{v:.0%}" for v in t.values())] for g, t in m.curve_types.items()]
     console.print(rows_table("curve types", ["group", "linear-brittle", "polynomial-brittle", "gradual"], types))
     for e in m.errors:
-        err_console.print(f"[yellow]not measured:[/] {e}", highlight=False, soft_wrap=True)
+        err_console.print(f"[yellow]not measured:[/] {escape(e)}", highlight=False, soft_wrap=True)
     wrote(outcome.folder, " (samples.csv, summary.json, summary.csv, curves.png)")

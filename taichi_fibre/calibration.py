@@ -25,6 +25,7 @@ from .output import Saved, provenance, read_saved as read, write_resolved
 from .results import UNFINISHED, atomic_write, calibration_summary, csv_text, to_json
 from .loading import MAX_STRAIN  # a candidate whose expected strain at the measured stress exceeds it: not widened to
 from .runner import derive_plans
+from .sweep import display as shown
 from .scenario import quantity_kind
 
 
@@ -402,12 +403,13 @@ def write_calibration(out: Path, cal: Calibration, scn: Scenario) -> None:
     doc = calibration_doc(cal)
     doc["provenance"] = provenance(scn.seed)
     atomic_write(out / FILE, to_json(doc))
-    cols = [*cal.parameters, "round", "measured_elongation_mm", "simulated_elongation_mm",
-            "simulated_max_stress_MPa", "relative_error_percent"]
+    cols = [f"{p} [{shown(p, 0.0)[1]}]" if shown(p, 0.0)[1] else p for p in cal.parameters]
+    cols += ["round", "measured_elongation_mm", "simulated_elongation_mm", "simulated_max_stress_MPa",
+             "relative_error_percent"]
     rows = []
     for k, rnd in enumerate(cal.rounds):
         for row in rnd:
-            rows.append([*(row.values[p] for p in cal.parameters), k, cal.measured_elongation_m * 1e3,
+            rows.append([*(shown(p, row.values[p])[0] for p in cal.parameters), k, cal.measured_elongation_m * 1e3,
                          *row.shown_values, row.relative_error_percent])
     atomic_write(out / "calibration.csv", csv_text(cols, rows))
     write_resolved(out, scn)

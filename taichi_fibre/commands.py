@@ -398,10 +398,13 @@ def reproduce(progress: Callable | None = None, *, out=None, force: bool = False
 
 def measure(samples: Path | str, curves: Sequence[Path | str] = (), gauge_length=25e-3, density=1480.0,
             alpha: float = 0.05, fmt=None, *, extension_column: str | None = None, load_column: str | None = None,
-            delimiter: str | None = None, skip_rows: int = 0, out=None, force: bool = False, notify=None):
+            delimiter: str | None = None, skip_rows: int = 0, out=None, force: bool = False, keep_going: bool = False,
+            notify=None):
     """Table 1 from lab files (``fibre measure``): every sample of the table measured from its curve
     file (read as ``fmt``, a CurveFormat, or as the column options say), a Measurement; with ``out``
-    (True: results/measure) samples.csv, summary.json, summary.csv and curves.png, and an Outcome."""
+    (True: results/measure) samples.csv, summary.json, summary.csv and curves.png, and an Outcome. A
+    sample that could not be measured is the Outcome's ``problem`` (exit 4; the others are written)
+    unless ``keep_going``."""
     from .lab import CurveFormat, samples_rows, write_measurement
     from .lab import measure as compute
 
@@ -421,7 +424,11 @@ def measure(samples: Path | str, curves: Sequence[Path | str] = (), gauge_length
     with _locked(folder, notify), folder.staging() as tmp:
         write_measurement(tmp, m)
     cols, rows = samples_rows(m)
-    return _outcome(folder, m, {"samples": [dict(zip(cols, r)) for r in rows], **m.summary()})
+    problem = None
+    if m.errors and not keep_going:
+        problem = Unfinished(f"{samples}: {len(m.errors)} of {len(m.errors) + len(m.samples)} samples could not be "
+                             f"measured (listed above; the others are written); --keep-going exits 0 all the same")
+    return _outcome(folder, m, {"samples": [dict(zip(cols, r)) for r in rows], **m.summary()}, problem=problem)
 
 
 def init(path: Path | str | None = None, *, defaults: bool = False, force: bool = False,

@@ -144,11 +144,15 @@ def _detect_delimiter(lines: list[str]) -> str:
 
 def _name_unit(cell: str) -> tuple[str, str | None]:
     """'Load (cN)' -> ('Load', 'cN'); 'Load [N]', 'Force / N' alike; 'Load' -> ('Load', None);
-    the last bracket is the unit ('Tensile strain (Extension) (%)' -> '%')."""
+    the last bracket is the unit ('Tensile strain (Extension) (%)' -> '%'), unless it names what the
+    column holds (Bluehill's 'Tensile strain (Extension)', its unit in the units row, is a name)."""
     s = cell.strip()
     m = re.match(r"^(.*?)\s*[(\[]([^)\]]*)[)\]]\s*$", s)
     if m:
-        return m.group(1).strip(), m.group(2).strip() or None
+        unit = m.group(2).strip() or None
+        if unit is not None and _unit_kind(unit) is None and _role(unit) is not None:
+            return s, None
+        return m.group(1).strip(), unit
     m = re.match(r"^(.*\S)\s+/\s*(\S+)$", s)
     if m:
         return m.group(1).strip(), m.group(2)
@@ -231,6 +235,32 @@ def _pick(names: list[str], width: int, choice: str, what: str, path: Path, opti
     raise CurveError(f"{path}: {option} {choice!r}: no such {what} column; the columns are {listed}")
 
 
+EXCEL = (".xlsx", ".xlsm")  # read with openpyxl (the xlsx extra): the first sheet, its cells tab-separated
+
+
+def _lines(path: Path, error: type[Exception], strict: bool = False) -> list[str]:
+    """The lines of a text export, or of an Excel workbook's first sheet (``EXCEL``: each row its cells
+    tab-separated, as a tab-separated export would be). ``strict``: undecodable text is refused, not
+    replaced."""
+    if path.suffix.lower() in EXCEL:
+        try:
+            import openpyxl
+        except ImportError:
+            raise error(f"{path}: an Excel workbook needs openpyxl: pip install 'taichi-fibre[xlsx]' (or save the "
+                        f"sheet as CSV)") from None
+        try:
+            book = openpyxl.load_workbook(path, read_only=True, data_only=True)
+            rows = list(book.worksheets[0].iter_rows(values_only=True))
+            book.close()
+        except Exception as exc:  # openpyxl raises many kinds for a file that is no workbook
+            raise error(f"{path}: cannot read the workbook ({exc.__class__.__name__})") from None
+        return ["\t".join("" if v is None else str(v) for v in row) for row in rows]
+    try:
+        return path.read_text(encoding="utf-8-sig", errors="strict" if strict else "replace").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read ({exc.__class__.__name__})") from None
+
+
 def read_curve(path: Path, fmt: CurveFormat | None = None, gauge_length_m: float | None = None) -> Curve:
     """Read a tester export into extension [m] and load [N].
 
@@ -246,10 +276,7 @@ def read_curve(path: Path, fmt: CurveFormat | None = None, gauge_length_m: float
     """
     path = Path(path)
     fmt = fmt or CurveFormat()
-    try:
-        raw = path.read_text(encoding="utf-8-sig", errors="replace").splitlines()
-    except OSError as exc:
-        raise CurveError(f"{path}: cannot read ({exc.__class__.__name__})") from None
+    raw = _lines(path, CurveError)
     if fmt.skip_rows and fmt.skip_rows >= len(raw):
         raise CurveError(f"{path}: --skip-rows {fmt.skip_rows} skips the whole file ({len(raw)} lines)")
     numbered = [(n, ln.strip()) for n, ln in enumerate(raw, start=1) if n > fmt.skip_rows and ln.strip()]
@@ -624,11 +651,8 @@ def read_samples(path: Path, gauge_length: float) -> list[Sample]:
     """
     path = Path(path)
     gauge_length = _positive(gauge_length, "the default gauge length", "m", str(path))
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FibreError(f"{path}: cannot read ({exc.__class__.__name__})") from None
-    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), start=1) if ln.strip() and not ln.lstrip().startswith("#")]
+    lines = [(n, ln) for n, ln in enumerate(_lines(path, FibreError, strict=True), start=1)
+             if ln.strip() and not ln.lstrip().startswith("#")]
     header, delim, start = None, ",", 0
     for k, (_, ln) in enumerate(lines):
         for d in ("\t", ";", ","):
@@ -724,7 +748,7 @@ def _curve_for(sample: Sample, curves: Sequence[Path], folder: Path) -> Path | N
     for c in curves:
         if Path(c).stem == sample.id:
             return Path(c)
-    for ext in (".csv", ".txt", ".tsv", ".dat"):
+    for ext in (".csv", ".txt", ".tsv", ".dat", *EXCEL):
         p = folder / f"{sample.id}{ext}"
         if p.is_file():
             return p
@@ -752,7 +776,7 @@ def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float
             continue
         path = _curve_for(s, curves, folder)
         if path is None:
-            errors.append(f"{s.id}: no curve file found (looked for {s.id}.csv/.txt/.tsv/.dat)")
+            errors.append(f"{s.id}: no curve file found (looked for {s.id}.csv/.txt/.tsv/.dat/.xlsx/.xlsm)")
             continue
         try:
             curve = read_curve(path, fmt, s.gauge_length_m)

@@ -446,16 +446,17 @@ def population_rows(drawn, rows: dict[int, dict]) -> tuple[list[str], list[list[
     """One row per finished fibre (``rows`` by fibre index), its drawn values first."""
     keys = ["max_force_N", "max_stress_MPa", "strain_percent", "elongation_mm", "work_of_rupture_mJ",
             "modulus_GPa", "modulus_cN_per_tex", "failure_mode", "broken_bonds", "curve_type", "status"]
-    mix = ["strands", "measured_diameter"] if drawn and "strands" in drawn[0] else []  # a population: mix
-    cols = ["fibre", "seed", "diameter_m", "bond_modulus_Pa", "bond_tensile_strength_Pa"] + keys
-    cols += ["strands", "measured_diameter_m"] if mix else []
+    mix = "strands" in drawn[0] if drawn else False  # a population mixing single strands and bundles
+    cols = ["fibre", "seed", "diameter_mm", "bond_modulus_MPa", "bond_tensile_strength_MPa"] + keys
+    cols += ["strands", "measured_diameter_mm"] if mix else []
     out = []
     for d in drawn:
         r = rows.get(d["fibre"])
         if r is None:
             continue
-        out.append([d["fibre"], d["seed"], d["fibre.diameter"], d["bond.modulus"], d["bond.tensile_strength"]]
-                   + [r.get(k) for k in keys] + [d[k] for k in mix])
+        out.append([d["fibre"], d["seed"], display(d["fibre.diameter"], "length"), display(d["bond.modulus"], "pressure"),
+                    display(d["bond.tensile_strength"], "pressure")] + [r.get(k) for k in keys]
+                   + ([d["strands"], display(d["measured_diameter"], "length")] if mix else []))
     return cols, out
 
 

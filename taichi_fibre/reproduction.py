@@ -19,7 +19,8 @@ from . import __version__, plots
 from .output import provenance, provenance_markdown
 from .results import atomic_write, to_json
 from .runner import run_batch
-from .style import spread_percent
+from .style import label, spread_percent
+from .units import display
 
 
 @dataclass
@@ -90,19 +91,20 @@ def reproduce(progress=None) -> Reproduction:
             r = by_tag[("table3", fibre, float(modulus))]
             re = relative_error(e_m, r.elongation_mm)
             ours_re.append(re)
-            rows.append(_row({"bond_modulus_Pa": modulus, "quantity": "simulated elongation [mm]"}, paper_e, r.elongation_mm))
-            rows.append(_row({"bond_modulus_Pa": modulus, "quantity": "relative error [%]"}, paper_re, re))
+            shown = display(float(modulus), "pressure")
+            rows.append(_row({"bond_modulus_MPa": shown, "quantity": "simulated elongation [mm]"}, paper_e, r.elongation_mm))
+            rows.append(_row({"bond_modulus_MPa": shown, "quantity": "relative error [%]"}, paper_re, re))
         moduli = [row[0] for row in t3[fibre]["rows"]]
         ours_sel = moduli[int(np.argmin(ours_re))]
-        rows.append(_row({"bond_modulus_Pa": None, "quantity": "selected bond modulus [Pa]"},
-                         t3[fibre]["selected_E_bar_Pa"], ours_sel))
+        rows.append(_row({"bond_modulus_MPa": None, "quantity": "selected bond modulus [MPa]"},
+                         display(float(t3[fibre]["selected_E_bar_Pa"]), "pressure"), display(float(ours_sel), "pressure")))
         elong_diffs = [abs(row["difference"]) for row in rows if row["quantity"].startswith("simulated")]
         checks[f"table3_{fibre}_elongations_within_0.015_mm"] = bool(max(elong_diffs) <= 0.015)
         checks[f"table3_{fibre}_same_selected_modulus"] = ours_sel == t3[fibre]["selected_E_bar_Pa"]
         n = results[tags.index(("table3", fibre, float(moduli[0])))].n_balls
         tables.append(Comparison(
             f"Table 3, {fibre}: stop at the measured maximum stress, measured elongation {e_m} mm",
-            ["bond_modulus_Pa", "quantity"], rows,
+            ["bond_modulus_MPa", "quantity"], rows,
             notes=[f"n = {n} balls, gauge length (n-1)D; the paper's relative errors come from its rounded "
                    f"elongations, ours from unrounded ones, hence their small differences."]))
         series[f"table3_{fibre}"] = {"x": moduli, "ours": [by_tag[("table3", fibre, float(m))].elongation_mm for m in moduli],
@@ -174,7 +176,7 @@ def write_reproduction(out: Path, rep: Reproduction) -> None:
     for t in rep.tables:
         lines += [f"## {t.title}", ""]
         header = [*t.columns, "paper", "ours", "difference"]
-        lines.append("| " + " | ".join(header) + " |")
+        lines.append("| " + " | ".join(map(label, header)) + " |")
         lines.append("|" + "---|" * len(header))
         for row in t.rows:
             lines.append("| " + " | ".join(_md_value(row.get(c)) for c in header) + " |")

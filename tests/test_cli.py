@@ -212,3 +212,12 @@ def test_check_convergence_from_the_command_line(tmp_path):
     both = runner.invoke(app, ["run", str(SCENARIOS / "unretted.yaml"), "--check-convergence", "--checkpoint-every",
                                "100", "--out", str(tmp_path / "b")])
     assert both.exit_code == 2 and "--check-convergence" in both.stderr and not (tmp_path / "b").exists()
+
+
+def test_brackets_in_paths_and_messages_are_printed_as_they_are(tmp_path):
+    """Rich markup is never read in a path or a message: '[x]' stays '[x]'."""
+    out = tmp_path / "a[b]" / "o"
+    r = invoke("run", SCENARIOS / "unretted.yaml", "--set", "fibre.length=3 mm", "--out", out, "--no-plot")
+    assert r.exit_code == 0 and f"wrote {out}/" in r.stdout, r.output
+    r = invoke("run", tmp_path / "[red]missing.yaml")
+    assert r.exit_code == 2 and "[red]missing.yaml" in r.stderr, r.output

@@ -61,3 +61,54 @@ def test_strain_percent_curves_use_the_gauge_length(tmp_path):
     s = json.loads(r.stdout)["samples"][0]
     assert close(s["elongation_mm"], 0.8, rtol=1e-6) and close(s["max_strain_percent"], 3.2, rtol=1e-6)
     assert "gauge length 25 mm" in r.stderr
+
+
+def test_a_bluehill_strain_column_with_its_unit_in_the_units_row(tmp_path):
+    """Bluehill names the column 'Tensile strain (Extension)' and puts '(%)' in the units row: a strain
+    (the bracket names what it is measured from), converted with the gauge length."""
+    samples = export(tmp_path, '"Time","Tensile strain (Extension)","Load"\n"(s)","(%)","(N)"', "{e},{s:.8g},{f}")
+    r = measure(samples, "--gauge-length", "25 mm", "--out", tmp_path / "a")
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)["samples"][0]
+    assert close(s["elongation_mm"], 0.8, rtol=1e-6) and close(s["max_strain_percent"], 3.2, rtol=1e-6)
+
+
+def test_excel_workbooks_are_read_like_their_csv(tmp_path):
+    """An .xlsx export (the first sheet) gives the numbers its CSV gives; without openpyxl it is refused in
+    one line naming the extra."""
+    import sys
+
+    import openpyxl
+
+    samples = export(tmp_path, "Extension (mm),Load (N)", "{e},{f}")
+    want = json.loads(measure(samples, "--out", tmp_path / "csv").stdout)["samples"]
+    for sid in ("u0", "u1", "r0", "r1"):
+        book = openpyxl.Workbook()
+        sheet = book.active
+        sheet.append(["Extension", "Load"])
+        sheet.append(["(mm)", "(N)"])
+        for a, b in zip(E, F):
+            sheet.append([float(a), float(b)])
+        book.save(tmp_path / f"{sid}.xlsx")
+        (tmp_path / f"{sid}.csv").unlink()
+    r = measure(samples, "--out", tmp_path / "xlsx")
+    assert r.exit_code == 0, r.output
+    got = json.loads(r.stdout)["samples"]
+    assert [s["max_load_N"] for s in got] == [s["max_load_N"] for s in want]
+    assert [s["elongation_mm"] for s in got] == [s["elongation_mm"] for s in want]
+    sys.modules["openpyxl"] = None  # as without the extra
+    try:
+        r = measure(samples, "--out", tmp_path / "none")
+    finally:
+        sys.modules["openpyxl"] = openpyxl
+    assert r.exit_code == 2 and "pip install 'taichi-fibre[xlsx]'" in r.stderr, r.output
+
+
+def test_a_sample_that_cannot_be_measured_exits_4_unless_keep_going(tmp_path):
+    samples = export(tmp_path, "Extension (mm),Load (N)", "{e},{f}")
+    (tmp_path / "r1.csv").write_text("a\n1\n2\n")
+    r = measure(samples, "--out", tmp_path / "a")
+    assert r.exit_code == 4 and "1 of 4 samples could not be measured" in r.stderr, r.output
+    assert len(json.loads(r.stdout)["samples"]) == 3 and (tmp_path / "a" / "samples.csv").is_file()
+    r = measure(samples, "--out", tmp_path / "b", "--keep-going")
+    assert r.exit_code == 0 and "not measured" not in r.stdout, r.output

@@ -281,13 +281,15 @@ def measure(
     as_json: JsonOpt = False,
     force: ForceOpt = False,
     keep_going: Annotated[bool, typer.Option("--keep-going", help="exit 0 even if a sample could not be measured")] = False,
+    toe_compensation: Annotated[bool, typer.Option("--toe-compensation", help="take each curve's toe off first (ASTM D3822, ISO 11566)")] = False,
 ):
     """Table 1 from lab files: per-sample properties, group means and SDs, Student's t-tests."""
     from taichi_fibre import commands
 
     outcome = commands.measure(samples, curves or [], gauge_length=gauge_length, density=density,
                                extension_column=extension_column, load_column=load_column, delimiter=delimiter,
-                               skip_rows=skip_rows, out=out or True, force=force, keep_going=keep_going,
+                               skip_rows=skip_rows, toe_compensation=toe_compensation, out=out or True, force=force,
+                               keep_going=keep_going,
                                notify=render.note)
     render.measurement(outcome, as_json)
     _finish(outcome)

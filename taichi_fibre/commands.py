@@ -398,11 +398,12 @@ def reproduce(progress: Callable | None = None, *, out=None, force: bool = False
 
 def measure(samples: Path | str, curves: Sequence[Path | str] = (), gauge_length=25e-3, density=1480.0,
             alpha: float = 0.05, fmt=None, *, extension_column: str | None = None, load_column: str | None = None,
-            delimiter: str | None = None, skip_rows: int = 0, out=None, force: bool = False, keep_going: bool = False,
-            notify=None):
+            delimiter: str | None = None, skip_rows: int = 0, toe_compensation: bool = False, out=None,
+            force: bool = False, keep_going: bool = False, notify=None):
     """Table 1 from lab files (``fibre measure``): every sample of the table measured from its curve
     file (read as ``fmt``, a CurveFormat, or as the column options say), a Measurement; with ``out``
-    (True: results/measure) samples.csv, summary.json, summary.csv and curves.png, and an Outcome. A
+    (True: results/measure) samples.csv, summary.json, summary.csv and curves.png, and an Outcome; with
+    ``toe_compensation`` each curve's toe is taken off first (``lab.toe_compensated``). A
     sample that could not be measured is the Outcome's ``problem`` (exit 4; the others are written)
     unless ``keep_going``."""
     from .lab import CurveFormat, samples_rows, write_measurement
@@ -415,12 +416,13 @@ def measure(samples: Path | str, curves: Sequence[Path | str] = (), gauge_length
     curves = list(curves or [])
     path = _out(out, RESULTS / "measure", force)
     if path is None:
-        return compute(samples, curves, gauge_length=gl, density=rho, alpha=alpha, fmt=fmt)
+        return compute(samples, curves, gauge_length=gl, density=rho, alpha=alpha, fmt=fmt,
+                       toe_compensation=toe_compensation)
     inputs = {"samples": str(samples), "curves": [str(c) for c in curves], "gauge_length_m": gl,
-              "density_kg_per_m3": rho,
+              "density_kg_per_m3": rho, "toe_compensation": toe_compensation,
               "format": [fmt.extension_column, fmt.load_column, fmt.delimiter, fmt.skip_rows]}
     folder = folders.check(path, "measure", inputs, force=force, input_files=[samples, *curves])
-    m = compute(samples, curves, gauge_length=gl, density=rho, alpha=alpha, fmt=fmt)
+    m = compute(samples, curves, gauge_length=gl, density=rho, alpha=alpha, fmt=fmt, toe_compensation=toe_compensation)
     with _locked(folder, notify), folder.staging() as tmp:
         write_measurement(tmp, m)
     cols, rows = samples_rows(m)

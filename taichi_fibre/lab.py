@@ -494,6 +494,26 @@ def modulus_window(load: np.ndarray, i_max: int) -> np.ndarray:
     return sel
 
 
+def toe_compensated(curve: Curve) -> Curve:
+    """The curve with its toe taken off, as ASTM D3822 and ISO 11566 compensate it: the line through its
+    linear part (``modulus_window``) is extended to zero load, and extensions are measured from where
+    it meets it, e0 (the points before, the slack and the toe, are left out; the curve starts at 0, 0).
+    Unchanged, with a note, where that line meets zero load at e0 <= 0 (no toe) or does not rise."""
+    ext, load = curve.extension_m, curve.load_N
+    if len(load) < 3 or not load.max() > 0:
+        return curve
+    sel = modulus_window(load, int(np.argmax(load)))
+    slope, intercept = np.polyfit(ext[sel], load[sel], 1) if np.ptp(ext[sel]) > 0 else (0.0, 0.0)
+    e0 = -intercept / slope if slope > 0 else 0.0
+    if not e0 > 1e-9 * float(np.max(np.abs(ext))):  # beyond the rounding of a line through the origin
+        return Curve(ext, load, [*curve.notes, "no toe to compensate (the linear part meets zero load at the origin "
+                                               "or before it)"])
+    keep = ext > e0
+    note = (f"toe compensated: the linear part meets zero load at {display(e0, 'length'):.4g} mm; extensions "
+            f"measured from there")
+    return Curve(np.concatenate([[0.0], ext[keep] - e0]), np.concatenate([[0.0], load[keep]]), [*curve.notes, note])
+
+
 def initial_slope(strain: np.ndarray, y: np.ndarray, load: np.ndarray) -> float | None:
     """Least-squares slope of ``y`` on ``strain`` over ``modulus_window`` (the linear part
     before the maximum load); None when there is nothing to fit."""
@@ -756,9 +776,11 @@ def _curve_for(sample: Sample, curves: Sequence[Path], folder: Path) -> Path | N
 
 
 def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float = 25e-3,
-            density: float = DENSITY, alpha: float = 0.05, fmt: CurveFormat | None = None) -> Measurement:
-    """Every sample of the table measured from its curve file (``fmt``: how to read those files);
-    a curve that cannot be read is one line in ``errors`` and the others go on."""
+            density: float = DENSITY, alpha: float = 0.05, fmt: CurveFormat | None = None,
+            toe_compensation: bool = False) -> Measurement:
+    """Every sample of the table measured from its curve file (``fmt``: how to read those files; with
+    ``toe_compensation``, each curve ``toe_compensated`` first); a curve that cannot be read is one
+    line in ``errors`` and the others go on."""
     density = _positive(density, "the fibre density", "kg/m^3", str(samples_path))
     if not 0.0 < alpha < 1.0:
         raise FibreError(f"{samples_path}: the t-test level alpha must lie between 0 and 1, got {alpha!r}")
@@ -780,6 +802,8 @@ def measure(samples_path: Path, curves: Sequence[Path] = (), gauge_length: float
             continue
         try:
             curve = read_curve(path, fmt, s.gauge_length_m)
+            if toe_compensation:
+                curve = toe_compensated(curve)
             with np.errstate(all="ignore"):
                 props = properties(s, curve, density)
             bad = [k for k, v in asdict(props).items() if isinstance(v, float) and not math.isfinite(v)]

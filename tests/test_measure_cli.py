@@ -112,3 +112,25 @@ def test_a_sample_that_cannot_be_measured_exits_4_unless_keep_going(tmp_path):
     assert len(json.loads(r.stdout)["samples"]) == 3 and (tmp_path / "a" / "samples.csv").is_file()
     r = measure(samples, "--out", tmp_path / "b", "--keep-going")
     assert r.exit_code == 0 and "not measured" not in r.stdout, r.output
+
+
+def test_toe_compensation_takes_off_the_slack_before_the_linear_rise(tmp_path):
+    """A curve with 0.1 mm of slack and a soft toe before a linear rise of 30 N over 0.8 mm: compensated,
+    its elongation and strain are the linear part's (0.8 mm), its modulus unchanged; uncompensated it
+    reads the slack as elongation. A curve without a toe is left as it is, with a note."""
+    slack, toe = 0.1, np.linspace(0.0, 0.05, 11)
+    e = np.concatenate([np.linspace(0.0, slack, 11)[:-1], slack + toe[:-1], slack + 0.05 + E[E >= 0.05] - 0.05])
+    f = np.concatenate([np.zeros(10), 30.0 / 0.8 * toe[:-1] ** 2 / 0.1, 30.0 * (E[E >= 0.05]) / 0.8])
+    samples = export(tmp_path, "Extension (mm),Load (N)", "{e},{f}", e=e, f=f)
+    plain = json.loads(measure(samples, "--out", tmp_path / "a").stdout)["samples"][0]
+    r = measure(samples, "--toe-compensation", "--out", tmp_path / "b")
+    assert r.exit_code == 0, r.output
+    fixed = json.loads(r.stdout)["samples"][0]
+    assert close(plain["elongation_mm"], 0.9, rtol=1e-9)
+    assert close(fixed["elongation_mm"], 0.8, rtol=1e-6) and close(fixed["modulus_GPa"], plain["modulus_GPa"], rtol=1e-9)
+    assert "toe compensated: the linear part meets zero load at 0.1 mm" in r.stderr
+    (tmp_path / "s").mkdir()
+    straight = export(tmp_path / "s", "Extension (mm),Load (N)", "{e},{f}")
+    r = measure(straight, "--toe-compensation", "--out", tmp_path / "c")
+    assert r.exit_code == 0 and "no toe to compensate" in r.stderr
+    assert close(json.loads(r.stdout)["samples"][0]["elongation_mm"], 0.8, rtol=1e-9)

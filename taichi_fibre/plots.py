@@ -869,7 +869,10 @@ def curve_types_figure(pop):
     for ax, (kind, (letter, words)) in zip(axes, style.CURVE_TYPES.items()):
         curves = [c for c, t in typed if t == kind]
         for i, c in enumerate(curves):
-            ax.plot(c.extension_mm, c.force_N, lw=0.9, color=f"C{i % 10}", alpha=0.85)
+            x, y = c.extension_mm, c.force_N
+            if kind != "gradual" and len(y) and y[-1] > 0:  # stopped at the break: the load then drops to zero
+                x, y = np.append(x, x[-1]), np.append(y, 0.0)
+            ax.plot(x, y, lw=0.9, color=f"C{i % 10}", alpha=0.85)
             if len(c.force_N):
                 i_max = int(np.nanargmax(c.force_N))
                 ax.plot(c.extension_mm[i_max], c.force_N[i_max], "v", color="k", ms=5, zorder=4,

@@ -1,6 +1,7 @@
 """The documentation: it builds strictly, its references cover the code, its commands run as written,
 its gallery is as fresh as the code that draws it, and the README is a first screen."""
 import importlib.util
+import json
 import os
 import re
 import shlex
@@ -175,8 +176,9 @@ def test_the_python_examples_run_as_written():
 
 
 def test_the_gallery_is_as_fresh_as_the_scenarios_and_the_code_that_draws_it():
-    """Every shipped scenario has its figure, made from the scenario as it is now by the drawing code as
-    it is now; else run `python docs/gallery/make.py NAME` (the test names the stale ones)."""
+    """Every shipped scenario has its figure, and docs/figures/ its examples, made from the scenarios as
+    they are now by the drawing code as it is now; else run `python docs/gallery/make.py NAME` (the test
+    names the stale ones, 'figures' for docs/figures/)."""
     h = hooks()
     spec = importlib.util.spec_from_file_location("gallery_make", DOCS / "gallery" / "make.py")
     make = importlib.util.module_from_spec(spec)
@@ -189,6 +191,11 @@ def test_the_gallery_is_as_fresh_as_the_scenarios_and_the_code_that_draws_it():
         if (e is None or e["scenario_sha256"] != make.digest([path]) or e["drawing_code_sha256"] != drawing
                 or not (DOCS / "gallery" / e["figure"]).exists()):
             stale.append(path.stem)
+    examples = json.loads((DOCS / "gallery" / "manifest.json").read_text()).get("figures") or {}
+    fm = make.figures_module()
+    if (examples.get("inputs_sha256") != make.digest(fm.inputs()) or examples.get("drawing_code_sha256") != drawing
+            or not all((DOCS / "figures" / f).exists() for f in examples.get("files", [None]))):
+        stale.append("figures")
     assert not stale, f"regenerate: python docs/gallery/make.py {' '.join(stale)}"
     assert set(entries) <= {p.stem for p in (ROOT / "scenarios").glob("*.yaml")}
 

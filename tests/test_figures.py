@@ -542,3 +542,10 @@ def test_a_crossing_reports_no_tensile_measures_and_draws_force_against_slip(tmp
     assert ax.get_ylabel() == "tangential force [N]" and "slide" in ax.get_xlabel()
     mu_n = [ln for ln in ax.get_lines() if "μN" in ln.get_label() and "limit" in ln.get_label()][0]
     assert mu_n.get_ydata()[0] == pytest.approx(r.extra["theory_friction_coefficient"] * r.extra["theory_normal_force_N"])
+
+
+def test_the_population_curves_of_brittle_fibres_drop_to_zero(population):
+    fig = plots.curve_types_figure(population)
+    for ax in fig.axes[:2]:  # (a) and (b): brittle
+        curves = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2]
+        assert all(ln.get_ydata()[-1] == 0.0 and ln.get_xdata()[-1] == ln.get_xdata()[-2] for ln in curves)

@@ -1,7 +1,6 @@
-"""Regenerate the example figures of the README (docs/figures/*.png).
+"""The example figures of the documentation (docs/figures/*.png), made with the gallery:
 
-    python docs/figures/make.py        # from the repository root; about a minute and a half on 2 cores,
-                                       # and a few minutes more for the two twist sweeps
+    python docs/gallery/make.py figures   # from the repository root; a few minutes on 2 cores
 
 Runs the ``fibre`` commands listed in COMMANDS, unchanged except for 100 dpi
 (``style.DPI``), in a temporary folder, and copies one figure of each kind here.
@@ -14,7 +13,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -76,28 +74,35 @@ def synthetic_lab(folder: Path, seed: int = 2014) -> Path:
     return folder / "samples.csv"
 
 
-def main() -> int:
+def inputs() -> list[Path]:
+    """What the figures are made from besides the drawing code: this script, the scenarios its
+    commands run and the paper's packaged data (``fibre reproduce``)."""
+    used = sorted({ROOT / a for args, _ in COMMANDS for a in args if a.startswith("scenarios/")})
+    return [Path(__file__).resolve(), *used, ROOT / "taichi_fibre" / "data" / "sadek2014.yaml"]
+
+
+def make(tmp: Path) -> list[str]:
+    """Run COMMANDS in ``tmp`` and copy their figures here; the figures' names."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    with tempfile.TemporaryDirectory(prefix="fibre-figures-") as tmp:
-        tmp = Path(tmp)
-        lab = tmp / "lab"
-        lab.mkdir()
-        synthetic_lab(lab)
-        for k, (args, figures) in enumerate(COMMANDS):
-            out = tmp / f"out{k}"
-            args = [a.replace("{lab}", str(lab)) for a in args] + ["--out", str(out)]
-            print("fibre", " ".join(args[:-2]), flush=True)
-            subprocess.run([sys.executable, "-c", FIBRE, "--plot-format", "png", *args], cwd=ROOT, env=env,
-                           check=True, stdout=subprocess.DEVNULL)
-            for src, dst in figures.items():
-                shutil.copyfile(out / src, HERE / dst)
-                size = (HERE / dst).stat().st_size
-                print(f"  docs/figures/{dst}: {size / 1000:.0f} kB")
-                if size > MAX_BYTES:
-                    print(f"  docs/figures/{dst} is larger than {MAX_BYTES / 1000:.0f} kB", file=sys.stderr)
-                    return 1
-    return 0
+    lab = tmp / "lab"
+    lab.mkdir()
+    synthetic_lab(lab)
+    made = []
+    for k, (args, figures) in enumerate(COMMANDS):
+        out = tmp / f"out{k}"
+        args = [a.replace("{lab}", str(lab)) for a in args] + ["--out", str(out)]
+        print("fibre", " ".join(args[:-2]), flush=True)
+        subprocess.run([sys.executable, "-c", FIBRE, "--plot-format", "png", *args], cwd=ROOT, env=env,
+                       check=True, stdout=subprocess.DEVNULL)
+        for src, dst in figures.items():
+            shutil.copyfile(out / src, HERE / dst)
+            size = (HERE / dst).stat().st_size
+            print(f"  docs/figures/{dst}: {size / 1000:.0f} kB")
+            if size > MAX_BYTES:
+                raise SystemExit(f"docs/figures/{dst} is larger than {MAX_BYTES / 1000:.0f} kB")
+            made.append(dst)
+    return made
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit("the figures are made with the gallery: python docs/gallery/make.py figures")

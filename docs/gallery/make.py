@@ -1,7 +1,9 @@
-"""Regenerate the gallery: one figure per shipped scenario (docs/gallery/*.png and manifest.json).
+"""Regenerate the documentation's figures: the gallery, one figure per shipped scenario
+(docs/gallery/*.png and manifest.json), and the example figures of docs/figures/.
 
     python docs/gallery/make.py              # from the repository root; about half an hour on 2 cores
     python docs/gallery/make.py capstan      # only the scenarios named (their stem)
+    python docs/gallery/make.py figures      # only docs/figures/ (docs/figures/make.py lists them)
 
 Each scenario in ``scenarios/`` runs with the command its blocks call for (``sweep:`` a sweep,
 ``calibrate:`` a calibration, ``population:`` a population of ``POPULATION_COUNT`` fibres, else
@@ -100,17 +102,38 @@ def make(path: Path, tmp: Path) -> dict:
             "result": summary(out, args[0])}
 
 
+def figures_module():
+    """docs/figures/make.py: the example figures' commands."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("figures_make", ROOT / "docs" / "figures" / "make.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def main(names: list[str]) -> int:
     paths = sorted(SCENARIOS.glob("*.yaml"))
     if names:
         paths = [p for p in paths if p.stem in names]
     old = json.loads(MANIFEST.read_text()) if MANIFEST.exists() else {"scenarios": {}}
     entries = {k: v for k, v in old.get("scenarios", {}).items() if (SCENARIOS / f"{k}.yaml").exists()}
+    examples = old.get("figures")
+
+    def save():  # after each: a long run keeps what it made
+        doc = {"scenarios": dict(sorted(entries.items())), **({"figures": examples} if examples else {})}
+        MANIFEST.write_text(json.dumps(doc, indent=1) + "\n")
+
     with tempfile.TemporaryDirectory(prefix="fibre-gallery-") as tmp:
         for path in paths:
             entries[path.stem] = make(path, Path(tmp))
-            doc = {"scenarios": dict(sorted(entries.items()))}
-            MANIFEST.write_text(json.dumps(doc, indent=1) + "\n")  # after each: a long run keeps what it made
+            save()
+        if not names or "figures" in names:
+            fm = figures_module()
+            made = fm.make(Path(tmp) / "figures")
+            examples = {"command": "python docs/gallery/make.py figures", "files": made,
+                        "inputs_sha256": digest(fm.inputs()), "drawing_code_sha256": drawing_digest()}
+            save()
     return 0
 
 

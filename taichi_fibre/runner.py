@@ -114,12 +114,49 @@ def _run_again_counted(batch: Batch, prepared: list[Prepared], sources: list[str
     second = build_batch(redo)
     for f, p in zip(again, redo):
         warnings.warn(f"{p.scenario.name}: a contact the time step left out (bonds only, critical "
-                      f"{prepared[f].plan.critical_timestep_s:.4g} s) touched at step {int(batch.steps[f])}: run "
+                      f"{prepared[f].plan.critical_timestep_s:.4g} s) touched at step {int(batch.steps[f])}: ran it "
                       f"again from the start with every contact counted (critical {p.plan.critical_timestep_s:.4g} s)",
                       TimestepRerunWarning, stacklevel=3)
     second.run(chunk_steps=chunk_steps, progress=progress,
                on_pause=lambda b, j: redo[j].kind.on_pause(b, j, redo[j]))
     return {f: (second, j, p) for j, (f, p) in enumerate(zip(again, redo))}
+
+
+# A curve's type and initial modulus need its rise resolved: a test whose records up to its peak are
+# fewer than this (it ended long before its plan expected: a crimp broken at its earliest) is run
+# again from the start recording every (its steps // solver.record_points) steps, to the same end
+# (the records are read, never fed back: the run is the same).
+MIN_CURVE_RECORDS = 20
+
+
+def _run_again_recorded(ran: dict[int, tuple[Batch, int, Prepared]], sources: list[str], chunk_steps: int,
+                        progress) -> dict[int, tuple[Batch, int, Prepared]]:
+    """Of the fibres ``ran`` (fibre -> where it ran), those whose kind ``resolves_curve`` and that finished
+    with fewer than MIN_CURVE_RECORDS records up to their peak, run again in a batch of their own recording
+    often enough, with the time step they ran with: fibre -> (batch, index, prepared)."""
+    from dataclasses import replace
+
+    sparse = []
+    for f, (b, j, p) in ran.items():
+        rd = b.reading(j)
+        if not (p.kind.resolves_curve and rd.status == "done" and rd.peak_step >= MIN_CURVE_RECORDS):
+            continue
+        every = max(1, rd.steps // p.scenario.solver.record_points)
+        if every < p.plan.record_every and (b.records(j)["step"] <= rd.peak_step).sum() < MIN_CURVE_RECORDS:
+            sparse.append((f, every, rd.steps))
+    if not sparse:
+        return {}
+    redo = []
+    for f, every, _ in sparse:
+        p = ran[f][2]
+        q = prepare_all([p.scenario], [sources[f]], count_contacts=p.plan.critical_timestep_from != "bonds only")[0]
+        redo.append(replace(q, loading=replace(q.loading, control=replace(q.loading.control, record_every=every)),
+                            plan=replace(q.plan, record_every=every)))
+    capacity = max(steps // every for _, every, steps in sparse) + 16  # the same end: a record every ``every``
+    second = Batch([q.specimen for q in redo], [q.loading.control for q in redo], record_capacity=capacity)
+    second.run(chunk_steps=chunk_steps, progress=progress,
+               on_pause=lambda b, j: redo[j].kind.on_pause(b, j, redo[j]))
+    return {f: (second, j, q) for j, ((f, _, _), q) in enumerate(zip(sparse, redo))}
 
 
 def _checked(check_convergence, count: int) -> list[int]:
@@ -212,14 +249,14 @@ def run_batch(
             raise FibreError(f"the checkpoint does not fit this scenario ({exc}); use --force to start again") from None
     t0 = time.perf_counter()
     rerun: dict[int, tuple[Batch, int, Prepared]] = {}  # fibres run again with every contact counted
+    recorded: dict[int, tuple[Batch, int, Prepared]] = {}  # fibres run again recording more often
 
     def one(f, p, wall):
+        b, j, q = recorded.get(f) or rerun.get(f) or (batch, f, p)
+        r = extract(b, j, q, wall)
         if f in rerun:
-            b, j, q = rerun[f]
-            r = extract(b, j, q, wall)
             r.extra["timestep_rerun"] = True
-            return r
-        return extract(batch, f, p, wall)
+        return r
 
     def results_of(done):
         wall = time.perf_counter() - t0
@@ -231,6 +268,8 @@ def run_batch(
     try:
         batch.run(chunk_steps=chunk_steps, progress=progress, on_pause=on_pause)
         rerun.update(_run_again_counted(batch, prepared, sources, chunk_steps, progress))
+        ran = {f: rerun.get(f, (batch, f, p)) for f, p in enumerate(prepared[:n])}
+        recorded.update(_run_again_recorded(ran, sources, chunk_steps, progress))
     except KeyboardInterrupt:
         # kernels return between launches: every fibre that had stopped is complete (not one a
         # contact stopped, nor one run again and stopped by the interrupt)
@@ -246,7 +285,7 @@ def run_batch(
     if raise_on_divergence:
         for f, (p, r) in enumerate(zip(prepared, everything)):
             if r.status == "diverged":
-                b, j, q = rerun.get(f, (batch, f, p))
+                b, j, q = recorded.get(f) or rerun.get(f) or (batch, f, p)
                 raise DivergedError(diagnose(b, j, q))
     for i, t in twins.items():
         r = results[i]

@@ -314,3 +314,23 @@ def test_a_weibull_fibre_is_paced_on_its_weakest_bond():
     assert r.extension_at_break_mm * 1e-3 == pytest.approx(p.plan.expected_extension_m, rel=1e-3)
     assert r.steps >= 0.99 * scn.solver.min_steps
     assert r.extra["quasi_static"] is True
+
+
+def test_a_crimp_broken_long_before_its_plan_expected_is_recorded_again_with_the_same_numbers(monkeypatch):
+    """A weak crimped strand breaks at its earliest (0.2 % of its planned steps): its records up to the
+    peak were 2; it is run again recording often enough to type its curve and fit its modulus, and every
+    number the first run gave is the same (records are read, never fed back)."""
+    from taichi_fibre import runner
+
+    scn = scenario(fibre={"length": "3 mm", "crimp": {"amplitude": "0.1 mm", "wavelength": "0.2 mm"}},
+                   bond={"tensile_strength": "2 MPa", "shear_strength": "2 MPa"})
+    again = run(scn)
+    least = runner.MIN_CURVE_RECORDS
+    monkeypatch.setattr(runner, "MIN_CURVE_RECORDS", 0)  # never run again
+    once = run(scn)
+    assert len(once.curve.step) < least <= len(again.curve.step) and again.steps == once.steps
+    for key in ("max_force_N", "elongation_mm", "extension_at_break_mm", "work_of_rupture_mJ", "failed_bond",
+                "broken_bonds", "steps"):
+        assert getattr(again, key) == getattr(once, key), key
+    assert again.extra["curve_type"].endswith("-brittle") and again.modulus_GPa is not None
+    assert again.extra["quasi_static"] is True

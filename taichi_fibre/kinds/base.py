@@ -87,6 +87,9 @@ class TestKind:
     figure: ClassVar[str] = "load_extension"  # ... drawn by this figure of ``plots.RUN_FIGURES``
     paced: ClassVar[bool] = False         # loaded at a pace (a speed-up) that ``slower`` can halve
     whole: ClassVar[bool] = False         # its loads need the whole fibre laid out (never a section of it)
+    # its curve's records up to the peak make its results (type, modulus): a test that ended long before its
+    # plan expected, with too few of them, is run again recording more often (``runner``)
+    resolves_curve: ClassVar[bool] = False
 
     def specimen_balls(self, fibre_balls: int) -> int:
         """The balls this kind's specimen has for a scenario fibre of ``fibre_balls`` balls (a kind

@@ -312,6 +312,7 @@ class Tensile(TestKind):
                   "theory_elongation_mm")
     plots_curve = True
     paced = True
+    resolves_curve = True
 
     def check(self, test) -> None:
         if test.stop == "target_stress" and test.target_stress is None:

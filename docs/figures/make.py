@@ -31,7 +31,7 @@ COMMANDS = [
      {"calibration.png": "calibration_two_targets.png"}),
     (["sweep", "scenarios/sweep_length.yaml"], {"sweep_elongation_mm.png": "sweep.png"}),
     (["sweep", "scenarios/unretted.yaml", "--vary", "fibre.length=15mm,20mm,25mm,30mm",
-      "--vary", "bond.modulus=9e9,9.5e9,1.02e10,1.05e10,1.1e10", "--outputs", "elongation_mm"],
+      "--vary", "bond.modulus=9e9 Pa,9.5e9 Pa,1.02e10 Pa,1.05e10 Pa,1.1e10 Pa", "--outputs", "elongation_mm"],
      {"sweep_elongation_mm.png": "sweep_heatmap.png"}),
     (["sweep", "scenarios/sweep_twist_friction.yaml"], {"sweep_modulus_GPa.png": "sweep_twist_modulus.png"}),
     (["sweep", "scenarios/sweep_twist_friction_strength.yaml"], {"sweep_max_stress_MPa.png": "sweep_twist_strength.png"}),
@@ -85,7 +85,7 @@ def make(tmp: Path) -> list[str]:
     """Run COMMANDS in ``tmp`` and copy their figures here; the figures' names."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     lab = tmp / "lab"
-    lab.mkdir()
+    lab.mkdir(parents=True)
     synthetic_lab(lab)
     made = []
     for k, (args, figures) in enumerate(COMMANDS):

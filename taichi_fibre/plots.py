@@ -68,12 +68,14 @@ def save(fig, path: Path, dpi: float | None = None) -> Path:
 
     path = Path(path).with_suffix(f".{FORMAT}")
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    ours = not os.path.lexists(tmp)  # a file of that name that was there before is not removed
     try:
         with matplotlib.rc_context(style.rc()):
             fig.savefig(tmp, dpi=dpi or style.DPI, format=FORMAT, bbox_inches="tight", pad_inches=0.05)
         os.replace(tmp, path)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if ours:
+            tmp.unlink(missing_ok=True)
         raise
     for figs in _CAPTURED:
         figs[path.name] = fig

@@ -132,6 +132,12 @@ def _wrap(fig, text: str, ncols: int) -> str:
     return "\n".join(lines + [current])
 
 
+# A least-squares line is drawn where the points show a linear trend: not on a flat series
+# (style.flat_limits), nor where the line explains less than 90 % of their variance (an S-shaped or
+# levelling series, a scatter).
+FIT_MIN_R2 = 0.9
+
+
 def _flat(ax, values: Sequence[float]) -> float | None:
     """Apply the flat-result rule to ``ax``'s y-range; the spread in percent when it applied."""
     lim = style.flat_limits(values)
@@ -179,11 +185,14 @@ def _newton_per_mpa(curve) -> float | None:
     return k if k > 0 and math.isfinite(k) else None
 
 
-def _mark_maximum(ax, x: float, y: float, text: str, color: str = "k") -> None:
-    """The paper's triangle at the maximum, labelled beside it inside the axes, clear of a rising curve."""
+def _mark_maximum(ax, x: float, y: float, text: str, color: str = "k", avoid: tuple[float, float] | None = None) -> None:
+    """The paper's triangle at the maximum, labelled beside it inside the axes, clear of a rising curve
+    and of the point ``avoid`` (a reference marker the label box must not cover): on the side away from it."""
     ax.plot([x], [y], marker="v", ms=8, color=color, ls="none", zorder=5, label="maximum (▼)")
     x0, x1 = ax.get_xlim()
     right_half = (x - x0) > 0.5 * (x1 - x0)
+    if avoid is not None and avoid[1] >= y:  # a reference above: a box above would cover it on its side
+        right_half = avoid[0] > x
     ax.annotate(text, (x, y), xytext=(-14 if right_half else 14, 16), textcoords="offset points",
                 ha="right" if right_half else "left", va="bottom", fontsize=style.FONT_SIZE - 1,
                 arrowprops={"arrowstyle": "-", "color": "0.5", "lw": 0.6, "shrinkB": 5},
@@ -246,12 +255,15 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
         ax.plot(c.extension_mm, c.reaction_N / k if stress else c.reaction_N, lw=0.9, ls="--", color="C1", zorder=4,
                 label="simulated, reaction at the fixed ball")
     ys.append(float(np.nanmax(y)) if len(y) else 0.0)
-    typed = result.extra.get("curve_type")
+    typed = result.extra.get("curve_type") if result.broken_bonds else None  # a failure's type: none without one
     if result.status == "done" and typed in ("linear-brittle", "polynomial-brittle") and len(y) \
             and y[-1] > 0.2 * np.nanmax(y):  # stopped at the break: a single strand then carries nothing
         at = result.extension_at_break_mm if result.extension_at_break_mm is not None else float(c.extension_mm[-1])
         ax.plot([c.extension_mm[-1], at, at], [y[-1], y[-1], 0.0], ":", color=style.OURS, lw=1.4, zorder=3,
                 label="failure: the load drops to zero (the test stops at its first break)")
+    elif result.status == "done" and typed == "gradual" and len(y) and 0 < y[-1] < 0.2 * np.nanmax(y):
+        ax.plot([c.extension_mm[-1]], [y[-1]], "x", color=style.OURS, ms=7, zorder=4,
+                label=f"end of the test: the load fell to {y[-1] / np.nanmax(y):.0%} of its maximum")
     xmax = float(np.nanmax(c.extension_mm)) if len(c.extension_mm) else 1.0
     if band is not None:
         ax.axvspan(band[0], band[1], color=style.REFERENCE_FILL, zorder=0, label="measured elongation range")
@@ -285,9 +297,13 @@ def curve_figure(result, band: tuple[float, float] | None = None, measured: dict
         text = (f"maximum {style.quantity_text(peak, 'MPa' if stress else 'N')} ({other})\n"
                 f"at {style.quantity_text(result.elongation_mm, 'mm')}"
                 + (f" ({style.quantity_text(result.strain_percent, '%')})" if result.strain_percent is not None else ""))
-        _mark_maximum(ax, result.elongation_mm, peak, text)
+        mark = (ref["elongation_mm"]["mean"], ref["max_stress_MPa"]["mean"] if stress else ref["max_load_N"]["mean"]) \
+            if ref is not None else None
+        _mark_maximum(ax, result.elongation_mm, peak, text, avoid=mark)
     title = f"{result.name}: {result.kind} test" + (f", {result.failure_mode} failure of its first bond"
                                                     if result.failure_mode != "none" else "")
+    if result.extra.get("target_stress_MPa") is not None:
+        title += f", stopped at its target stress {style.quantity_text(result.extra['target_stress_MPa'], 'MPa')}"
     if typed in style.CURVE_TYPES:
         letter, words = style.CURVE_TYPES[typed]
         title += f"\ncurve type ({letter}): {words}"
@@ -501,10 +517,10 @@ def fig8b_figure(series: dict[str, list[float]]):
                label=f"{style.PAPER_NAME}: {ds['finding']}; its Figure 8a mean strain {strain:g} % "
                      f"× l = {expected:.3f} mm")
     ax.plot(x, e, "o", color=style.OURS, ms=5, zorder=4, label="ours")
-    xs = np.linspace(x.min(), x.max(), 20)
-    ax.plot(xs, slope * xs + intercept, "-", color=style.OURS, lw=1.0,
-            label=f"ours, least squares: slope {style.number(slope, 3)} mm/mm, R² = {r2:.2f}")
-    _flat(ax, list(e) + [expected])
+    if _flat(ax, list(e) + [expected]) is None and r2 >= FIT_MIN_R2:  # a line only where the points show a trend
+        xs = np.linspace(x.min(), x.max(), 20)
+        ax.plot(xs, slope * xs + intercept, "-", color=style.OURS, lw=1.0,
+                label=f"ours, least squares: slope {style.number(slope, 3)} mm/mm, R² = {r2:.2f}")
     pad = 0.1 * float(np.ptp(x)) if len(x) > 1 else 0.05
     ax.set_xlim(x.min() - pad, x.max() + pad)
     ax.set_xlabel(style.parameter_label("fibre.diameter"))
@@ -628,11 +644,6 @@ def _along(v, x, y):
         out = np.where(lo, y[0] + (v - x[0]) * (y[1] - y[0]) / (x[1] - x[0]), out)
         out = np.where(hi, y[-1] + (v - x[-1]) * (y[-1] - y[-2]) / (x[-1] - x[-2]), out)
     return out
-
-
-# A sweep's least-squares line is drawn where the points show a linear trend: not on a flat series
-# (style.flat_limits), nor where the line explains less than half of their variance.
-FIT_MIN_R2 = 0.5
 
 
 @_styled

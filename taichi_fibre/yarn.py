@@ -680,8 +680,8 @@ def sweep_theory(scn: Scenario, output: str, twists) -> list[tuple[str, np.ndarr
     points = [scn.with_overrides({"fibre.twist": float(x)}) for x in t]
     cf = [continuous_filament(p) for p in points]
     if output == "max_stress_MPa":
-        return [("continuous-filament theory: the core breaks first (strength × Σ cos³θ_j / k)", t,
+        return [(r"continuous-filament theory: the core breaks first (strength × Σ cos³$\theta_j$ / k)", t,
                  [c["strength_Pa"] * 1e-6 for c in cf])]
-    return [("continuous-filament theory, no lateral contraction (E × Σ cos³θ_j / k)", t,
+    return [(r"continuous-filament theory, no lateral contraction (E × Σ cos³$\theta_j$ / k)", t,
              [c["modulus_Pa"] * 1e-9 for c in cf]),
             ("strands held only at the grips (clamped helices)", t, [theory(p)["modulus_Pa"] * 1e-9 for p in points])]

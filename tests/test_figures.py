@@ -549,3 +549,25 @@ def test_the_population_curves_of_brittle_fibres_drop_to_zero(population):
     for ax in fig.axes[:2]:  # (a) and (b): brittle
         curves = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2]
         assert all(ln.get_ydata()[-1] == 0.0 and ln.get_xdata()[-1] == ln.get_xdata()[-2] for ln in curves)
+
+
+def test_a_test_stopped_at_its_target_stress_claims_no_failure(unretted_run):
+    _, r, _ = unretted_run
+    r = copy.deepcopy(r)
+    r.broken_bonds, r.failure_mode = 0, "none"
+    r.extra["target_stress_MPa"] = 100.0
+    ax = plots.curve_figure(r).axes[0]
+    assert "stopped at its target stress 100 MPa" in ax.get_title() and "curve type" not in ax.get_title()
+    assert not [ln for ln in ax.get_lines() if "drops to zero" in ln.get_label()]
+
+
+def test_the_maximum_label_leaves_the_papers_marker_in_sight():
+    """The label box of the maximum goes to the side away from Table 1's mean when that lies above it."""
+    r = run_one(load_scenario(SCENARIOS / "profile_unretted.yaml"))
+    fig = plots.curve_figure(r)
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    box = [t for t in ax.texts if t.get_text().startswith("maximum")][0].get_bbox_patch().get_window_extent()
+    cross = [c for c in ax.containers if isinstance(c, ErrorbarContainer)][0].lines[0]
+    x, y = ax.transData.transform((cross.get_xdata()[0], cross.get_ydata()[0]))
+    assert not (box.x0 <= x <= box.x1 and box.y0 <= y <= box.y1)

@@ -356,7 +356,7 @@ class Capstan(TestKind):
         mu = drum_pair(scn, scn.fibre.diameter)[2]
         thin = scn.test.drum_diameter / (scn.test.drum_diameter + scn.fibre.diameter)
         return [(f"capstan law: μθ, μ = {mu:.3g}", x, list(mu * np.radians(x))),
-                ("fibre of finite thickness: μθ D_d / (D_d + D)", x, list(mu * thin * np.radians(x)))]
+                (r"fibre of finite thickness: $\mu\theta D_d / (D_d + D)$", x, list(mu * thin * np.radians(x)))]
 
 
 def _prepend_drum(scn, spec, rope: np.ndarray, drum: np.ndarray, rc: float) -> None:

@@ -677,9 +677,8 @@ def sweep_figure(path: str, x_si: Sequence[float], y: Sequence[float | None], ou
         ax.plot(xs, slope * xs + fit["intercept"], "-", color=style.OURS, lw=1.0,
                 label=f"least squares: slope {style.number(slope, 4)} "
                       f"{style.unit(output) or '1'}/{punit or '1'}, R² = {fit['r2']:.4f}")
-    elif fit is not None and spread is None:
-        ax.text(0.98, 0.02, f"no linear trend (R² = {fit['r2']:.2f}): no line drawn", transform=ax.transAxes,
-                ha="right", fontsize=7)
+    elif fit is not None and spread is None:  # said in the legend, below the axes: it covers no point
+        ax.plot([], [], " ", label=f"no least-squares line: no linear trend (R² = {fit['r2']:.2f})")
     if top is not None:
         tlabel, tx, tv = top
         tx = np.asarray(tx, float) * factor

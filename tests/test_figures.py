@@ -529,7 +529,8 @@ def test_a_sweep_without_a_linear_trend_gets_no_line():
                              fit={"slope": 5.0, "intercept": 1.0, "r2": 0.2}, fit_factor=1e3)
     ax = fig.axes[0]
     assert not [ln for ln in ax.get_lines() if "least squares" in ln.get_label()]
-    assert any("no linear trend" in t.get_text() for t in ax.texts)
+    assert [ln for ln in ax.get_lines() if "no linear trend" in ln.get_label()]
+    assert_legend_outside(fig)
 
 
 def test_a_crossing_reports_no_tensile_measures_and_draws_force_against_slip(tmp_path):

@@ -10,6 +10,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from taichi_fibre import style
+
 # No emoji codes: text is printed as it is (a ':smile:' in a description or a path stays those
 # characters, and the YAML 'fibre show' prints still parses as printed); it also saves loading
 # rich's table of emoji names in every command.
@@ -243,33 +245,33 @@ def run(outcome) -> None:
     wrote(outcome.folder, f" ({', '.join(run_named(outcome.files))})")
 
 
+def shown(path: str, si_value) -> tuple[float, str]:
+    """A scenario parameter's value in its display unit and that unit (``sweep.display``; imported by the
+    commands that show parameters, which have imported the studies already)."""
+    from taichi_fibre.sweep import display
+
+    return display(path, si_value)
+
+
 def parameter_name(path: str) -> str:
     """A scenario parameter as the tables name it, in the display unit of ``units``: 'bond.modulus [MPa]'."""
-    from taichi_fibre.sweep import display as shown
-
     unit = shown(path, 0.0)[1]
     return f"{path} [{unit}]" if unit else path
 
 
 def parameter_value(path: str, si_value) -> str:
     """A parameter's value with its display unit: '1.02e+04 MPa'."""
-    from taichi_fibre.sweep import display as shown
-
     value, unit = shown(path, si_value)
     return f"{value:.6g} {unit}".rstrip()
 
 
 def key_name(key: str) -> str:
     """A result key as the tables name it (``style``'s display name and unit): 'maximum load [N]'."""
-    from taichi_fibre import style
-
     return style.label(key)
 
 
 def calibration(outcome) -> None:
     """``fibre calibrate``: every candidate, the best highlighted."""
-    from taichi_fibre.sweep import display as shown
-
     cal, name = outcome.result, outcome.scenario.name
     p = cal.parameters
     rows = [[*(shown(k, r.values[k])[0] for k in p), cal.measured_elongation_m * 1e3, r.simulated_elongation_m * 1e3,
@@ -308,11 +310,9 @@ def population_fit(outcome) -> None:
 
 def sweep(outcome) -> None:
     """``fibre sweep``: the points and, when one number varies, the least-squares lines."""
-    from taichi_fibre.sweep import display as unit_value
-
     sw = outcome.result
     cols = [parameter_name(p) for p in sw.paths] + [key_name(o) for o in sw.outputs]
-    rows = [[unit_value(p, pt.params[p])[0] if p in pt.params else pt.scenario for p in sw.paths]
+    rows = [[shown(p, pt.params[p])[0] if p in pt.params else pt.scenario for p in sw.paths]
             + [r.as_dict()[o] for o in sw.outputs] for pt, r in zip(sw.points, sw.results)]
     console.print(rows_table(f"{outcome.scenario.name}: {len(rows)} points", cols, rows))
     if sw.fits:

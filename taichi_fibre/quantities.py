@@ -74,3 +74,6 @@ class _Strict(BaseModel):
                               defer_build=True)
 
 
+def typical(value) -> float:
+    """A plain value, or a distribution's typical value (its mean, or the mean of its values)."""
+    return float(value) if isinstance(value, (int, float)) else value.typical

@@ -29,7 +29,7 @@ from .errors import ScenarioError
 
 
 from .quantities import (MAX_SEED, MAX_STEPS, RANGES, _NAME, Density, Force, Integer, Length, Number,  # noqa: F401
-                         Pressure, QuantityKind, Time, Torque, Velocity, _quantity, _Strict)
+                         Pressure, QuantityKind, Time, Torque, Velocity, _quantity, _Strict, typical)
 from . import kinds, yarn
 
 
@@ -824,11 +824,6 @@ def resolved(scn: Scenario, shown: bool = False) -> dict[str, Any]:
         return out
 
     return walk(scn)
-
-
-def typical(value) -> float:
-    """A plain value, or a distribution's typical value (its mean, or the mean of its values)."""
-    return float(value) if isinstance(value, (int, float)) else value.typical
 
 
 def get_path(scn: Scenario, dotted: str) -> Any:

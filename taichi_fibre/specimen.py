@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
+from .quantities import typical
 from .units import display
 
 if TYPE_CHECKING:
@@ -238,7 +239,6 @@ def crimp_fold(scn: Scenario) -> str | None:
     """Why a crimp cannot be laid with balls of its fibre's diameter, or None: two balls that are not
     neighbours would overlap (a crimp tighter than its balls, folding the fibre onto itself)."""
     from .engine.state import pairs_within
-    from .scenario import typical
 
     d = typical(scn.fibre.diameter)
     line = crimp_centres(scn, d)
@@ -282,8 +282,6 @@ def crimp_curve(scn: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     crimp, length = scn.fibre.crimp, scn.fibre.length
     x = np.linspace(0.0, length, CRIMP_SAMPLES)
     k = 2.0 * math.pi / crimp.wavelength
-    from .scenario import typical  # here: specimen is imported by the lab side without the scenario
-
     lead = CRIMP_LEAD_IN_DIAMETERS * typical(scn.fibre.diameter)
     ramp = min(CRIMP_RAMP_WAVELENGTHS * crimp.wavelength, 0.5 * length - lead)
     if ramp > 0.0:

@@ -57,7 +57,8 @@ def figure8_points(scn, path: str, output: str) -> list[tuple[str, list[float], 
     def near(a, b) -> bool:
         return isinstance(a, (int, float)) and abs(a - b) <= 1e-9 * abs(b)
 
-    inputs = (near(scn.bond.modulus, 1.02e10) and near(scn.bond.tensile_strength, t2["bond_normal_strength_Pa"])
+    modulus = ref["table3_calibration"]["unretted"]["selected_E_bar_Pa"]  # the sweeps' E_bar, Table 3's choice
+    inputs = (near(scn.bond.modulus, modulus) and near(scn.bond.tensile_strength, t2["bond_normal_strength_Pa"])
               and near(scn.test.pull_velocity, from_display(ref["table2_model_inputs"]["pull_velocity_mm_per_min"],
                                                             "velocity")) and scn.fibre.strands == 1
               and scn.fibre.crimp is None and scn.fibre.twist is None and not scn.bond.weibull_modulus)
